@@ -1,0 +1,81 @@
+"""The DPSF bank: one depth point spread function per depth plane, whichever optics filled it.
+
+Planes are uniform in diopters (inverse metres), the unit in which defocus blur is linear (Barsky et al.,
+RAYS §1; thin lens: Potmesil & Chakravarty 1981). A lens and an eye are two ways to fill the same type.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rays_vfx.errors import InputError
+
+
+@dataclass(frozen=True, eq=False)
+class DpsfBank:
+    """Kernels for planes at ``diopters`` (1/z in 1/m, ascending: far to near); each kernel sums to 1."""
+
+    diopters: np.ndarray
+    kernels: tuple[np.ndarray, ...]
+    focus_diopters: float
+    method: str
+
+    def __post_init__(self) -> None:
+        if len(self.diopters) != len(self.kernels) or len(self.kernels) == 0:
+            raise InputError("DPSF bank: needs one kernel per plane and at least one plane")
+        if np.any(np.diff(self.diopters) <= 0):
+            raise InputError("DPSF bank: plane diopters must be strictly ascending")
+
+    @property
+    def step_diopters(self) -> float:
+        """Spacing of the (uniform) planes; 0 for a single plane."""
+        return float(self.diopters[1] - self.diopters[0]) if len(self.diopters) > 1 else 0.0
+
+    def radius_px(self, plane: int) -> int:
+        """Half-size of plane ``plane``'s kernel in pixels (0 for the identity kernel)."""
+        return self.kernels[plane].shape[-1] // 2
+
+    @property
+    def max_radius_px(self) -> int:
+        return max(self.radius_px(i) for i in range(len(self.kernels)))
+
+    @property
+    def key(self) -> str:
+        """Content hash of the bank (planes, kernels, method): the cache key of its kernel spectra."""
+        digest = hashlib.sha1(self.method.encode())
+        digest.update(np.ascontiguousarray(self.diopters).tobytes())
+        for kernel in self.kernels:
+            digest.update(np.ascontiguousarray(kernel).tobytes())
+        return digest.hexdigest()
+
+
+def uniform_planes(
+    far_diopters: float,
+    near_diopters: float,
+    step_diopters: float,
+    *,
+    anchor_diopters: float | None = None,
+    max_planes: int,
+) -> np.ndarray:
+    """Planes D = anchor + k·ΔD covering [far, near] (diopters), ΔD ≤ ``step_diopters`` unless more than
+    ``max_planes`` would be needed, in which case ΔD grows until they fit.
+
+    Anchoring the grid on the focus puts in-focus content on exactly one plane, whose kernel is the identity.
+    """
+    if near_diopters < far_diopters or not step_diopters > 0 or max_planes < 1:
+        raise InputError(
+            f"planes: bad span [{far_diopters}, {near_diopters}] D, step {step_diopters} D or max {max_planes}"
+        )
+    anchor = far_diopters if anchor_diopters is None else anchor_diopters
+    step = step_diopters
+    while True:
+        first = math.floor((far_diopters - anchor) / step + 1e-9)
+        last = math.ceil((near_diopters - anchor) / step - 1e-9)
+        count = last - first + 1
+        if count <= max_planes:
+            return anchor + step * np.arange(first, last + 1, dtype=np.float64)
+        step *= count / max_planes

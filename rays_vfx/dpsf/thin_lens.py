@@ -1,0 +1,63 @@
+"""Thin-lens DPSFs: the geometric image of the aperture, a uniform disc (or N-blade polygon).
+
+For a thin lens the point spread function of a point at inverse depth D is the aperture's shadow scaled to the
+circle of confusion c(D) = K·|D − D_f| (see :mod:`rays_vfx.optics.lens`). Each kernel is anti-aliased by
+supersampling every pixel with an analytic edge ramp, and normalised to unit energy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rays_vfx.dpsf.bank import DpsfBank
+from rays_vfx.optics.lens import ThinLens
+
+#: Subsamples per pixel and axis when rasterising an aperture.
+SUPERSAMPLING = 4
+
+
+def aperture_kernel(diameter_px: float, *, blades: int = 0, rotation_deg: float = 0.0) -> np.ndarray:
+    """Unit-energy image of an aperture of ``diameter_px`` (circle, or a polygon inscribed in that circle).
+
+    Below one pixel in diameter the kernel is the identity (a single 1). Returns a square float32 array of odd
+    size 2h + 1, h = ceil(diameter/2 + 1/2).
+    """
+    radius = 0.5 * float(diameter_px)
+    half = int(math.ceil(radius + 0.5))
+    if radius <= 0.5:
+        return np.ones((1, 1), dtype=np.float32)
+    n = 2 * half + 1
+    ss = SUPERSAMPLING
+    offsets = (np.arange(n * ss) + 0.5) / ss - 0.5 - half  # subsample centres, pixel units
+    x, y = np.meshgrid(offsets, offsets)
+    if blades == 0:
+        inside_margin = radius - np.hypot(x, y)
+    else:
+        apothem = radius * math.cos(math.pi / blades)
+        angles = math.radians(rotation_deg) + (np.arange(blades) + 0.5) * 2.0 * math.pi / blades
+        support = np.max(np.cos(angles)[:, None, None] * x + np.sin(angles)[:, None, None] * y, axis=0)
+        inside_margin = apothem - support
+    coverage = np.clip(inside_margin * ss + 0.5, 0.0, 1.0)  # analytic ramp one subsample wide
+    kernel = coverage.reshape(n, ss, n, ss).mean(axis=(1, 3))
+    return (kernel / kernel.sum()).astype(np.float32)
+
+
+def thin_lens_bank(lens: ThinLens, image_width_px: int, plane_diopters: np.ndarray) -> DpsfBank:
+    """One aperture kernel per plane (inverse depth in diopters) for ``lens`` in a ``image_width_px`` frame."""
+    diameters = lens.coc_diameter_px_at_diopters(plane_diopters, image_width_px)
+    kernels = tuple(
+        aperture_kernel(d, blades=lens.blades, rotation_deg=lens.blade_rotation_deg) for d in diameters
+    )
+    return DpsfBank(
+        diopters=np.asarray(plane_diopters, dtype=np.float64),
+        kernels=kernels,
+        focus_diopters=lens.focus_diopters,
+        method="thin_lens",
+    )
+
+
+def plane_step_diopters(lens: ThinLens, image_width_px: int, coc_step_px: float) -> float:
+    """Plane spacing (diopters) that keeps the blur-diameter step between neighbouring planes ≤ coc_step_px."""
+    return coc_step_px / lens.coc_px_per_diopter(image_width_px)
