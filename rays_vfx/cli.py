@@ -129,8 +129,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as error:  # a bug, not bad input: say so in one line unless debugging
         if os.environ.get("RAYS_DEBUG"):
             raise
-        print(f"rays-vfx: internal error: {type(error).__name__}: {error} (set RAYS_DEBUG=1 for a traceback)",
-              file=sys.stderr)
+        print(
+            f"rays-vfx: internal error: {type(error).__name__}: {error} (set RAYS_DEBUG=1 for a traceback)",
+            file=sys.stderr,
+        )
         return EXIT_INTERNAL
     return 0
 

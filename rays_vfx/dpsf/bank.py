@@ -65,11 +65,14 @@ def uniform_planes(
     ``max_planes`` would be needed, in which case ΔD grows until they fit.
 
     Anchoring the grid on the focus puts in-focus content on exactly one plane, whose kernel is the identity.
+    A single depth gets a single plane, exactly there.
     """
     if near_diopters < far_diopters or not step_diopters > 0 or max_planes < 1:
         raise InputError(
             f"planes: bad span [{far_diopters}, {near_diopters}] D, step {step_diopters} D or max {max_planes}"
         )
+    if near_diopters == far_diopters:
+        return np.array([float(far_diopters)])
     anchor = far_diopters if anchor_diopters is None else anchor_diopters
     step = step_diopters
     while True:

@@ -47,9 +47,7 @@ def aperture_kernel(diameter_px: float, *, blades: int = 0, rotation_deg: float 
 def thin_lens_bank(lens: ThinLens, image_width_px: int, plane_diopters: np.ndarray) -> DpsfBank:
     """One aperture kernel per plane (inverse depth in diopters) for ``lens`` in a ``image_width_px`` frame."""
     diameters = lens.coc_diameter_px_at_diopters(plane_diopters, image_width_px)
-    kernels = tuple(
-        aperture_kernel(d, blades=lens.blades, rotation_deg=lens.blade_rotation_deg) for d in diameters
-    )
+    kernels = tuple(aperture_kernel(d, blades=lens.blades, rotation_deg=lens.blade_rotation_deg) for d in diameters)
     return DpsfBank(
         diopters=np.asarray(plane_diopters, dtype=np.float64),
         kernels=kernels,

@@ -246,7 +246,12 @@ def read_flat(
     path = Path(path)
     parts = read_parts(path)
     layout = detect_layout(
-        parts, path, rgba_layer=rgba_layer, depth_channel=depth_channel, rgba_part=rgba_part, depth_part=depth_part
+        parts,
+        path,
+        rgba_layer=rgba_layer,
+        depth_channel=depth_channel,
+        rgba_part=rgba_part,
+        depth_part=depth_part,
     )
 
     def channel(ref: ChannelRef) -> np.ndarray:

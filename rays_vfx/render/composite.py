@@ -19,7 +19,6 @@ Processing"):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import cv2
@@ -33,7 +32,7 @@ from rays_vfx.render.convolve import (
     convolve_fft,
     next_smooth_size,
 )
-from rays_vfx.render.planes import inverse_depth, nearer_fraction, plane_weight
+from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
 
 _EPS = 1e-6
 
@@ -52,24 +51,31 @@ class RenderSettings:
 
 
 def pull_push_fill(values: np.ndarray, known: np.ndarray) -> np.ndarray:
-    """Fill the unknown share of every pixel of ``values`` (H, W, C), C ≥ 2, from its neighbourhood.
+    """Fill the unknown share of every pixel of ``values`` (H, W, C), C ≥ 2, from its nearest known pixels.
 
-    ``values`` are already weighted by ``known`` ∈ [0, 1] (premultiplied by confidence). Pull: box-reduce values
-    and confidence by 2 until one pixel is left. Push: from the top, each level's estimate is its own values
-    plus (1 − confidence) × the bilinearly enlarged coarser estimate. Known pixels (confidence 1) are unchanged.
+    ``values`` are already weighted by ``known`` ∈ [0, 1] (premultiplied by confidence). Pull (Gortler et al.
+    1996, "The Lumigraph" §3.4.2): sum 2×2 blocks of values and confidence; a block with more than one
+    pixel's worth of confidence is renormalised to confidence 1, so the fill at any spot comes from the finest
+    scale that has data near it rather than from a wide average. Push: from the coarsest level down, each
+    level's estimate is its own values plus (1 − confidence) × the bilinearly enlarged coarser estimate.
+    Known pixels (confidence 1) are unchanged.
     """
     pyramid = [(values, known)]
-    while min(pyramid[-1][1].shape) > 1:
+    while max(pyramid[-1][1].shape) > 1:
         v, w = pyramid[-1]
-        size = (math.ceil(w.shape[1] / 2), math.ceil(w.shape[0] / 2))
-        pyramid.append(
-            (cv2.resize(v, size, interpolation=cv2.INTER_AREA), cv2.resize(w, size, interpolation=cv2.INTER_AREA))
-        )
+        pad = ((0, w.shape[0] % 2), (0, w.shape[1] % 2))  # odd sizes: one more row/column of no data
+        v, w = np.pad(v, (*pad, (0, 0))), np.pad(w, pad)
+        h2, w2 = w.shape[0] // 2, w.shape[1] // 2
+        v_sum = v.reshape(h2, 2, w2, 2, -1).sum(axis=(1, 3))
+        w_sum = w.reshape(h2, 2, w2, 2).sum(axis=(1, 3))
+        scale = np.maximum(w_sum, 1)
+        pyramid.append((v_sum / scale[..., None], w_sum / scale))
     v_top, w_top = pyramid[-1]
     estimate = np.where(w_top[..., None] > _EPS, v_top / np.maximum(w_top, _EPS)[..., None], 0).astype(np.float32)
     for v, w in reversed(pyramid[:-1]):
-        enlarged = cv2.resize(estimate, (w.shape[1], w.shape[0]), interpolation=cv2.INTER_LINEAR)
-        estimate = v + (1 - w)[..., None] * enlarged
+        size = (2 * estimate.shape[1], 2 * estimate.shape[0])
+        enlarged = cv2.resize(estimate, size, interpolation=cv2.INTER_LINEAR)[: w.shape[0], : w.shape[1]]
+        estimate = v + (1 - w)[..., None] * enlarged.reshape(v.shape)
     return estimate.astype(np.float32)
 
 
@@ -98,31 +104,36 @@ def defocus(
     diopters = inverse_depth(depth_m)
     alpha = rgba[..., 3]
     planes = bank.diopters
-    radii = [bank.radius_px(i) for i in range(len(planes))]
-    nearer_max = [max(radii[i + 1 :], default=0) for i in range(len(planes))]
-    shared_shape = (
-        next_smooth_size(height + 2 * max(radii)),
-        next_smooth_size(width + 2 * max(radii)),
-    )
+    index, fraction = assign_intervals(diopters, planes)
+    count = interval_count(planes)
+    bounds = [(i, min(i + 1, len(planes) - 1)) for i in range(count)]  # (far plane, near plane)
+    radii = [max(bank.radius_px(lo), bank.radius_px(hi)) for lo, hi in bounds]
+    nearer_max = [max(radii[i + 1 :], default=0) for i in range(count)]
+    shared_shape = (next_smooth_size(height + 2 * max(radii)), next_smooth_size(width + 2 * max(radii)))
     out = np.zeros((height, width, 4), dtype=np.float32)
-    for i in range(len(planes)):
-        weight = plane_weight(diopters, planes, i)
-        if not weight.any():
+    for i, (lo, hi) in enumerate(bounds):
+        member = index == i
+        if not member.any():
             continue
         reach = nearer_max[i] if settings.fill_occluded else 0
-        rows, cols = _window(weight, 2 * radii[i] + reach, settings.crop)
-        layer = rgba[rows, cols] * weight[rows, cols, None]
+        rows, cols = _window(member, 2 * radii[i] + reach, settings.crop)
+        inside = rgba[rows, cols] * member[rows, cols, None]
+        t = fraction[rows, cols, None]
+        halves = np.concatenate([inside * (1 - t), inside * t], axis=-1)  # light for the far / near plane
         if settings.fill_occluded:
-            occluded = alpha[rows, cols] * nearer_fraction(diopters[rows, cols], planes, i)
+            occluded = alpha[rows, cols] * (index[rows, cols] > i)
             if occluded.any():
-                layer = pull_push_fill(layer, 1 - occluded)
+                halves = pull_push_fill(halves, 1 - occluded)
+        planar = np.ascontiguousarray(halves.transpose(2, 0, 1))
+        layers, kernels, keys = [planar[:4], planar[4:]], [bank.kernels[lo], bank.kernels[hi]], [lo, hi]
+        if lo == hi:
+            del layers[1], kernels[1], keys[1]
         edges = (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)
-        planar = np.ascontiguousarray(layer.transpose(2, 0, 1))
         if radii[i] <= settings.direct_max_radius_px:
-            blurred = convolve_direct(planar, bank.kernels[i], edges)
+            blurred = convolve_direct(layers, kernels, edges)
         else:
             pad_to = None if settings.crop else shared_shape
-            blurred = convolve_fft(planar, bank.kernels[i], edges, cache, (bank.key, i), pad_to=pad_to)
+            blurred = convolve_fft(layers, kernels, [(bank.key, k) for k in keys], edges, cache, pad_to=pad_to)
         blurred = blurred.transpose(1, 2, 0)
         region = out[rows, cols]
         region *= 1 - blurred[..., 3:]

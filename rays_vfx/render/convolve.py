@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from collections import OrderedDict
-from collections.abc import Hashable
+from collections.abc import Hashable, Sequence
 
 import cv2
 import numpy as np
@@ -82,36 +82,45 @@ def pad_layer(layer: np.ndarray, radius: int, edge_sides: tuple[bool, bool, bool
     return padded
 
 
+Edges = tuple[bool, bool, bool, bool]
+
+
 def convolve_fft(
-    layer: np.ndarray,
-    kernel: np.ndarray,
-    edge_sides: tuple[bool, bool, bool, bool],
+    layers: Sequence[np.ndarray],
+    kernels: Sequence[np.ndarray],
+    kernel_keys: Sequence[Hashable],
+    edge_sides: Edges,
     cache: SpectrumCache,
-    kernel_key: Hashable,
     *,
     pad_to: tuple[int, int] | None = None,
 ) -> np.ndarray:
-    """Convolve planar ``layer`` (C, H, W) with ``kernel`` by real FFTs of 7-smooth size (or ``pad_to``)."""
-    radius = kernel.shape[-1] // 2
-    _, height, width = layer.shape
-    padded = pad_layer(layer, radius, edge_sides)
-    shape = pad_to or (next_smooth_size(padded.shape[1]), next_smooth_size(padded.shape[2]))
-    spectrum = scipy.fft.rfft2(padded, s=shape, axes=(-2, -1), workers=FFT_WORKERS)
-    spectrum *= cache.spectrum(kernel_key, kernel, shape)
-    result = scipy.fft.irfft2(spectrum, s=shape, axes=(-2, -1), workers=FFT_WORKERS)
+    """Σ_k layers[k] ⊛ kernels[k] for planar layers (C, H, W) of one window, by real FFTs of 7-smooth size
+    (or ``pad_to``): one forward transform per term, one inverse for the sum."""
+    radius = max(k.shape[-1] // 2 for k in kernels)
+    _, height, width = layers[0].shape
+    total = None
+    for layer, kernel, key in zip(layers, kernels, kernel_keys, strict=True):
+        padded = pad_layer(layer, radius, edge_sides)
+        shape = pad_to or (next_smooth_size(padded.shape[1]), next_smooth_size(padded.shape[2]))
+        spectrum = scipy.fft.rfft2(padded, s=shape, axes=(-2, -1), workers=FFT_WORKERS)
+        spectrum *= cache.spectrum(key, kernel, shape)
+        total = spectrum if total is None else total + spectrum
+    result = scipy.fft.irfft2(total, s=shape, axes=(-2, -1), workers=FFT_WORKERS)
     return np.ascontiguousarray(result[:, radius : radius + height, radius : radius + width], dtype=np.float32)
 
 
-def convolve_direct(layer: np.ndarray, kernel: np.ndarray, edge_sides: tuple[bool, bool, bool, bool]) -> np.ndarray:
-    """Convolve planar ``layer`` with a small ``kernel`` by direct filtering (cv2.filter2D)."""
-    radius = kernel.shape[-1] // 2
-    if radius == 0:
-        return layer * kernel.reshape(())
-    _, height, width = layer.shape
-    padded = pad_layer(layer, radius, edge_sides)
-    flipped = np.ascontiguousarray(kernel[::-1, ::-1])  # filter2D correlates
-    out = np.empty_like(layer)
-    for c in range(layer.shape[0]):
-        filtered = cv2.filter2D(padded[c], -1, flipped, borderType=cv2.BORDER_CONSTANT)
-        out[c] = filtered[radius : radius + height, radius : radius + width]
+def convolve_direct(layers: Sequence[np.ndarray], kernels: Sequence[np.ndarray], edge_sides: Edges) -> np.ndarray:
+    """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D)."""
+    _, height, width = layers[0].shape
+    out = np.zeros_like(layers[0])
+    for layer, kernel in zip(layers, kernels, strict=True):
+        radius = kernel.shape[-1] // 2
+        if radius == 0:
+            out += layer * kernel.reshape(())
+            continue
+        padded = pad_layer(layer, radius, edge_sides)
+        flipped = np.ascontiguousarray(kernel[::-1, ::-1])  # filter2D correlates
+        for c in range(layer.shape[0]):
+            filtered = cv2.filter2D(padded[c], -1, flipped, borderType=cv2.BORDER_CONSTANT)
+            out[c] += filtered[radius : radius + height, radius : radius + width]
     return out

@@ -1,8 +1,9 @@
-"""Depth to plane weights: every pixel is split between its two nearest planes with linear (hat) weights.
+"""Depth to planes: each pixel lies in one interval between two neighbouring planes, split linearly.
 
-Planes are uniform in diopters, so the weight of plane i at inverse depth D is max(0, 1 − |D − D_i|/ΔD) and
-the weights of a pixel sum to one: a surface sweeping through depth moves smoothly from plane to plane and
-never bands.
+Planes are uniform in diopters. A pixel at inverse depth D with D_i ≤ D < D_{i+1} belongs to interval i with
+fraction t = (D − D_i)/ΔD; its light is blurred by (1 − t)·K_i + t·K_{i+1}, so the blur changes linearly with
+depth and a surface sweeping through depth never bands. Because each pixel sits in exactly one interval,
+occlusion between intervals is unambiguous: a surface never occludes itself.
 """
 
 from __future__ import annotations
@@ -26,24 +27,20 @@ def visible_range_diopters(diopters: np.ndarray, alpha: np.ndarray) -> tuple[flo
     return float(visible.min()), float(visible.max())
 
 
-def plane_weight(diopters: np.ndarray, plane_diopters: np.ndarray, plane: int) -> np.ndarray:
-    """Hat weight of ``plane`` at each pixel; pixels beyond the first/last plane go wholly to it."""
-    planes = np.asarray(plane_diopters)
+def interval_count(plane_diopters: np.ndarray) -> int:
+    """Number of intervals: one fewer than the planes, and one for a single plane."""
+    return max(len(plane_diopters) - 1, 1)
+
+
+def assign_intervals(diopters: np.ndarray, plane_diopters: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Interval index (int32) and the fraction t ∈ [0, 1] toward its nearer plane, per pixel.
+
+    Depths beyond the first or last plane are clamped onto it.
+    """
+    planes = np.asarray(plane_diopters, dtype=np.float64)
     if len(planes) == 1:
-        return np.ones_like(diopters)
-    step = np.float32(planes[1] - planes[0])
-    distance = (diopters - np.float32(planes[plane])) / step
-    if plane == 0:
-        distance = np.maximum(distance, 0)
-    if plane == len(planes) - 1:
-        distance = np.minimum(distance, 0)
-    return np.maximum(np.float32(0), 1 - np.abs(distance)).astype(np.float32)
-
-
-def nearer_fraction(diopters: np.ndarray, plane_diopters: np.ndarray, plane: int) -> np.ndarray:
-    """Share of each pixel given to planes nearer than ``plane`` (the sum of their hat weights)."""
-    planes = np.asarray(plane_diopters)
-    if len(planes) == 1 or plane == len(planes) - 1:
-        return np.zeros_like(diopters)
-    step = np.float32(planes[1] - planes[0])
-    return np.clip((diopters - np.float32(planes[plane])) / step, 0, 1).astype(np.float32)
+        return np.zeros(diopters.shape, np.int32), np.zeros(diopters.shape, np.float32)
+    step = planes[1] - planes[0]
+    position = np.clip((diopters - planes[0]) / step, 0, len(planes) - 1)
+    index = np.minimum(np.floor(position), len(planes) - 2).astype(np.int32)
+    return index, (position - index).astype(np.float32)

@@ -1,0 +1,49 @@
+"""Shared fixtures: real EXR files written through OpenImageIO from arrays made in the test."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from rays_vfx.io.exr import write_parts
+
+PartSpec = Mapping[str, np.ndarray]
+
+
+def exr_spec(name: str | None, channels: PartSpec) -> oiio.ImageSpec:
+    first = next(iter(channels.values()))
+    height, width = first.shape
+    spec = oiio.ImageSpec(width, height, len(channels), oiio.FLOAT)
+    spec.channelnames = tuple(channels)
+    spec.channelformats = tuple(oiio.FLOAT if n.endswith("Z") else oiio.HALF for n in channels)
+    spec.attribute("compression", "zip")
+    if name:
+        spec.attribute("name", name)
+    return spec
+
+
+def write_exr_parts(path: Path, parts: Mapping[str | None, PartSpec]) -> Path:
+    """Write one part per entry (name → {channel name → (H, W) array}) as a real EXR."""
+    specs = [exr_spec(name, channels) for name, channels in parts.items()]
+    for spec in specs:  # OpenEXR needs one display window for all parts
+        spec.full_width, spec.full_height = specs[0].width, specs[0].height
+    pixels = [np.stack(list(channels.values()), axis=-1) for channels in parts.values()]
+    write_parts(path, specs, pixels)
+    return path
+
+
+@pytest.fixture
+def write_exr(tmp_path: Path) -> Callable[..., Path]:
+    def write(name: str, channels: PartSpec | None = None, *, parts: Mapping[str | None, PartSpec] | None = None):
+        return write_exr_parts(tmp_path / name, parts if parts is not None else {None: channels or {}})
+
+    return write
+
+
+def rgbaz(rgba: np.ndarray, depth: np.ndarray) -> dict[str, np.ndarray]:
+    """Bare R G B A Z channels of a frame."""
+    return {"R": rgba[..., 0], "G": rgba[..., 1], "B": rgba[..., 2], "A": rgba[..., 3], "Z": depth}

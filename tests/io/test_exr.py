@@ -1,0 +1,152 @@
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from rays_vfx.errors import InputError, MissingFileError, OutputError
+from rays_vfx.io.exr import depth_to_metres, read_flat, read_parts, write_like
+
+H, W = 6, 8
+RNG = np.random.default_rng(3)
+COLOR = RNG.uniform(0, 2, (4, H, W)).astype(np.float16).astype(np.float32)
+DEPTH = RNG.uniform(1, 20, (H, W)).astype(np.float32)
+
+
+def _named(names, depth_name):
+    return {**dict(zip(names, COLOR, strict=True)), depth_name: DEPTH}
+
+
+@pytest.mark.parametrize(
+    ("channels", "color_names", "depth_name"),
+    [
+        (("R", "G", "B", "A"), ("R", "G", "B", "A"), "Z"),
+        (
+            ("ViewLayer.Combined.R", "ViewLayer.Combined.G", "ViewLayer.Combined.B", "ViewLayer.Combined.A"),
+            None,
+            "ViewLayer.Depth.Z",
+        ),
+        (("rgba.red", "rgba.green", "rgba.blue", "rgba.alpha"), None, "depth.Z"),
+        (("R", "G", "B", "A"), None, "depth.Z"),
+    ],
+    ids=["bare", "blender", "nuke", "depth.Z"],
+)
+def test_renderer_channel_naming_is_detected(write_exr, channels, color_names, depth_name):
+    path = write_exr("in.exr", _named(channels, depth_name))
+    frame = read_flat(path)
+    assert [c.name for c in frame.layout.color] == list(channels[:3])
+    assert frame.layout.alpha.name == channels[3]
+    assert frame.layout.depth.name == depth_name
+    assert np.array_equal(frame.rgba, np.moveaxis(COLOR, 0, -1))
+    assert np.array_equal(frame.depth_raw, DEPTH)
+
+
+def test_blender_view_layer_depth_is_preferred_to_another_layers_z(write_exr):
+    channels = _named(("Main.Combined.R", "Main.Combined.G", "Main.Combined.B", "Main.Combined.A"), "Main.Depth.Z")
+    channels["Other.Depth.Z"] = DEPTH * 2
+    frame = read_flat(write_exr("in.exr", channels))
+    assert frame.layout.depth.name == "Main.Depth.Z"
+
+
+def test_explicit_layer_and_depth_channel_override_the_guess(write_exr):
+    channels = _named(("R", "G", "B", "A"), "Z")
+    channels.update({"back.R": COLOR[1], "back.G": COLOR[2], "back.B": COLOR[0], "zfar": DEPTH + 1})
+    frame = read_flat(write_exr("in.exr", channels), rgba_layer="back", depth_channel="zfar")
+    assert [c.name for c in frame.layout.color] == ["back.R", "back.G", "back.B"]
+    assert frame.layout.alpha is None and np.all(frame.rgba[..., 3] == 1)
+    assert np.allclose(frame.depth_raw, DEPTH + 1, rtol=1e-3)  # written as half
+
+
+def test_multi_part_colour_and_depth_in_separate_parts(write_exr):
+    parts = {
+        "beauty": dict(zip(("R", "G", "B", "A"), COLOR, strict=True)),
+        "utility": {"N.X": DEPTH, "Z": DEPTH},
+        "alt": {"R": COLOR[2], "G": COLOR[1], "B": COLOR[0]},
+    }
+    path = write_exr("multi.exr", parts=parts)
+    frame = read_flat(path)
+    assert (frame.layout.color[0].part, frame.layout.depth.part) == (0, 1)
+    picked = read_flat(path, rgba_part="alt")
+    assert np.array_equal(picked.rgba[..., 0], COLOR[2])
+    with pytest.raises(InputError, match="no part named 'nope'"):
+        read_flat(path, rgba_part="nope")
+
+
+def test_mismatched_part_sizes_are_an_error(write_exr):
+    parts = {"beauty": dict(zip(("R", "G", "B"), COLOR[:3], strict=True)), "depth": {"Z": np.ones((3, 3))}}
+    with pytest.raises(InputError, match="is 8x6 but depth part 'depth' is 3x3"):
+        read_flat(write_exr("bad.exr", parts=parts))
+
+
+def test_missing_depth_names_the_file_and_lists_channels(write_exr):
+    path = write_exr("nodepth.exr", dict(zip(("R", "G", "B", "A"), COLOR, strict=True)))
+    with pytest.raises(InputError, match=r"nodepth\.exr: missing a depth channel.*'R', 'G', 'B', 'A'"):
+        read_flat(path)
+
+
+def test_missing_and_non_exr_files(tmp_path):
+    with pytest.raises(MissingFileError, match="no such file"):
+        read_parts(tmp_path / "absent.exr")
+    junk = tmp_path / "junk.exr"
+    junk.write_bytes(b"not an image at all" * 10)
+    with pytest.raises(InputError, match="junk.exr"):
+        read_parts(junk)
+
+
+def test_truncated_exr_is_a_clear_error(write_exr, tmp_path):
+    path = write_exr("whole.exr", _named(("R", "G", "B", "A"), "Z"))
+    cut = tmp_path / "cut.exr"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(InputError, match="cut.exr"):
+        read_flat(cut)
+
+
+def test_depth_semantics_far_values_and_errors(tmp_path):
+    alpha = np.ones((2, 3), np.float32)
+    raw = np.array([[1.0, 1e9, np.inf], [2.5, 3.0, 1e10]], np.float32)
+    metres = depth_to_metres(raw, alpha, unit_m=0.01, path=tmp_path / "f.exr")
+    assert np.allclose(metres[0, 0], 0.01) and np.allclose(metres[1, :2], [0.025, 0.03])
+    assert np.isinf(metres[0, 1:]).all() and np.isinf(metres[1, 2])
+    transparent = alpha.copy()
+    transparent[0, 0] = 0
+    raw_nan = raw.copy()
+    raw_nan[0, 0] = np.nan  # hidden by zero alpha: far, not an error
+    assert np.isinf(depth_to_metres(raw_nan, transparent, unit_m=1, path=tmp_path / "f.exr")[0, 0])
+    raw_nan[1, 0] = np.nan
+    with pytest.raises(InputError, match=r"f\.exr: depth is NaN in 1 pixel"):
+        depth_to_metres(raw_nan, transparent, unit_m=1, path=tmp_path / "f.exr")
+    with pytest.raises(InputError, match=r"negative or zero in 2 pixel"):
+        depth_to_metres(np.array([[-1.0, 0.0, 2.0]]), np.ones((1, 3)), unit_m=1, path=tmp_path / "f.exr")
+
+
+def test_write_keeps_layout_formats_other_channels_and_records_attributes(write_exr, tmp_path):
+    channels = _named(("rgba.red", "rgba.green", "rgba.blue", "rgba.alpha"), "depth.Z")
+    channels["crypto.R"] = DEPTH * 3
+    frame = read_flat(write_exr("in.exr", channels))
+    result = np.full((H, W, 4), 0.5, np.float32)
+    out = tmp_path / "out.exr"
+    write_like(frame, result, out, attributes={"rays:fNumber": 1.4, "rays:method": "thin_lens"})
+    (part,) = read_parts(out)
+    assert part.channel_names == frame.parts[0].channel_names  # EXR stores channels sorted by name
+    names = part.channel_names
+    formats = dict(zip(names, (str(f) for f in part.spec.channelformats), strict=True))
+    assert formats == {n: ("float" if n == "depth.Z" else "half") for n in channels}
+    for name in ("rgba.red", "rgba.green", "rgba.blue", "rgba.alpha"):
+        assert np.all(part.pixels[..., names.index(name)] == 0.5)
+    assert np.array_equal(part.pixels[..., names.index("depth.Z")], DEPTH)  # depth passed through
+    assert np.allclose(part.pixels[..., names.index("crypto.R")], DEPTH * 3, rtol=1e-3)
+    assert part.spec.getattribute("rays:fNumber") == pytest.approx(1.4)
+    assert part.spec.getattribute("rays:method") == "thin_lens"
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no temporary left
+
+
+def test_failed_write_leaves_no_file(write_exr, tmp_path):
+    frame = read_flat(write_exr("in.exr", _named(("R", "G", "B", "A"), "Z")))
+    with pytest.raises(OutputError, match="does not exist"):
+        write_like(frame, frame.rgba, tmp_path / "missing_dir" / "out.exr")
+    assert not (tmp_path / "missing_dir").exists()
+
+
+def test_oiio_reads_what_we_write_as_exr(write_exr):
+    path = write_exr("check.exr", _named(("R", "G", "B", "A"), "Z"))
+    inp = oiio.ImageInput.open(str(path))
+    assert inp.format_name() == "openexr"
+    inp.close()

@@ -1,0 +1,238 @@
+"""Ray-traced truth for rays_vfx, rendered with Blender Cycles (run under a Python that has ``bpy==5.0.1``).
+
+For each scene this writes, into OUTDIR:
+
+* ``<scene>.pinhole.exr`` - pinhole RGBA (no depth of field), scene-linear;
+* ``<scene>.depth.exr``   - planar depth: a material override emitting the camera's View Z Depth, rendered
+  with a 0.01 px pixel filter so edge pixels carry one surface's depth, not an average (bpy 5.0 as a module
+  writes no Z pass into multilayer EXRs);
+* ``<scene>.truth.exr``   - the same camera with Cycles thin-lens depth of field, at a high sample count;
+* ``<scene>.blender_defocus.exr`` - Blender's own compositor Defocus node on the pinhole colour and depth
+  (the peer to beat), with blur_max raised so it is not clamped.
+
+Shading is pure emission, so every pass is noise-free up to the aperture sampling.
+
+    python blender_scenes.py OUTDIR --width 320 --height 180 --samples 4096 [--scenes occluder,near_focus]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import bpy
+
+SENSOR_WIDTH_MM = 36.0
+
+#: Scene name -> lens and objects. Cards: (name, depth_m, centre_x_m, centre_z_m, width_m, height_m, texture);
+#: floor: (height_m, near_m, far_m, texture); highlights: emissive spheres (x, y, z, radius_m, strength).
+SCENES: dict[str, dict] = {
+    "occluder": {
+        "focal_length_mm": 50.0,
+        "f_number": 1.4,
+        "focus_distance_m": 3.0,
+        "cards": [
+            ("wall", 12.0, 0.0, 1.0, 30.0, 20.0, "noise"),
+            ("figure", 3.0, 0.12, 1.0, 0.4, 0.6, "checker"),
+            ("post", 1.1, -0.05, 1.0, 0.07, 2.0, "stripes"),
+            ("box", 1.6, 0.36, 0.78, 0.25, 0.15, "noise2"),
+        ],
+        "floor": (0.45, 2.0, 12.0, "checker"),
+        "highlights": [
+            (-1.6, 11.5, 2.0, 0.06, 40.0),
+            (2.1, 11.5, 0.9, 0.05, 60.0),
+            (0.9, 11.5, 1.6, 0.05, 25.0),
+            (0.02, 2.95, 1.15, 0.008, 30.0),
+            (-2.5, 11.5, 1.3, 0.06, 35.0),
+        ],
+    },
+    "near_focus": {
+        "focal_length_mm": 35.0,
+        "f_number": 2.0,
+        "focus_distance_m": 1.2,
+        "cards": [
+            ("wall", 9.0, 0.0, 1.0, 30.0, 20.0, "noise"),
+            ("figure", 3.5, -0.5, 1.0, 0.7, 1.0, "checker"),
+            ("post", 1.2, 0.1, 1.0, 0.1, 2.0, "stripes"),
+        ],
+        "floor": (0.3, 1.5, 9.0, "checker"),
+        "highlights": [
+            (1.5, 8.5, 1.8, 0.06, 40.0),
+            (-2.0, 8.5, 0.6, 0.06, 50.0),
+            (-0.4, 3.4, 1.3, 0.02, 30.0),
+        ],
+    },
+}
+
+
+def _emission_material(name: str, texture: str, strength: float = 1.0) -> bpy.types.Material:
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    nodes.clear()
+    out = nodes.new("ShaderNodeOutputMaterial")
+    emission = nodes.new("ShaderNodeEmission")
+    emission.inputs["Strength"].default_value = strength
+    links.new(emission.outputs["Emission"], out.inputs["Surface"])
+    if texture == "flat":
+        emission.inputs["Color"].default_value = (1.0, 0.92, 0.75, 1.0)
+        return mat
+    coords = nodes.new("ShaderNodeTexCoord")
+    if texture.startswith("noise"):
+        tex = nodes.new("ShaderNodeTexNoise")
+        tex.inputs["Scale"].default_value = 6.0 if texture == "noise" else 14.0
+        tex.inputs["Detail"].default_value = 4.0
+        links.new(coords.outputs["Generated"], tex.inputs["Vector"])
+        ramp = nodes.new("ShaderNodeValToRGB")
+        ramp.color_ramp.elements[0].color = (0.05, 0.07, 0.12, 1) if texture == "noise" else (0.4, 0.1, 0.05, 1)
+        ramp.color_ramp.elements[1].color = (0.8, 0.7, 0.55, 1) if texture == "noise" else (1.0, 0.7, 0.2, 1)
+        links.new(tex.outputs["Fac"], ramp.inputs["Fac"])
+        links.new(ramp.outputs["Color"], emission.inputs["Color"])
+    elif texture == "checker":
+        tex = nodes.new("ShaderNodeTexChecker")
+        tex.inputs["Scale"].default_value = 8.0
+        tex.inputs["Color1"].default_value = (0.9, 0.85, 0.8, 1)
+        tex.inputs["Color2"].default_value = (0.1, 0.25, 0.6, 1)
+        links.new(coords.outputs["Generated"], tex.inputs["Vector"])
+        links.new(tex.outputs["Color"], emission.inputs["Color"])
+    else:  # stripes
+        tex = nodes.new("ShaderNodeTexWave")
+        tex.inputs["Scale"].default_value = 3.0
+        links.new(coords.outputs["Generated"], tex.inputs["Vector"])
+        ramp = nodes.new("ShaderNodeValToRGB")
+        ramp.color_ramp.elements[0].color = (0.6, 0.08, 0.05, 1)
+        ramp.color_ramp.elements[1].color = (0.95, 0.9, 0.3, 1)
+        links.new(tex.outputs["Color"], ramp.inputs["Fac"])
+        links.new(ramp.outputs["Color"], emission.inputs["Color"])
+    return mat
+
+
+def _depth_material() -> bpy.types.Material:
+    mat = bpy.data.materials.new("view_z_depth")
+    mat.use_nodes = True
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    nodes.clear()
+    out = nodes.new("ShaderNodeOutputMaterial")
+    emission = nodes.new("ShaderNodeEmission")
+    camera = nodes.new("ShaderNodeCameraData")
+    links.new(camera.outputs["View Z Depth"], emission.inputs["Color"])
+    links.new(emission.outputs["Emission"], out.inputs["Surface"])
+    return mat
+
+
+def build_scene(spec: dict, width: int, height: int) -> bpy.types.Scene:
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.use_denoising = False
+    scene.cycles.use_adaptive_sampling = False
+    scene.cycles.max_bounces = 0
+    scene.render.resolution_x, scene.render.resolution_y = width, height
+    scene.render.resolution_percentage = 100
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_depth = "32"
+    scene.render.image_settings.color_mode = "RGBA"
+    scene.view_settings.view_transform = "Standard"
+    scene.world = bpy.data.worlds.new("black")
+    scene.world.color = (0, 0, 0)
+
+    cam_data = bpy.data.cameras.new("cam")
+    cam_data.lens = spec["focal_length_mm"]
+    cam_data.sensor_fit = "HORIZONTAL"
+    cam_data.sensor_width = SENSOR_WIDTH_MM
+    cam_data.clip_start = 0.05
+    cam_data.clip_end = 1000.0
+    cam_data.dof.focus_distance = spec["focus_distance_m"]
+    cam_data.dof.aperture_fstop = spec["f_number"]
+    cam = bpy.data.objects.new("cam", cam_data)
+    cam.location = (0.0, 0.0, 1.0)
+    cam.rotation_euler = (math.pi / 2, 0.0, 0.0)  # looking along +Y, up +Z
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+
+    for name, depth, x, z, w, h, texture in spec["cards"]:
+        bpy.ops.mesh.primitive_plane_add(size=1.0, location=(x, depth, z), rotation=(math.pi / 2, 0, 0))
+        card = bpy.context.active_object
+        card.name = name
+        card.scale = (w, h, 1.0)
+        card.data.materials.append(_emission_material(name, texture))
+    height_m, near_m, far_m, texture = spec["floor"]
+    bpy.ops.mesh.primitive_plane_add(size=1.0, location=(0.0, 0.5 * (near_m + far_m), height_m))
+    floor = bpy.context.active_object
+    floor.scale = (30.0, far_m - near_m, 1.0)
+    floor.data.materials.append(_emission_material("floor", texture))
+    for k, (x, y, z, radius, strength) in enumerate(spec["highlights"]):
+        bpy.ops.mesh.primitive_uv_sphere_add(radius=radius, location=(x, y, z), segments=24, ring_count=12)
+        bpy.context.active_object.data.materials.append(_emission_material(f"light{k}", "flat", strength))
+    return scene
+
+
+def render(scene: bpy.types.Scene, path: Path, *, samples: int, dof: bool, filter_px: float = 1.5) -> None:
+    scene.cycles.samples = samples
+    scene.cycles.filter_width = filter_px
+    scene.camera.data.dof.use_dof = dof
+    scene.render.filepath = str(path)
+    bpy.ops.render.render(write_still=True)
+
+
+def blender_defocus(scene: bpy.types.Scene, color: Path, depth: Path, out: Path) -> None:
+    """Blender's compositor Defocus node on the pinhole colour + depth, with the scene camera's lens."""
+    tree = bpy.data.node_groups.new("defocus", "CompositorNodeTree")
+    tree.interface.new_socket("Image", in_out="OUTPUT", socket_type="NodeSocketColor")
+    scene.compositing_node_group = tree
+    image = tree.nodes.new("CompositorNodeImage")
+    image.image = bpy.data.images.load(str(color))
+    zimage = tree.nodes.new("CompositorNodeImage")
+    zimage.image = bpy.data.images.load(str(depth))
+    separate = tree.nodes.new("CompositorNodeSeparateColor")
+    defocus = tree.nodes.new("CompositorNodeDefocus")
+    defocus.scene = scene
+    defocus.use_zbuffer = True
+    defocus.f_stop = scene.camera.data.dof.aperture_fstop
+    defocus.blur_max = 512.0
+    output = tree.nodes.new("NodeGroupOutput")
+    tree.links.new(image.outputs["Image"], defocus.inputs["Image"])
+    tree.links.new(zimage.outputs["Image"], separate.inputs["Image"])
+    tree.links.new(separate.outputs["Red"], defocus.inputs["Z"])
+    tree.links.new(defocus.outputs["Image"], output.inputs["Image"])
+    scene.render.use_compositing = True
+    scene.render.image_settings.color_mode = "RGBA"
+    render(scene, out, samples=1, dof=False)
+    scene.compositing_node_group = None
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("outdir", type=Path)
+    parser.add_argument("--width", type=int, default=320)
+    parser.add_argument("--height", type=int, default=180)
+    parser.add_argument("--samples", type=int, default=4096)
+    parser.add_argument("--scenes", default=",".join(SCENES))
+    args = parser.parse_args()
+    args.outdir.mkdir(parents=True, exist_ok=True)
+    meta = {}
+    for name in args.scenes.split(","):
+        spec = SCENES[name]
+        scene = build_scene(spec, args.width, args.height)
+        stem = args.outdir / name
+        render(scene, stem.with_suffix(".pinhole.exr"), samples=64, dof=False)
+        scene.view_layers[0].material_override = _depth_material()
+        render(scene, stem.with_suffix(".depth.exr"), samples=16, dof=False, filter_px=0.01)
+        scene.view_layers[0].material_override = None
+        render(scene, stem.with_suffix(".truth.exr"), samples=args.samples, dof=True)
+        blender_defocus(
+            scene,
+            stem.with_suffix(".pinhole.exr"),
+            stem.with_suffix(".depth.exr"),
+            stem.with_suffix(".blender_defocus.exr"),
+        )
+        meta[name] = {k: spec[k] for k in ("focal_length_mm", "f_number", "focus_distance_m")}
+        meta[name].update(sensor_width_mm=SENSOR_WIDTH_MM, samples=args.samples, width=args.width, height=args.height)
+    (args.outdir / "blender_scenes.json").write_text(json.dumps(meta, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,106 @@
+"""Regenerate the ray-traced truth suite in ``tests/truth/data`` (an explicit opt-in, never run by the tests).
+
+Needs a second Python with Blender as a module (``python3.11 -m venv /tmp/bpy && /tmp/bpy/bin/pip install
+bpy==5.0.1``; bpy pins an older numpy, so it cannot share the project's environment):
+
+    .venv/bin/python tests/truth/make_truth.py --bpy-python /tmp/bpy/bin/python [--width 320 --height 180]
+
+It renders every scene of ``blender_scenes.py`` with Cycles, packs the pinhole colour and depth into one
+``<scene>.input.exr`` (R G B A half + Z float), keeps the thin-lens truth and Blender's Defocus result as half
+RGB, and records each scene's lens and Blender's PSNR against the truth in ``scenes.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from rays_vfx.io.exr import write_parts
+from rays_vfx.quality import occlusion_edge_mask, psnr_srgb
+
+DATA = Path(__file__).parent / "data"
+EDGE_PX = 12
+
+
+def _read(path: Path) -> np.ndarray:
+    buf = oiio.ImageBuf(str(path))
+    pixels = buf.get_pixels(oiio.FLOAT)
+    if buf.has_error or pixels is None:
+        raise SystemExit(f"{path}: {buf.geterror()}")
+    return np.asarray(pixels, dtype=np.float32)
+
+
+def _spec(width: int, height: int, names: tuple[str, ...], formats: tuple) -> oiio.ImageSpec:
+    spec = oiio.ImageSpec(width, height, len(names), oiio.HALF)
+    spec.channelnames = names
+    spec.channelformats = formats
+    spec.attribute("compression", "zip")
+    return spec
+
+
+def pack(raw: Path, out: Path, scene: str, meta: dict) -> dict:
+    pinhole = _read(raw / f"{scene}.pinhole.exr")
+    depth = _read(raw / f"{scene}.depth.exr")[..., 0]
+    truth = _read(raw / f"{scene}.truth.exr")
+    blender = _read(raw / f"{scene}.blender_defocus.exr")
+    height, width = depth.shape
+    rgbaz = np.concatenate([pinhole[..., :4], depth[..., None]], axis=-1)
+    write_parts(
+        out / f"{scene}.input.exr",
+        [_spec(width, height, ("R", "G", "B", "A", "Z"), (oiio.HALF,) * 4 + (oiio.FLOAT,))],
+        [rgbaz],
+    )
+    for name, image in (("truth", truth), ("blender_defocus", blender)):
+        write_parts(
+            out / f"{scene}.{name}.exr",
+            [_spec(width, height, ("R", "G", "B"), (oiio.HALF,) * 3)],
+            [image[..., :3]],
+        )
+    edges = occlusion_edge_mask(depth, within_px=EDGE_PX)
+    meta = dict(meta)
+    meta["blender_defocus_psnr_db"] = {
+        "overall": round(psnr_srgb(blender, truth), 2),
+        "edges": round(psnr_srgb(blender, truth, edges), 2),
+    }
+    return meta
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--bpy-python", required=True, help="a Python interpreter with bpy==5.0.1")
+    parser.add_argument("--width", type=int, default=320)
+    parser.add_argument("--height", type=int, default=180)
+    parser.add_argument("--samples", type=int, default=4096)
+    parser.add_argument("--out", type=Path, default=DATA, help="where to write (default tests/truth/data)")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = Path(tmp)
+        subprocess.run(
+            [
+                args.bpy_python,
+                str(Path(__file__).parent / "blender_scenes.py"),
+                str(raw),
+                "--width",
+                str(args.width),
+                "--height",
+                str(args.height),
+                "--samples",
+                str(args.samples),
+            ],
+            check=True,
+        )
+        scenes = json.loads((raw / "blender_scenes.json").read_text())
+        packed = {name: pack(raw, args.out, name, meta) for name, meta in scenes.items()}
+    (args.out / "scenes.json").write_text(json.dumps(packed, indent=2) + "\n")
+    print(json.dumps(packed, indent=2))
+
+
+if __name__ == "__main__":
+    main()

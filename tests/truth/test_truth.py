@@ -1,0 +1,47 @@
+"""rays_vfx against ray-traced truth (Cycles thin-lens depth of field; see make_truth.py), and against the peer:
+Blender's compositor Defocus node on the same pinhole inputs. PSNR on sRGB-encoded values, overall and within
+12 px of occlusion edges."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rays_vfx.io.exr import read_flat, read_parts
+from rays_vfx.optics.lens import ThinLens
+from rays_vfx.pipeline.job import DepthOptions, PlaneOptions, frame_depth_m, lens_bank
+from rays_vfx.quality import occlusion_edge_mask, psnr_srgb
+from rays_vfx.render.composite import RenderSettings, defocus
+
+DATA = Path(__file__).parent / "data"
+SCENES = json.loads((DATA / "scenes.json").read_text())
+#: PSNR floors (dB, overall / edges) per scene: measured 2026-12-13 (occluder 43.1 / 39.9, near_focus
+#: 46.1 / 43.4; Blender's Defocus 34.8 / 30.6 and 42.0 / 41.7) less 1 dB.
+FLOORS_DB = {"occluder": (42.1, 38.9), "near_focus": (45.1, 42.4)}
+#: How far ahead of Blender's Defocus node rays_vfx must stay (dB), overall and at edges.
+LEAD_OVER_BLENDER_DB = {"occluder": (3.0, 3.0), "near_focus": (1.0, 1.0)}
+
+
+def _image(path: Path) -> np.ndarray:
+    return read_parts(path)[0].pixels
+
+
+@pytest.mark.parametrize("scene", sorted(SCENES))
+def test_beats_blender_defocus_against_cycles_truth(scene):
+    meta = SCENES[scene]
+    lens = ThinLens(meta["focal_length_mm"], meta["f_number"], meta["focus_distance_m"], meta["sensor_width_mm"])
+    frame = read_flat(DATA / f"{scene}.input.exr")
+    depth = frame_depth_m(frame, lens, DepthOptions())
+    bank = lens_bank(lens, depth, frame.rgba[..., 3], PlaneOptions())
+    ours = defocus(frame.rgba, depth, bank, RenderSettings())
+    truth = _image(DATA / f"{scene}.truth.exr")
+    blender = _image(DATA / f"{scene}.blender_defocus.exr")
+    edges = occlusion_edge_mask(depth, within_px=12)
+    assert 0.05 < edges.mean() < 0.6  # the edge region is a real part of the frame
+    scores = (psnr_srgb(ours, truth), psnr_srgb(ours, truth, edges))
+    peer = (psnr_srgb(blender, truth), psnr_srgb(blender, truth, edges))
+    assert peer == pytest.approx(tuple(meta["blender_defocus_psnr_db"].values()), abs=0.05)
+    floors, lead = FLOORS_DB[scene], LEAD_OVER_BLENDER_DB[scene]
+    assert scores[0] >= floors[0] and scores[1] >= floors[1], scores
+    assert scores[0] >= peer[0] + lead[0] and scores[1] >= peer[1] + lead[1], (scores, peer)
