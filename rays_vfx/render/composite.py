@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.render.convolve import (
@@ -50,45 +51,73 @@ class RenderSettings:
         return cls(fill_occluded=fill_occluded, crop=False, direct_max_radius_px=-1)
 
 
-def pull_push_fill(values: np.ndarray, known: np.ndarray) -> np.ndarray:
-    """Fill the unknown share of every pixel of ``values`` (H, W, C), C ≥ 2, from its nearest known pixels.
+def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:
+    """Fill the unknown share of every pixel of ``values`` from its nearest known pixels.
 
-    ``values`` are already weighted by ``known`` ∈ [0, 1] (premultiplied by confidence). Pull (Gortler et al.
-    1996, "The Lumigraph" §3.4.2): sum 2×2 blocks of values and confidence; a block with more than one
-    pixel's worth of confidence is renormalised to confidence 1, so the fill at any spot comes from the finest
-    scale that has data near it rather than from a wide average. Push: from the coarsest level down, each
-    level's estimate is its own values plus (1 − confidence) × the bilinearly enlarged coarser estimate.
-    Known pixels (confidence 1) are unchanged.
+    ``values`` are (H, W, ≤4) or (H, W) arrays already weighted by ``known`` ∈ [0, 1] (premultiplied by
+    confidence). Pull (Gortler et al. 1996, "The Lumigraph" §3.4.2): sum 2×2 blocks of values and confidence; a
+    block with more than one pixel's worth of confidence is renormalised to confidence 1, so the fill at any spot
+    comes from the finest scale that has data near it rather than from a wide average. Push: from the coarsest
+    level down, each level's estimate is its own values plus (1 − confidence) × the bilinearly enlarged coarser
+    estimate. Known pixels (confidence 1) are unchanged.
     """
     pyramid = [(values, known)]
     while max(pyramid[-1][1].shape) > 1:
         v, w = pyramid[-1]
-        pad = ((0, w.shape[0] % 2), (0, w.shape[1] % 2))  # odd sizes: one more row/column of no data
-        v, w = np.pad(v, (*pad, (0, 0))), np.pad(w, pad)
-        h2, w2 = w.shape[0] // 2, w.shape[1] // 2
-        v_sum = v.reshape(h2, 2, w2, 2, -1).sum(axis=(1, 3))
-        w_sum = w.reshape(h2, 2, w2, 2).sum(axis=(1, 3))
+        w_sum = _sum_2x2(w)
         scale = np.maximum(w_sum, 1)
-        pyramid.append((v_sum / scale[..., None], w_sum / scale))
+        pyramid.append(([_per_pixel(_sum_2x2(x), 1 / scale) for x in v], w_sum / scale))
     v_top, w_top = pyramid[-1]
-    estimate = np.where(w_top[..., None] > _EPS, v_top / np.maximum(w_top, _EPS)[..., None], 0).astype(np.float32)
+    inverse = np.where(w_top > _EPS, 1 / np.maximum(w_top, _EPS), 0).astype(np.float32)
+    estimate = [_per_pixel(x, inverse) for x in v_top]
     for v, w in reversed(pyramid[:-1]):
-        size = (2 * estimate.shape[1], 2 * estimate.shape[0])
-        enlarged = cv2.resize(estimate, size, interpolation=cv2.INTER_LINEAR)[: w.shape[0], : w.shape[1]]
-        estimate = v + (1 - w)[..., None] * enlarged.reshape(v.shape)
-    return estimate.astype(np.float32)
+        unknown = 1 - w
+        estimate = [
+            _per_pixel(_enlarge_2x(e)[: w.shape[0], : w.shape[1]], unknown) + x
+            for e, x in zip(estimate, v, strict=True)
+        ]
+    return estimate
 
 
-def _window(weight: np.ndarray, margin: int, crop: bool) -> tuple[slice, slice]:
-    height, width = weight.shape
-    if not crop:
-        return slice(0, height), slice(0, width)
-    rows = np.flatnonzero(weight.any(axis=1))
-    cols = np.flatnonzero(weight.any(axis=0))
-    return (
-        slice(max(rows[0] - margin, 0), min(rows[-1] + 1 + margin, height)),
-        slice(max(cols[0] - margin, 0), min(cols[-1] + 1 + margin, width)),
-    )
+def _per_pixel(image: np.ndarray, factor: np.ndarray) -> np.ndarray:
+    """``image`` (H, W[, C]) times a per-pixel ``factor`` (H, W)."""
+    return image * (factor if image.ndim == 2 else factor[..., None])
+
+
+def _sum_2x2(image: np.ndarray) -> np.ndarray:
+    """Sums of 2×2 blocks of an (H, W[, ≤4]) image (an odd last row/column is padded with zeros)."""
+    bottom, right = image.shape[0] % 2, image.shape[1] % 2
+    if bottom or right:
+        image = cv2.copyMakeBorder(image, 0, bottom, 0, right, cv2.BORDER_CONSTANT, value=0)
+    size = (image.shape[1] // 2, image.shape[0] // 2)
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA) * np.float32(4)
+
+
+def _enlarge_2x(image: np.ndarray) -> np.ndarray:
+    """Bilinear 2× enlargement (pixel centres aligned) of an (H, W[, ≤4]) image."""
+    return cv2.resize(image, (2 * image.shape[1], 2 * image.shape[0]), interpolation=cv2.INTER_LINEAR)
+
+
+def _windows(index: np.ndarray, count: int, margins: list[int], crop: bool) -> list[tuple[slice, slice] | None]:
+    """Per interval: its bounding box grown by its margin (clipped to the frame), the whole frame if not
+    ``crop``, or None if the interval is empty."""
+    height, width = index.shape
+    boxes = ndimage.find_objects(index + 1, max_label=count)
+    windows: list[tuple[slice, slice] | None] = []
+    for box, margin in zip(boxes, margins, strict=True):
+        if box is None:
+            windows.append(None)
+        elif not crop:
+            windows.append((slice(0, height), slice(0, width)))
+        else:
+            rows, cols = box
+            windows.append(
+                (
+                    slice(max(rows.start - margin, 0), min(rows.stop + margin, height)),
+                    slice(max(cols.start - margin, 0), min(cols.stop + margin, width)),
+                )
+            )
+    return windows
 
 
 def defocus(
@@ -110,31 +139,31 @@ def defocus(
     radii = [max(bank.radius_px(lo), bank.radius_px(hi)) for lo, hi in bounds]
     nearer_max = [max(radii[i + 1 :], default=0) for i in range(count)]
     shared_shape = (next_smooth_size(height + 2 * max(radii)), next_smooth_size(width + 2 * max(radii)))
+    margins = [2 * radii[i] + (nearer_max[i] if settings.fill_occluded else 0) for i in range(count)]
     out = np.zeros((height, width, 4), dtype=np.float32)
-    for i, (lo, hi) in enumerate(bounds):
-        member = index == i
-        if not member.any():
+    for i, window in enumerate(_windows(index, count, margins, settings.crop)):
+        if window is None:
             continue
-        reach = nearer_max[i] if settings.fill_occluded else 0
-        rows, cols = _window(member, 2 * radii[i] + reach, settings.crop)
-        inside = rgba[rows, cols] * member[rows, cols, None]
-        t = fraction[rows, cols, None]
-        halves = np.concatenate([inside * (1 - t), inside * t], axis=-1)  # light for the far / near plane
+        rows, cols = window
+        lo, hi = bounds[i]
+        local_index = index[rows, cols]
+        layer = rgba[rows, cols] * (local_index == i)[..., None]
+        near_share = fraction[rows, cols] * layer[..., 3]  # coverage going to the near plane (t·A)
         if settings.fill_occluded:
-            occluded = alpha[rows, cols] * (index[rows, cols] > i)
+            occluded = alpha[rows, cols] * (local_index > i)
             if occluded.any():
-                halves = pull_push_fill(halves, 1 - occluded)
-        planar = np.ascontiguousarray(halves.transpose(2, 0, 1))
-        layers, kernels, keys = [planar[:4], planar[4:]], [bank.kernels[lo], bank.kernels[hi]], [lo, hi]
+                layer, near_share = pull_push_fill([layer, near_share], 1 - occluded)
+        t = near_share / np.maximum(layer[..., 3], _EPS)
+        far_part = layer * (1 - t)[..., None]
+        layers, kernels, keys = [far_part, layer - far_part], [bank.kernels[lo], bank.kernels[hi]], [lo, hi]
         if lo == hi:
-            del layers[1], kernels[1], keys[1]
+            layers, kernels, keys = [layer], kernels[:1], keys[:1]
         edges = (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)
         if radii[i] <= settings.direct_max_radius_px:
             blurred = convolve_direct(layers, kernels, edges)
         else:
             pad_to = None if settings.crop else shared_shape
             blurred = convolve_fft(layers, kernels, [(bank.key, k) for k in keys], edges, cache, pad_to=pad_to)
-        blurred = blurred.transpose(1, 2, 0)
         region = out[rows, cols]
         region *= 1 - blurred[..., 3:]
         region += blurred

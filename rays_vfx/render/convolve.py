@@ -1,8 +1,8 @@
 """Convolution back ends: padded real FFTs with cached kernel spectra, and direct filtering for tiny kernels.
 
-Layers are planar float32 arrays (C, H, W). Every back end computes the same linear convolution: the layer is
-padded by the kernel radius (replicating the edge on the sides that touch the frame border, zeros elsewhere),
-convolved, and cropped back to its own window.
+Layers are interleaved float32 arrays (H, W, C), as images are read. Every back end computes the same linear
+convolution: the layer is padded by the kernel radius (replicating the edge on the sides that touch the frame
+border, zeros elsewhere), convolved, and cropped back to its own window.
 """
 
 from __future__ import annotations
@@ -67,22 +67,27 @@ def kernel_spectrum(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return scipy.fft.rfft2(placed, workers=FFT_WORKERS).astype(np.complex64)
 
 
-def pad_layer(layer: np.ndarray, radius: int, edge_sides: tuple[bool, bool, bool, bool]) -> np.ndarray:
-    """Pad (C, H, W) by ``radius``: edge-replicated on the (top, bottom, left, right) sides flagged, else 0."""
-    padded = np.pad(layer, ((0, 0), (radius, radius), (radius, radius)), mode="edge")
-    top, bottom, left, right = edge_sides
-    if not top:
-        padded[:, :radius] = 0
-    if not bottom:
-        padded[:, padded.shape[1] - radius :] = 0
-    if not left:
-        padded[:, :, :radius] = 0
-    if not right:
-        padded[:, :, padded.shape[2] - radius :] = 0
-    return padded
-
-
 Edges = tuple[bool, bool, bool, bool]
+
+
+def pad_into(buffer: np.ndarray, layer: np.ndarray, radius: int, edge_sides: Edges) -> np.ndarray:
+    """Write ``layer`` (H, W, C) into the zeroed planar ``buffer`` (C, ≥H+2r, ≥W+2r) at offset ``radius``, and
+    replicate its edge into the margin on the (top, bottom, left, right) sides flagged. Returns ``buffer``."""
+    height, width = layer.shape[:2]
+    r = radius
+    core = buffer[:, r : r + height, r : r + width]
+    core[...] = layer.transpose(2, 0, 1)
+    top, bottom, left, right = edge_sides
+    x0, x1 = (0 if left else r), (r + width + r if right else r + width)
+    if left:
+        buffer[:, r : r + height, :r] = core[:, :, :1]
+    if right:
+        buffer[:, r : r + height, r + width : r + width + r] = core[:, :, -1:]
+    if top:
+        buffer[:, :r, x0:x1] = buffer[:, r : r + 1, x0:x1]
+    if bottom:
+        buffer[:, r + height : r + height + r, x0:x1] = buffer[:, r + height - 1 : r + height, x0:x1]
+    return buffer
 
 
 def convolve_fft(
@@ -94,33 +99,34 @@ def convolve_fft(
     *,
     pad_to: tuple[int, int] | None = None,
 ) -> np.ndarray:
-    """Σ_k layers[k] ⊛ kernels[k] for planar layers (C, H, W) of one window, by real FFTs of 7-smooth size
-    (or ``pad_to``): one forward transform per term, one inverse for the sum."""
+    """Σ_k layers[k] ⊛ kernels[k] for layers (H, W, C) of one window, by real FFTs of 7-smooth size (or
+    ``pad_to``): one forward transform per term, one inverse for the sum. Returns a (H, W, C) view."""
     radius = max(k.shape[-1] // 2 for k in kernels)
-    _, height, width = layers[0].shape
+    height, width, channels = layers[0].shape
+    shape = pad_to or (next_smooth_size(height + 2 * radius), next_smooth_size(width + 2 * radius))
+    buffer = np.empty((channels, *shape), dtype=np.float32)
     total = None
     for layer, kernel, key in zip(layers, kernels, kernel_keys, strict=True):
-        padded = pad_layer(layer, radius, edge_sides)
-        shape = pad_to or (next_smooth_size(padded.shape[1]), next_smooth_size(padded.shape[2]))
-        spectrum = scipy.fft.rfft2(padded, s=shape, axes=(-2, -1), workers=FFT_WORKERS)
+        buffer.fill(0)
+        spectrum = scipy.fft.rfft2(pad_into(buffer, layer, radius, edge_sides), workers=FFT_WORKERS)
         spectrum *= cache.spectrum(key, kernel, shape)
         total = spectrum if total is None else total + spectrum
-    result = scipy.fft.irfft2(total, s=shape, axes=(-2, -1), workers=FFT_WORKERS)
-    return np.ascontiguousarray(result[:, radius : radius + height, radius : radius + width], dtype=np.float32)
+    result = scipy.fft.irfft2(total, s=shape, workers=FFT_WORKERS)
+    return result[:, radius : radius + height, radius : radius + width].transpose(1, 2, 0)
 
 
 def convolve_direct(layers: Sequence[np.ndarray], kernels: Sequence[np.ndarray], edge_sides: Edges) -> np.ndarray:
-    """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D)."""
-    _, height, width = layers[0].shape
+    """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D) of (H, W, C) layers."""
+    height, width, channels = layers[0].shape
     out = np.zeros_like(layers[0])
     for layer, kernel in zip(layers, kernels, strict=True):
         radius = kernel.shape[-1] // 2
         if radius == 0:
             out += layer * kernel.reshape(())
             continue
-        padded = pad_layer(layer, radius, edge_sides)
+        buffer = np.zeros((channels, height + 2 * radius, width + 2 * radius), dtype=np.float32)
+        padded = np.ascontiguousarray(pad_into(buffer, layer, radius, edge_sides).transpose(1, 2, 0))
         flipped = np.ascontiguousarray(kernel[::-1, ::-1])  # filter2D correlates
-        for c in range(layer.shape[0]):
-            filtered = cv2.filter2D(padded[c], -1, flipped, borderType=cv2.BORDER_CONSTANT)
-            out[c] += filtered[radius : radius + height, radius : radius + width]
+        filtered = cv2.filter2D(padded, -1, flipped, borderType=cv2.BORDER_CONSTANT)
+        out += filtered.reshape(padded.shape)[radius : radius + height, radius : radius + width]
     return out

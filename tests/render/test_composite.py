@@ -183,7 +183,7 @@ def test_pull_push_keeps_known_pixels_and_extends_the_nearest_values():
     known = np.ones((16, 32), np.float32)
     values[:, :10] = (1.0, 1.0)  # present, value 1
     known[:, 10:22] = 0  # hidden band
-    filled = pull_push_fill(values * known[..., None], known)
+    (filled,) = pull_push_fill([values * known[..., None]], known)
     assert np.array_equal(filled[:, :10], values[:, :10]) and np.array_equal(filled[:, 22:], values[:, 22:])
     assert filled[:, 10, 1].min() > 0.8 and filled[:, 21, 1].max() < 0.2  # nearest side dominates
     assert np.all(np.diff(filled[8, 9:23, 1]) <= 1e-6)  # monotone between the two sides

@@ -10,14 +10,15 @@ ALL_EDGES = (True, True, True, True)
 
 def reference(layer: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     """Direct convolution with edge replication, channel by channel (scipy.ndimage)."""
-    return np.stack([ndimage.convolve(c.astype(np.float64), kernel, mode="nearest") for c in layer])
+    channels = [ndimage.convolve(layer[..., c].astype(np.float64), kernel, mode="nearest") for c in range(4)]
+    return np.stack(channels, axis=-1)
 
 
 @pytest.mark.parametrize("diameter", [2.5, 6.0, 13.7])
 @pytest.mark.parametrize("blades", [0, 5])
 def test_fft_and_direct_match_a_plain_convolution(diameter, blades):
     rng = np.random.default_rng(5)
-    layer = rng.random((4, 37, 53)).astype(np.float32)
+    layer = rng.random((37, 53, 4)).astype(np.float32)
     kernel = aperture_kernel(diameter, blades=blades, rotation_deg=20)
     expected = reference(layer, kernel)
     fft = convolve_fft([layer], [kernel], ["k"], ALL_EDGES, SpectrumCache())
@@ -26,17 +27,18 @@ def test_fft_and_direct_match_a_plain_convolution(diameter, blades):
 
 
 def test_interior_sides_pad_with_zeros():
-    layer = np.ones((1, 20, 20), np.float32)
+    layer = np.ones((20, 20, 1), np.float32)
     kernel = aperture_kernel(6.0)
     out = convolve_fft([layer], [kernel], ["k"], (False, True, True, True), SpectrumCache())
-    assert out[0, 0, 10] < 0.8 and np.isclose(out[0, 19, 10], 1.0, atol=1e-5)
+    assert out[0, 10, 0] < 0.8 and np.isclose(out[19, 10, 0], 1.0, atol=1e-5)
+    assert np.allclose(convolve_direct([layer], [kernel], (False, True, True, True)), out, atol=1e-5)
 
 
 def test_smooth_sizes_and_spectrum_cache():
     assert [next_smooth_size(n) for n in (1, 11, 1381, 2221)] == [1, 12, 1400, 2240]
     cache = SpectrumCache(max_entries=2)
     kernel = aperture_kernel(5.0)
-    layer = np.zeros((1, 30, 30), np.float32)
+    layer = np.zeros((30, 30, 1), np.float32)
     for _ in range(3):
         convolve_fft([layer], [kernel], ["k"], ALL_EDGES, cache)
     assert cache.misses == 1

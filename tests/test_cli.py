@@ -1,0 +1,67 @@
+import numpy as np
+import pytest
+
+from rays_vfx.cli import main
+from rays_vfx.io.exr import read_parts
+from rays_vfx.synthetic import card_scene
+from tests.conftest import rgbaz
+
+LENS_FLAGS = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3", "--sensor-width-mm", "36"]
+
+
+@pytest.fixture
+def scene_exr(write_exr):
+    rgba, depth = card_scene(96, 54)
+    return write_exr("scene.exr", rgbaz(rgba, depth))
+
+
+def test_render_writes_the_input_layout_with_lens_metadata(scene_exr, tmp_path, capsys):
+    out = tmp_path / "out.exr"
+    assert main(["render", str(scene_exr), "-o", str(out), *LENS_FLAGS]) == 0
+    assert "planes" in capsys.readouterr().out
+    (part,) = read_parts(out)
+    (source,) = read_parts(scene_exr)
+    assert part.channel_names == source.channel_names
+    z = part.channel_names.index("Z")
+    assert np.array_equal(part.pixels[..., z], source.pixels[..., z])
+    assert part.spec.getattribute("rays:focusDistanceM") == pytest.approx(3.0)
+    assert part.spec.getattribute("rays:focalLengthMm") == pytest.approx(50.0)
+    assert not np.allclose(part.pixels[..., :3], source.pixels[..., :3])
+
+
+def test_info_reports_parts_detection_and_depth_range(scene_exr, capsys):
+    assert main(["info", str(scene_exr)]) == 0
+    text = capsys.readouterr().out
+    assert "channels: A, B, G, R, Z" in text or "channels: R, G, B, A, Z" in text
+    assert "detected: colour R, G, B; alpha A; depth Z" in text
+    assert "depth range: 1.2 .. 12" in text
+
+
+def test_bad_depth_is_one_clear_line_and_no_output(write_exr, tmp_path, capsys):
+    rgba, depth = card_scene(32, 18)
+    depth[3, 4] = np.nan
+    bad = write_exr("nan_depth.exr", rgbaz(rgba, depth))
+    out = tmp_path / "out.exr"
+    assert main(["render", str(bad), "-o", str(out), *LENS_FLAGS]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"rays-vfx: error: {bad}: depth is NaN in 1 pixel(s)"
+    assert not out.exists() and not list(tmp_path.glob(".out*"))
+
+
+def test_missing_input_and_bad_lens_exit_codes(tmp_path, scene_exr, capsys):
+    assert main(["render", str(tmp_path / "none.exr"), "-o", str(tmp_path / "o.exr"), *LENS_FLAGS]) == 3
+    flags = [*LENS_FLAGS]
+    flags[flags.index("--fstop") + 1] = "-2"
+    assert main(["render", str(scene_exr), "-o", str(tmp_path / "o.exr"), *flags]) == 2
+    assert "f_number must be a positive" in capsys.readouterr().err
+    assert not (tmp_path / "o.exr").exists()
+
+
+def test_explicit_channel_flags_reach_the_reader(write_exr, tmp_path):
+    rgba, depth = card_scene(32, 18)
+    channels = {f"beauty.{c}": rgba[..., i] for i, c in enumerate("RGBA")} | {"zdist": depth}
+    path = write_exr("named.exr", channels)
+    out = tmp_path / "o.exr"
+    args = ["render", str(path), "-o", str(out), *LENS_FLAGS, "--rgba-layer", "beauty", "--depth-channel", "zdist"]
+    assert main(args) == 0 and out.exists()
+    assert main(["render", str(path), "-o", str(out), *LENS_FLAGS, "--depth-channel", "nope"]) == 2
