@@ -17,10 +17,11 @@ import time
 
 import numpy as np
 
+from rays_vfx.fft import FFT_WORKERS
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.job import PlaneOptions, lens_bank
 from rays_vfx.render.composite import RenderSettings, defocus
-from rays_vfx.render.convolve import FFT_WORKERS, SpectrumCache
+from rays_vfx.render.convolve import SpectrumCache
 from rays_vfx.synthetic import card_scene
 
 

@@ -65,3 +65,21 @@ def test_explicit_channel_flags_reach_the_reader(write_exr, tmp_path):
     args = ["render", str(path), "-o", str(out), *LENS_FLAGS, "--rgba-layer", "beauty", "--depth-channel", "zdist"]
     assert main(args) == 0 and out.exists()
     assert main(["render", str(path), "-o", str(out), *LENS_FLAGS, "--depth-channel", "nope"]) == 2
+
+
+def test_ray_distance_depth_and_unit_scale_give_the_planar_result(write_exr, tmp_path):
+    rgba, depth = card_scene(64, 36)
+    pitch_mm = 36.0 / 64
+    x = (np.arange(64) + 0.5 - 32) * pitch_mm
+    y = (np.arange(36) + 0.5 - 18) * pitch_mm
+    stretch = np.sqrt(x[None, :] ** 2 + y[:, None] ** 2 + 50.0**2) / 50.0  # ray length per unit of planar depth
+    distance_cm = (depth * stretch * 100).astype(np.float32)
+    planar = write_exr("planar.exr", rgbaz(rgba, depth))
+    ray = write_exr("ray.exr", rgbaz(rgba, distance_cm))
+    out_planar, out_ray = tmp_path / "p.exr", tmp_path / "r.exr"
+    assert main(["render", str(planar), "-o", str(out_planar), *LENS_FLAGS]) == 0
+    flags = ["--depth-kind", "distance", "--depth-unit-m", "0.01"]
+    assert main(["render", str(ray), "-o", str(out_ray), *LENS_FLAGS, *flags]) == 0
+    (a,), (b,) = read_parts(out_planar), read_parts(out_ray)
+    color = [a.channel_names.index(c) for c in "RGB"]
+    assert np.allclose(a.pixels[..., color], b.pixels[..., color], atol=2e-3)

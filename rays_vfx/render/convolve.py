@@ -7,7 +7,6 @@ border, zeros elsewhere), convolved, and cropped back to its own window.
 
 from __future__ import annotations
 
-import os
 from collections import OrderedDict
 from collections.abc import Hashable, Sequence
 
@@ -15,25 +14,11 @@ import cv2
 import numpy as np
 import scipy.fft
 
-#: FFT worker threads (all cores available to this process).
-FFT_WORKERS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+from rays_vfx.fft import FFT_WORKERS, next_smooth_size
 
 #: Kernels up to this radius are applied directly (cv2.filter2D), larger ones by FFT
 #: (crossover measured in ../shared/design/research/perf_limits.md §2d).
 DIRECT_MAX_RADIUS_PX = 4
-
-
-def next_smooth_size(n: int) -> int:
-    """Smallest m ≥ n whose prime factors are 2, 3, 5 and 7 (the fastest FFT sizes measured here)."""
-    m = max(int(n), 1)
-    while True:
-        r = m
-        for p in (2, 3, 5, 7):
-            while r % p == 0:
-                r //= p
-        if r == 1:
-            return m
-        m += 1
 
 
 class SpectrumCache:

@@ -3,7 +3,8 @@ import pytest
 from scipy import ndimage
 
 from rays_vfx.dpsf.thin_lens import aperture_kernel
-from rays_vfx.render.convolve import SpectrumCache, convolve_direct, convolve_fft, next_smooth_size
+from rays_vfx.fft import next_smooth_size
+from rays_vfx.render.convolve import SpectrumCache, convolve_direct, convolve_fft
 
 ALL_EDGES = (True, True, True, True)
 

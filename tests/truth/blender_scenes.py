@@ -211,6 +211,7 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=180)
     parser.add_argument("--samples", type=int, default=4096)
     parser.add_argument("--scenes", default=",".join(SCENES))
+    parser.add_argument("--depth-filter-px", type=float, default=0.01, help="pixel filter of the depth pass")
     args = parser.parse_args()
     args.outdir.mkdir(parents=True, exist_ok=True)
     meta = {}
@@ -220,7 +221,7 @@ def main() -> None:
         stem = args.outdir / name
         render(scene, stem.with_suffix(".pinhole.exr"), samples=64, dof=False)
         scene.view_layers[0].material_override = _depth_material()
-        render(scene, stem.with_suffix(".depth.exr"), samples=16, dof=False, filter_px=0.01)
+        render(scene, stem.with_suffix(".depth.exr"), samples=16, dof=False, filter_px=args.depth_filter_px)
         scene.view_layers[0].material_override = None
         render(scene, stem.with_suffix(".truth.exr"), samples=args.samples, dof=True)
         blender_defocus(
