@@ -178,8 +178,17 @@ def render(scene: bpy.types.Scene, path: Path, *, samples: int, dof: bool, filte
     bpy.ops.render.render(write_still=True)
 
 
-def blender_defocus(scene: bpy.types.Scene, color: Path, depth: Path, out: Path) -> None:
-    """Blender's compositor Defocus node on the pinhole colour + depth, with the scene camera's lens."""
+def max_blur_radius_px(spec: dict, width: int) -> float:
+    """Largest thin-lens blur radius in the scene (nearest card or highlight, or the farthest at infinity)."""
+    f_m = spec["focal_length_mm"] * 1e-3
+    k = (f_m / spec["f_number"]) * f_m * width / (SENSOR_WIDTH_MM * 1e-3)
+    depths = [card[1] for card in spec["cards"]] + [h[1] - h[3] for h in spec["highlights"]] + [spec["floor"][1]]
+    return 0.5 * k * max(abs(1 / d - 1 / spec["focus_distance_m"]) for d in depths)
+
+
+def blender_defocus(scene: bpy.types.Scene, color: Path, depth: Path, out: Path, blur_max_px: float) -> None:
+    """Blender's compositor Defocus node on the pinhole colour + depth, with the scene camera's lens; its blur
+    cap is set just above the scene's largest blur so it clamps nothing and wastes no time."""
     tree = bpy.data.node_groups.new("defocus", "CompositorNodeTree")
     tree.interface.new_socket("Image", in_out="OUTPUT", socket_type="NodeSocketColor")
     scene.compositing_node_group = tree
@@ -192,7 +201,7 @@ def blender_defocus(scene: bpy.types.Scene, color: Path, depth: Path, out: Path)
     defocus.scene = scene
     defocus.use_zbuffer = True
     defocus.f_stop = scene.camera.data.dof.aperture_fstop
-    defocus.blur_max = 512.0
+    defocus.blur_max = blur_max_px
     output = tree.nodes.new("NodeGroupOutput")
     tree.links.new(image.outputs["Image"], defocus.inputs["Image"])
     tree.links.new(zimage.outputs["Image"], separate.inputs["Image"])
@@ -229,9 +238,13 @@ def main() -> None:
             stem.with_suffix(".pinhole.exr"),
             stem.with_suffix(".depth.exr"),
             stem.with_suffix(".blender_defocus.exr"),
+            blur_max_px=1.25 * max_blur_radius_px(spec, args.width) + 2,
         )
         meta[name] = {k: spec[k] for k in ("focal_length_mm", "f_number", "focus_distance_m")}
-        meta[name].update(sensor_width_mm=SENSOR_WIDTH_MM, samples=args.samples, width=args.width, height=args.height)
+        meta[name].update(
+            sensor_width_mm=SENSOR_WIDTH_MM, samples=args.samples, width=args.width, height=args.height,
+            depth_filter_px=args.depth_filter_px,
+        )
     (args.outdir / "blender_scenes.json").write_text(json.dumps(meta, indent=2))
 
 

@@ -17,7 +17,7 @@ from rays_vfx.render.composite import RenderSettings, defocus
 DATA = Path(__file__).parent / "data"
 SCENES = json.loads((DATA / "scenes.json").read_text())
 #: PSNR floors (dB, overall / edges) per scene: measured 2026-12-13 (occluder 43.1 / 39.9, near_focus
-#: 46.1 / 43.4; Blender's Defocus 34.8 / 30.6 and 42.0 / 41.7) less 1 dB.
+#: 46.1 / 43.4; Blender's Defocus 34.6 / 30.6 and 42.0 / 41.2) less 1 dB.
 FLOORS_DB = {"occluder": (42.1, 38.9), "near_focus": (45.1, 42.4)}
 #: How far ahead of Blender's Defocus node rays_vfx must stay (dB), overall and at edges.
 LEAD_OVER_BLENDER_DB = {"occluder": (3.0, 3.0), "near_focus": (1.0, 1.0)}
