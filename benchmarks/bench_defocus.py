@@ -19,7 +19,7 @@ import numpy as np
 
 from rays_vfx.fft import FFT_WORKERS
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.job import PlaneOptions, lens_bank
+from rays_vfx.pipeline.job import PlaneOptions, frame_bank
 from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.convolve import SpectrumCache
 from rays_vfx.synthetic import card_scene
@@ -45,7 +45,7 @@ def main() -> None:
     args = parser.parse_args()
     lens = ThinLens(50.0, 1.4, 3.0, 36.0)
     rgba, depth = card_scene(args.width, args.height)
-    bank = lens_bank(lens, depth, rgba[..., 3], PlaneOptions(max_planes=args.planes))
+    bank = frame_bank(lens, depth, rgba[..., 3], PlaneOptions(max_planes=args.planes))
     max_blur = float(lens.coc_diameter_px_at_diopters(bank.diopters, args.width).max())
     print(
         f"frame {args.width}x{args.height}, {len(bank.diopters)} planes, blur up to {max_blur:.0f} px, "

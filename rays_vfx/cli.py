@@ -7,6 +7,7 @@ Exit codes: 0 success; 1 other rays_vfx error; 2 bad input; 3 missing file; 4 ou
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -15,11 +16,17 @@ from pathlib import Path
 import numpy as np
 
 from rays_vfx import __version__
-from rays_vfx.errors import RaysError
+from rays_vfx.dpsf import METHODS, eye_bank
+from rays_vfx.dpsf.bank import uniform_planes
+from rays_vfx.dpsf.bank_file import write_bank
+from rays_vfx.errors import InputError, RaysError
 from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_parts
+from rays_vfx.io.wavefront_files import load_wavefront, preset_names
+from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.job import ChannelOptions, DepthOptions, PlaneOptions, render_file
+from rays_vfx.pipeline.job import ChannelOptions, DepthOptions, EyeView, PlaneOptions, render_file
 from rays_vfx.render.composite import RenderSettings
+from rays_vfx.reports import contact_sheet, ray_versus_wave, wavefront_and_mtf
 
 EXIT_INTERNAL = 70
 EXIT_INTERRUPTED = 130
@@ -33,6 +40,16 @@ def _add_channel_flags(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--depth-part", help="name of the part holding the depth (multi-part EXR)")
 
 
+def _add_eye_flags(parser: argparse.ArgumentParser, *, required: bool) -> None:
+    group = parser.add_argument_group("eye (a viewer)")
+    group.add_argument("--eye", required=required, help=f"preset ({', '.join(preset_names())}) or wavefront file")
+    group.add_argument("--pupil-mm", type=float, help="simulation pupil (default: the measured one)")
+    group.add_argument("--method", choices=sorted(METHODS), default="ray", help="DPSF method (default ray)")
+    group.add_argument("--wavelengths-nm", default="450,550,610", help="one gives a monochromatic bank")
+    group.add_argument("--no-lca", action="store_true", help="no longitudinal chromatic aberration")
+    group.add_argument("--no-sce", action="store_true", help="no Stiles-Crawford apodisation")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rays-vfx", description="Physically based defocus of EXR frames.")
     parser.add_argument("--version", action="version", version=f"rays_vfx {__version__}")
@@ -42,24 +59,50 @@ def _parser() -> argparse.ArgumentParser:
     info.add_argument("file", type=Path)
     _add_channel_flags(info)
 
-    render = sub.add_parser("render", help="defocus an EXR through a thin lens")
+    render = sub.add_parser("render", help="defocus an EXR through a thin lens or an eye")
     render.add_argument("input", type=Path, help="sharp scene-linear EXR with depth")
     render.add_argument("-o", "--output", type=Path, required=True, help="output EXR")
-    lens = render.add_argument_group("lens")
-    lens.add_argument("--focal-length-mm", type=float, required=True)
-    lens.add_argument("--fstop", type=float, required=True, help="f-number N (aperture diameter = f/N)")
-    lens.add_argument("--focus-distance-m", type=float, required=True, help="planar distance in focus")
+    lens = render.add_argument_group("lens (a camera)")
+    lens.add_argument("--focal-length-mm", type=float)
+    lens.add_argument("--fstop", type=float, help="f-number N (aperture diameter = f/N)")
     lens.add_argument("--sensor-width-mm", type=float, default=36.0, help="film-back width (default 36)")
     lens.add_argument("--blades", type=int, default=0, help="aperture blades (0 = circular)")
     lens.add_argument("--blade-rotation-deg", type=float, default=0.0)
+    render.add_argument(
+        "--focus-distance-m",
+        type=float,
+        required=True,
+        help="planar distance in focus (a lens's focus, an eye's accommodation; inf allowed for eyes)",
+    )
+    _add_eye_flags(render, required=False)
+    render.add_argument("--fov-deg", type=float, help="horizontal field of view of the frame (with --eye)")
     depth = render.add_argument_group("depth")
     depth.add_argument("--depth-kind", choices=("planar", "distance"), default="planar")
     depth.add_argument("--depth-unit-m", type=float, default=1.0, help="metres per depth unit (default 1)")
     planes = render.add_argument_group("planes")
-    planes.add_argument("--coc-step-px", type=float, default=1.0, help="max blur step between planes (px)")
+    planes.add_argument("--coc-step-px", type=float, default=1.0, help="lens: max blur step between planes (px)")
+    planes.add_argument("--plane-step-d", type=float, default=0.25, help="eye: plane spacing in diopters")
     planes.add_argument("--max-planes", type=int, default=256)
     planes.add_argument("--no-fill", action="store_true", help="no occlusion fill (plain layered blur)")
     _add_channel_flags(render)
+
+    dpsf = sub.add_parser("dpsf", help="build an eye's DPSF bank (multi-part EXR) with a contact sheet and MTF plot")
+    _add_eye_flags(dpsf, required=True)
+    dpsf.add_argument("--fov-deg", type=float, required=True, help="horizontal field of view of the image")
+    dpsf.add_argument("--width-px", type=int, required=True, help="image width: sets the pixel pitch")
+    dpsf.add_argument("--focus-distance-m", type=float, required=True, help="accommodation distance")
+    dpsf.add_argument("--near-d", type=float, default=4.0, help="nearest plane, diopters (default 4)")
+    dpsf.add_argument("--far-d", type=float, default=0.0, help="farthest plane, diopters (default 0 = infinity)")
+    dpsf.add_argument("--plane-step-d", type=float, default=0.25)
+    dpsf.add_argument("-o", "--output", type=Path, required=True, help="bank EXR; PNGs are written beside it")
+
+    compare = sub.add_parser("compare-methods", help="plot where ray- and wave-optics DPSFs differ")
+    compare.add_argument("--eye", required=True, help="preset name or wavefront file")
+    compare.add_argument("--pupils-mm", default="3,5,7")
+    compare.add_argument("--defocus-d", default="0,0.25,0.5,1,1.5,2,3")
+    compare.add_argument("--fov-deg", type=float, default=46.0)
+    compare.add_argument("--width-px", type=int, default=1280)
+    compare.add_argument("-o", "--output", type=Path, required=True, help="PNG")
     return parser
 
 
@@ -91,8 +134,39 @@ def _info(args: argparse.Namespace) -> None:
         print(f"depth range: every pixel at infinity or NaN ({far})")
 
 
-def _render(args: argparse.Namespace) -> None:
-    lens = ThinLens(
+def _wavelengths(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(w) for w in text.split(","))
+    except ValueError:
+        raise InputError(f"--wavelengths-nm: expected numbers separated by commas, got {text!r}") from None
+
+
+def _floats(text: str, flag: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise InputError(f"{flag}: expected numbers separated by commas, got {text!r}") from None
+
+
+def _eye(args: argparse.Namespace, focus_distance_m: float) -> tuple[Eye, str]:
+    wavefront, description = load_wavefront(args.eye)
+    pupil = args.pupil_mm if args.pupil_mm is not None else wavefront.pupil_diameter_mm
+    reference = wavefront.wavelength_nm or 555.0
+    eye = Eye(wavefront, pupil, focus_distance_m, reference, not args.no_lca, not args.no_sce)
+    return eye, description
+
+
+def _optics(args: argparse.Namespace) -> ThinLens | EyeView:
+    if args.eye is not None:
+        if args.fov_deg is None:
+            raise InputError("--eye needs --fov-deg (the frame's horizontal field of view)")
+        eye, description = _eye(args, args.focus_distance_m)
+        return EyeView(
+            eye, args.fov_deg, args.method, _wavelengths(args.wavelengths_nm), args.plane_step_d, description
+        )
+    if args.focal_length_mm is None or args.fstop is None:
+        raise InputError("render needs a lens (--focal-length-mm and --fstop) or an eye (--eye)")
+    return ThinLens(
         focal_length_mm=args.focal_length_mm,
         f_number=args.fstop,
         focus_distance_m=args.focus_distance_m,
@@ -100,10 +174,13 @@ def _render(args: argparse.Namespace) -> None:
         blades=args.blades,
         blade_rotation_deg=args.blade_rotation_deg,
     )
+
+
+def _render(args: argparse.Namespace) -> None:
     report = render_file(
         args.input,
         args.output,
-        lens,
+        _optics(args),
         depth=DepthOptions(kind=args.depth_kind, unit_m=args.depth_unit_m),
         channels=_channels(args),
         planes=PlaneOptions(coc_step_px=args.coc_step_px, max_planes=args.max_planes),
@@ -112,14 +189,39 @@ def _render(args: argparse.Namespace) -> None:
     timing = ", ".join(f"{k} {v:.2f}s" for k, v in report.seconds.items())
     print(
         f"{args.output}: {report.planes} planes, {report.step_diopters:.4f} D apart, "
-        f"largest blur {report.max_coc_px:.1f} px ({timing})"
+        f"largest kernel {report.largest_kernel_px:.0f} px ({timing})"
     )
+
+
+def _dpsf(args: argparse.Namespace) -> None:
+    eye, description = _eye(args, args.focus_distance_m)
+    pitch = pixel_pitch_rad(args.fov_deg, args.width_px)
+    planes = uniform_planes(args.far_d, args.near_d, args.plane_step_d, anchor_diopters=eye.accommodation_diopters,
+                            max_planes=512)  # fmt: skip
+    bank = eye_bank(eye, planes, pitch, _wavelengths(args.wavelengths_nm), method=args.method)
+    write_bank(bank, args.output)
+    stem = args.output.with_suffix("")
+    contact_sheet(bank, stem.with_name(stem.name + "_contact.png"), title=str(args.eye))
+    wavefront_and_mtf(eye, stem.with_name(stem.name + "_wavefront_mtf.png"), title=str(args.eye))
+    print(f"{args.output}: {len(planes)} planes {planes[0]:.2f}..{planes[-1]:.2f} D, {args.method} method, "
+          f"{pitch * 180 * 60 / 3.141592653589793:.3f} arcmin/px; {description}")  # fmt: skip
+
+
+def _compare(args: argparse.Namespace) -> None:
+    eye, _ = _eye(argparse.Namespace(eye=args.eye, pupil_mm=None, no_lca=True, no_sce=False), math.inf)
+    pupils = [min(p, eye.wavefront.pupil_diameter_mm) for p in _floats(args.pupils_mm, "--pupils-mm")]
+    results = ray_versus_wave(
+        eye, args.output, pupils_mm=pupils, defocus_diopters=_floats(args.defocus_d, "--defocus-d"),
+        pixel_pitch_rad=pixel_pitch_rad(args.fov_deg, args.width_px),
+    )  # fmt: skip
+    for pupil, values in results.items():
+        print(f"{pupil:g} mm: " + ", ".join(f"{v:.3f}" for v in values))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        {"info": _info, "render": _render}[args.command](args)
+        {"info": _info, "render": _render, "dpsf": _dpsf, "compare-methods": _compare}[args.command](args)
     except RaysError as error:
         print(f"rays-vfx: error: {error}", file=sys.stderr)
         return error.exit_code

@@ -17,12 +17,16 @@ from rays_vfx.errors import InputError
 
 @dataclass(frozen=True, eq=False)
 class DpsfBank:
-    """Kernels for planes at ``diopters`` (1/z in 1/m, ascending: far to near); each kernel sums to 1."""
+    """Kernels for planes at ``diopters`` (1/z in 1/m, ascending: far to near); each kernel is (k, k) for every
+    colour channel or (3, k, k) per RGB channel, and each channel sums to 1. ``focus_diopters`` is where the optics
+    are focused (a lens's focus, an eye's accommodation); the pitch and pupil are recorded when known."""
 
     diopters: np.ndarray
     kernels: tuple[np.ndarray, ...]
     focus_diopters: float
     method: str
+    pixel_pitch_rad: float | None = None
+    pupil_diameter_mm: float | None = None
 
     def __post_init__(self) -> None:
         if len(self.diopters) != len(self.kernels) or len(self.kernels) == 0:

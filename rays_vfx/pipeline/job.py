@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -10,9 +11,11 @@ from typing import Literal
 import numpy as np
 
 from rays_vfx import __version__
+from rays_vfx.dpsf import eye_bank
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
 from rays_vfx.io.exr import FlatFrame, depth_to_metres, read_flat, write_like
+from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens, planar_depth_from_ray_distance
 from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.convolve import SpectrumCache
@@ -53,46 +56,91 @@ class FrameReport:
 
     planes: int
     step_diopters: float
-    max_coc_px: float
+    largest_kernel_px: float
     seconds: dict[str, float] = field(default_factory=dict)
 
 
-def frame_depth_m(frame: FlatFrame, lens: ThinLens, depth: DepthOptions) -> np.ndarray:
+@dataclass(frozen=True)
+class EyeView:
+    """Seeing a frame with an eye: the eye, the frame's horizontal field of view, the DPSF method, wavelengths,
+    and the plane spacing (¼ D, about the eye's blur threshold, as in the RAYS paper)."""
+
+    eye: Eye
+    fov_deg: float
+    method: str = "ray"
+    wavelengths_nm: tuple[float, ...] = (450.0, 550.0, 610.0)
+    plane_step_diopters: float = 0.25
+    description: str = ""
+
+    @property
+    def pinhole_camera_mm(self) -> tuple[float, float]:
+        """(focal length, film width) in mm of the pinhole camera with this field of view (36 mm film)."""
+        return 18.0 / math.tan(math.radians(self.fov_deg) / 2), 36.0
+
+
+FrameOptics = ThinLens | EyeView
+
+
+def frame_depth_m(frame: FlatFrame, optics: FrameOptics, depth: DepthOptions) -> np.ndarray:
     """The frame's planar depth in metres (inf = far), validated."""
     metres = depth_to_metres(frame.depth_raw, frame.rgba[..., 3], unit_m=depth.unit_m, path=frame.path)
     if depth.kind == "distance":
-        metres = planar_depth_from_ray_distance(metres, lens.focal_length_mm, lens.sensor_width_mm)
+        focal_mm, film_mm = (
+            (optics.focal_length_mm, optics.sensor_width_mm)
+            if isinstance(optics, ThinLens)
+            else optics.pinhole_camera_mm
+        )
+        metres = planar_depth_from_ray_distance(metres, focal_mm, film_mm)
     return metres
 
 
-def lens_bank(lens: ThinLens, depth_m: np.ndarray, alpha: np.ndarray, planes: PlaneOptions) -> DpsfBank:
-    """Planes uniform in diopters over the frame's visible depths, anchored on the focus, and their kernels."""
+def frame_bank(optics: FrameOptics, depth_m: np.ndarray, alpha: np.ndarray, planes: PlaneOptions) -> DpsfBank:
+    """Planes uniform in diopters over the frame's visible depths, anchored on the focus (a lens's focus, an
+    eye's accommodation), and their kernels. A lens spaces them by blur steps, an eye by ``plane_step_diopters``."""
     width = depth_m.shape[1]
     far, near = visible_range_diopters(inverse_depth(depth_m), alpha)
-    step = plane_step_diopters(lens, width, planes.coc_step_px)
-    diopters = uniform_planes(far, near, step, anchor_diopters=lens.focus_diopters, max_planes=planes.max_planes)
-    return thin_lens_bank(lens, width, diopters)
+    if isinstance(optics, ThinLens):
+        step = plane_step_diopters(optics, width, planes.coc_step_px)
+        diopters = uniform_planes(far, near, step, anchor_diopters=optics.focus_diopters, max_planes=planes.max_planes)
+        return thin_lens_bank(optics, width, diopters)
+    anchor = optics.eye.accommodation_diopters
+    diopters = uniform_planes(
+        far, near, optics.plane_step_diopters, anchor_diopters=anchor, max_planes=planes.max_planes
+    )
+    pitch = pixel_pitch_rad(optics.fov_deg, width)
+    return eye_bank(optics.eye, diopters, pitch, optics.wavelengths_nm, method=optics.method)
 
 
-def lens_attributes(lens: ThinLens, bank: DpsfBank) -> dict[str, str | float | int]:
+def optics_attributes(optics: FrameOptics, bank: DpsfBank) -> dict[str, str | float | int]:
     """EXR header attributes recording the optics of a render."""
-    return {
+    common: dict[str, str | float | int] = {
         "rays:software": f"rays_vfx {__version__}",
         "rays:method": bank.method,
-        "rays:focalLengthMm": float(lens.focal_length_mm),
-        "rays:fNumber": float(lens.f_number),
-        "rays:focusDistanceM": float(lens.focus_distance_m),
-        "rays:sensorWidthMm": float(lens.sensor_width_mm),
-        "rays:apertureBlades": int(lens.blades),
         "rays:planes": len(bank.diopters),
         "rays:planeStepDiopters": float(bank.step_diopters),
+    }
+    if isinstance(optics, ThinLens):
+        return common | {
+            "rays:focalLengthMm": float(optics.focal_length_mm),
+            "rays:fNumber": float(optics.f_number),
+            "rays:focusDistanceM": float(optics.focus_distance_m),
+            "rays:sensorWidthMm": float(optics.sensor_width_mm),
+            "rays:apertureBlades": int(optics.blades),
+        }
+    eye = optics.eye
+    return common | {
+        "rays:eye": optics.description or eye.wavefront.source,
+        "rays:pupilDiameterMm": float(eye.pupil_diameter_mm),
+        "rays:focusDistanceM": float(eye.focus_distance_m),
+        "rays:fovDeg": float(optics.fov_deg),
+        "rays:wavelengthsNm": ",".join(f"{w:g}" for w in optics.wavelengths_nm),
     }
 
 
 def render_file(
     in_path: Path | str,
     out_path: Path | str,
-    lens: ThinLens,
+    optics: FrameOptics,
     *,
     depth: DepthOptions = DepthOptions(),  # noqa: B008 (frozen dataclasses)
     channels: ChannelOptions = ChannelOptions(),  # noqa: B008
@@ -100,7 +148,7 @@ def render_file(
     settings: RenderSettings = RenderSettings(),  # noqa: B008
     cache: SpectrumCache | None = None,
 ) -> FrameReport:
-    """Defocus one EXR frame through a thin lens and write it in the input's channel layout."""
+    """Defocus one EXR frame through a thin lens or an eye and write it in the input's channel layout."""
     clock = time.perf_counter()
     seconds: dict[str, float] = {}
 
@@ -117,13 +165,13 @@ def render_file(
         rgba_part=channels.rgba_part,
         depth_part=channels.depth_part,
     )
-    depth_m = frame_depth_m(frame, lens, depth)
+    depth_m = frame_depth_m(frame, optics, depth)
     lap("read")
-    bank = lens_bank(lens, depth_m, frame.rgba[..., 3], planes)
+    bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes)
     lap("bank")
     result = defocus(frame.rgba, depth_m, bank, settings, cache)
     lap("defocus")
-    write_like(frame, result, out_path, attributes=lens_attributes(lens, bank))
+    write_like(frame, result, out_path, attributes=optics_attributes(optics, bank))
     lap("write")
-    max_coc = float(lens.coc_diameter_px_at_diopters(bank.diopters, depth_m.shape[1]).max())
-    return FrameReport(len(bank.diopters), bank.step_diopters, max_coc, seconds)
+    max_blur = max(k.shape[-1] for k in bank.kernels)
+    return FrameReport(len(bank.diopters), bank.step_diopters, float(max_blur), seconds)

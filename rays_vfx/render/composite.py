@@ -32,6 +32,7 @@ from rays_vfx.render.convolve import (
     convolve_direct,
     convolve_fft,
     next_smooth_size,
+    rgba_kernel,
 )
 from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
 
@@ -155,7 +156,8 @@ def defocus(
                 layer, near_share = pull_push_fill([layer, near_share], 1 - occluded)
         t = near_share / np.maximum(layer[..., 3], _EPS)
         far_part = layer * (1 - t)[..., None]
-        layers, kernels, keys = [far_part, layer - far_part], [bank.kernels[lo], bank.kernels[hi]], [lo, hi]
+        kernels = [rgba_kernel(bank.kernels[lo]), rgba_kernel(bank.kernels[hi])]
+        layers, keys = [far_part, layer - far_part], [lo, hi]
         if lo == hi:
             layers, kernels, keys = [layer], kernels[:1], keys[:1]
         edges = (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)

@@ -44,12 +44,20 @@ class SpectrumCache:
 
 
 def kernel_spectrum(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """rfft2 of ``kernel`` centred on the origin (wrapped) of an array of ``shape``."""
+    """rfft2 of ``kernel`` ((k, k), or (C, k, k) per channel) centred on the origin (wrapped) of ``shape``."""
     half = kernel.shape[-1] // 2
-    placed = np.zeros(shape, dtype=np.float32)
-    placed[: kernel.shape[0], : kernel.shape[1]] = kernel
-    placed = np.roll(placed, (-half, -half), axis=(0, 1))
+    placed = np.zeros((*kernel.shape[:-2], *shape), dtype=np.float32)
+    placed[..., : kernel.shape[-2], : kernel.shape[-1]] = kernel
+    placed = np.roll(placed, (-half, -half), axis=(-2, -1))
     return scipy.fft.rfft2(placed, workers=FFT_WORKERS).astype(np.complex64)
+
+
+def rgba_kernel(kernel: np.ndarray) -> np.ndarray:
+    """A kernel for premultiplied RGBA: (k, k) serves every channel; an RGB (3, k, k) kernel gets an alpha
+    kernel, the mean of the three, so coverage spreads like the average colour."""
+    if kernel.ndim == 2:
+        return kernel
+    return np.concatenate([kernel, kernel.mean(axis=0, keepdims=True)]).astype(np.float32)
 
 
 Edges = tuple[bool, bool, bool, bool]
@@ -101,17 +109,25 @@ def convolve_fft(
 
 
 def convolve_direct(layers: Sequence[np.ndarray], kernels: Sequence[np.ndarray], edge_sides: Edges) -> np.ndarray:
-    """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D) of (H, W, C) layers."""
+    """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D) of (H, W, C) layers;
+    a kernel is (k, k) for every channel or (C, k, k) per channel."""
     height, width, channels = layers[0].shape
     out = np.zeros_like(layers[0])
     for layer, kernel in zip(layers, kernels, strict=True):
         radius = kernel.shape[-1] // 2
         if radius == 0:
-            out += layer * kernel.reshape(())
+            out += layer * kernel.reshape(-1)[-channels:] if kernel.ndim == 3 else layer * kernel.reshape(())
             continue
         buffer = np.zeros((channels, height + 2 * radius, width + 2 * radius), dtype=np.float32)
-        padded = np.ascontiguousarray(pad_into(buffer, layer, radius, edge_sides).transpose(1, 2, 0))
-        flipped = np.ascontiguousarray(kernel[::-1, ::-1])  # filter2D correlates
-        filtered = cv2.filter2D(padded, -1, flipped, borderType=cv2.BORDER_CONSTANT)
-        out += filtered.reshape(padded.shape)[radius : radius + height, radius : radius + width]
+        padded = pad_into(buffer, layer, radius, edge_sides)
+        flipped = np.ascontiguousarray(kernel[..., ::-1, ::-1])  # filter2D correlates
+        if flipped.ndim == 2:
+            image = np.ascontiguousarray(padded.transpose(1, 2, 0))
+            filtered = cv2.filter2D(image, -1, flipped, borderType=cv2.BORDER_CONSTANT).reshape(image.shape)
+        else:
+            filtered = np.stack(
+                [cv2.filter2D(padded[c], -1, flipped[c], borderType=cv2.BORDER_CONSTANT) for c in range(channels)],
+                axis=-1,
+            )
+        out += filtered[radius : radius + height, radius : radius + width]
     return out

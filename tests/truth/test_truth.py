@@ -10,7 +10,7 @@ import pytest
 
 from rays_vfx.io.exr import read_flat, read_parts
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.job import DepthOptions, PlaneOptions, frame_depth_m, lens_bank
+from rays_vfx.pipeline.job import DepthOptions, PlaneOptions, frame_depth_m, frame_bank
 from rays_vfx.quality import occlusion_edge_mask, psnr_srgb
 from rays_vfx.render.composite import RenderSettings, defocus
 
@@ -33,7 +33,7 @@ def test_beats_blender_defocus_against_cycles_truth(scene):
     lens = ThinLens(meta["focal_length_mm"], meta["f_number"], meta["focus_distance_m"], meta["sensor_width_mm"])
     frame = read_flat(DATA / f"{scene}.input.exr")
     depth = frame_depth_m(frame, lens, DepthOptions())
-    bank = lens_bank(lens, depth, frame.rgba[..., 3], PlaneOptions())
+    bank = frame_bank(lens, depth, frame.rgba[..., 3], PlaneOptions())
     ours = defocus(frame.rgba, depth, bank, RenderSettings())
     truth = _image(DATA / f"{scene}.truth.exr")
     blender = _image(DATA / f"{scene}.blender_defocus.exr")

@@ -1,0 +1,136 @@
+"""Pictures for people: a DPSF bank's contact sheet, an eye's wavefront map and MTF, and the ray-versus-wave
+comparison the RAYS paper leaves as future work (§2). Written as PNG with matplotlib (Agg, no display)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rays_vfx.dpsf import eye_bank  # noqa: E402
+from rays_vfx.dpsf.bank import DpsfBank  # noqa: E402
+from rays_vfx.dpsf.ray import ray_kernels  # noqa: E402
+from rays_vfx.dpsf.wave import wave_kernels  # noqa: E402
+from rays_vfx.optics.eye import Eye  # noqa: E402
+
+_ARCMIN_PER_RAD = 180 * 60 / math.pi
+
+
+def contact_sheet(bank: DpsfBank, path: Path, title: str = "") -> None:
+    """One tile per plane, each kernel scaled to its own peak (sRGB-ish gamma 1/2.2 so faint halos show)."""
+    count = len(bank.kernels)
+    cols = min(count, 6)
+    rows = math.ceil(count / cols)
+    size = max(k.shape[-1] for k in bank.kernels)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.0 * cols, 2.2 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, plane, kernel in zip(axes.ravel(), bank.diopters, bank.kernels, strict=False):
+        image = np.moveaxis(kernel, 0, -1) if kernel.ndim == 3 else kernel[..., None].repeat(3, -1)
+        pad = (size - image.shape[0]) // 2
+        image = np.pad(image / image.max(), ((pad, pad), (pad, pad), (0, 0)))
+        ax.imshow(np.clip(image, 0, 1) ** (1 / 2.2), interpolation="nearest")
+        ax.set_title(f"{plane - bank.focus_diopters:+.2f} D", fontsize=9)
+    pitch = f", {bank.pixel_pitch_rad * _ARCMIN_PER_RAD:.2f} arcmin/px" if bank.pixel_pitch_rad else ""
+    fig.suptitle(f"{title} DPSF bank ({bank.method}{pitch}); defocus from the focus".strip(), fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def wavefront_and_mtf(eye: Eye, path: Path, title: str = "", wavelength_nm: float = 555.0) -> None:
+    """The simulated wavefront (µm, over the simulation pupil) and the radial MTF at the accommodation plane."""
+    wavefront = eye.simulated_wavefront
+    r = eye.pupil_diameter_mm / 2
+    c = np.linspace(-r, r, 201)
+    x, y = np.meshgrid(c, c)
+    w = np.where(x**2 + y**2 <= r * r, wavefront.opd_um(x, y), np.nan)
+    pitch = 0.25 / _ARCMIN_PER_RAD  # quarter-arcminute pixels: the MTF reaches 120 cycles/degree
+    bank = eye_bank(eye, np.array([eye.accommodation_diopters]), pitch, [wavelength_nm], method="wave")
+    psf = bank.kernels[0]
+    n = 512
+    padded = np.zeros((n, n))
+    padded[: psf.shape[0], : psf.shape[1]] = psf
+    mtf = np.abs(np.fft.fft2(padded))
+    mtf /= mtf[0, 0]
+    freq = np.fft.fftfreq(n, d=pitch) * math.pi / 180  # cycles per degree
+    fx, fy = np.meshgrid(freq, freq)
+    radius = np.hypot(fx, fy)
+    edges = np.linspace(0, 60, 61)
+    which = np.digitize(radius.ravel(), edges)
+    profile = [mtf.ravel()[which == i].mean() for i in range(1, len(edges))]
+    perfect = Eye(type(wavefront)({}, eye.pupil_diameter_mm), eye.pupil_diameter_mm, eye.focus_distance_m,
+                  eye.reference_wavelength_nm, False, eye.stiles_crawford)  # fmt: skip
+    ideal_psf = eye_bank(perfect, np.array([perfect.accommodation_diopters]), pitch, [wavelength_nm], method="wave")
+    ideal = np.zeros((n, n))
+    ideal[: ideal_psf.kernels[0].shape[0], : ideal_psf.kernels[0].shape[1]] = ideal_psf.kernels[0]
+    ideal_mtf = np.abs(np.fft.fft2(ideal))
+    ideal_profile = [(ideal_mtf / ideal_mtf[0, 0]).ravel()[which == i].mean() for i in range(1, len(edges))]
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    image = left.imshow(w, extent=(-r, r, -r, r), origin="lower", cmap="RdBu_r")
+    fig.colorbar(image, ax=left, label="wavefront error (µm)")
+    pv = wavefront.power_vector()
+    left.set_title(f"{title[:60]}\n{eye.pupil_diameter_mm:g} mm pupil, RMS {wavefront.rms_um():.3f} µm, "
+                   f"M {pv.M:+.2f} D, J0 {pv.J0:+.2f}, J45 {pv.J45:+.2f}", fontsize=9)  # fmt: skip
+    left.set_xlabel("x (mm)")
+    left.set_ylabel("y (mm)")
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    right.plot(centres, profile, label="this eye")
+    right.plot(centres, ideal_profile, "--", label="aberration-free, same pupil")
+    right.set_xlabel("spatial frequency (cycles/degree)")
+    right.set_ylabel("MTF (radial average)")
+    right.set_title(f"MTF at {wavelength_nm:g} nm, focused plane", fontsize=9)
+    right.set_ylim(0, 1.02)
+    right.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def similarity(a: np.ndarray, b: np.ndarray) -> float:
+    """1 − ½·L1 between two unit-energy kernels (1 = identical, 0 = disjoint), centred and zero-padded."""
+    size = max(a.shape[-1], b.shape[-1])
+    pa, pb = ((size - k.shape[-1]) // 2 for k in (a, b))
+    a = np.pad(a, [(0, 0)] * (a.ndim - 2) + [(pa, pa), (pa, pa)])
+    b = np.pad(b, [(0, 0)] * (b.ndim - 2) + [(pb, pb), (pb, pb)])
+    return 1.0 - 0.5 * float(np.abs(a - b).sum() / (a.size // (size * size)))
+
+
+def ray_versus_wave(
+    eye: Eye,
+    path: Path,
+    *,
+    pupils_mm: Sequence[float],
+    defocus_diopters: Sequence[float],
+    pixel_pitch_rad: float,
+    wavelength_nm: float = 555.0,
+    rays: int = 200_000,
+) -> dict[float, list[float]]:
+    """Plot (and return) the ray/wave similarity against defocus for each pupil (monochromatic)."""
+    results: dict[float, list[float]] = {}
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for pupil in pupils_mm:
+        seen = Eye(eye.wavefront, pupil, eye.focus_distance_m, eye.reference_wavelength_nm, False, eye.stiles_crawford)
+        planes = [seen.accommodation_diopters + d for d in defocus_diopters]
+        ray = ray_kernels(seen, planes, pixel_pitch_rad, [wavelength_nm], rays=rays)
+        wave = wave_kernels(seen, planes, pixel_pitch_rad, [wavelength_nm])
+        results[pupil] = [similarity(a, b) for a, b in zip(ray, wave, strict=True)]
+        ax.plot(defocus_diopters, results[pupil], marker="o", label=f"{pupil:g} mm pupil")
+    ax.set_xlabel("defocus (D)")
+    ax.set_ylabel("similarity 1 − ½·L1(ray, wave)")
+    ax.set_ylim(0, 1.02)
+    ax.set_title(f"Ray vs wave DPSF, {wavelength_nm:g} nm, {pixel_pitch_rad * _ARCMIN_PER_RAD:.2f} arcmin/px",
+                 fontsize=9)  # fmt: skip
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return results
