@@ -9,3 +9,9 @@ mkdir -p renders/example
 .venv/bin/rays-vfx info example_shots/still/scene.exr
 .venv/bin/rays-vfx render example_shots/still/scene.exr -o renders/example/scene_50mm_f1.4_3m.exr \
   --focal-length-mm 50 --fstop 1.4 --focus-distance-m 3 --sensor-width-mm 36
+# The same frame as a patient sees it: keratoconus, 5 mm pupil, accommodated to the figure at 3 m.
+.venv/bin/rays-vfx render example_shots/still/scene.exr -o renders/example/scene_keratoconus_5mm.exr \
+  --eye keratoconus --pupil-mm 5 --fov-deg 39.6 --focus-distance-m 3
+# That eye's DPSF bank, with its contact sheet and wavefront/MTF plot beside it.
+.venv/bin/rays-vfx dpsf --eye keratoconus --pupil-mm 5 --fov-deg 39.6 --width-px 960 --focus-distance-m 3 \
+  -o renders/example/keratoconus_bank.exr

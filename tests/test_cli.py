@@ -83,3 +83,62 @@ def test_ray_distance_depth_and_unit_scale_give_the_planar_result(write_exr, tmp
     (a,), (b,) = read_parts(out_planar), read_parts(out_ray)
     color = [a.channel_names.index(c) for c in "RGB"]
     assert np.allclose(a.pixels[..., color], b.pixels[..., color], atol=2e-3)
+
+
+def test_render_with_an_eye_blurs_a_point_by_pupil_times_defocus(write_exr, tmp_path):
+    import math
+
+    width, height = 640, 240
+    rgba = np.zeros((height, width, 4), np.float32)
+    depth = np.full((height, width), np.inf, np.float32)
+    rgba[120, 320], depth[120, 320] = (1, 1, 1, 1), 0.5  # 2 D: 1.5 D nearer than the 0.5 D accommodation
+    path = write_exr("point.exr", rgbaz(rgba, depth))
+    out = tmp_path / "seen.exr"
+    flags = ["--eye", "aberration_free", "--pupil-mm", "5", "--fov-deg", "46", "--focus-distance-m", "2"]
+    assert main(["render", str(path), "-o", str(out), *flags, "--wavelengths-nm", "555", "--no-sce"]) == 0
+    (part,) = read_parts(out)
+    image = part.pixels[..., part.channel_names.index("G")]
+    y, x = np.indices(image.shape)
+    e = image.sum()
+    cy, cx = (image * y).sum() / e, (image * x).sum() / e
+    r2 = (image * ((y - cy) ** 2 + (x - cx) ** 2)).sum() / e - 1 / 6  # less the pixel's own area
+    diameter_rad = 2 * math.sqrt(2 * r2) * 2 * math.tan(math.radians(23)) / width
+    assert diameter_rad == pytest.approx(5e-3 * 1.5, rel=0.04)
+    assert part.spec.getattribute("rays:pupilDiameterMm") == pytest.approx(5.0)
+    assert "aberration_free" in part.spec.getattribute("rays:eye")
+
+
+def test_eye_render_needs_a_field_of_view_and_a_valid_eye(scene_exr, tmp_path, capsys):
+    out = tmp_path / "o.exr"
+    assert main(["render", str(scene_exr), "-o", str(out), "--eye", "myope_3d", "--focus-distance-m", "2"]) == 2
+    assert "--fov-deg" in capsys.readouterr().err
+    bad = tmp_path / "eye.json"
+    bad.write_text('{"ordering": "OSA/ANSI", "coefficients": {"4": 0.1}}')
+    args = ["render", str(scene_exr), "-o", str(out), "--eye", str(bad), "--fov-deg", "46", "--focus-distance-m", "2"]
+    assert main(args) == 2
+    assert capsys.readouterr().err.strip() == f"rays-vfx: error: {bad}: missing 'pupil_diameter_mm'"
+    assert not out.exists()
+    assert main(["render", str(scene_exr), "-o", str(out), "--focus-distance-m", "2"]) == 2
+
+
+def test_dpsf_command_writes_the_bank_and_its_pictures(tmp_path, capsys):
+    out = tmp_path / "bank.exr"
+    args = ["dpsf", "--eye", "keratoconus", "--pupil-mm", "4", "--fov-deg", "46", "--width-px", "640",
+            "--focus-distance-m", "2", "--near-d", "1.5", "--method", "wave", "-o", str(out)]  # fmt: skip
+    assert main(args) == 0
+    assert "7 planes" in capsys.readouterr().out
+    assert len(read_parts(out)) == 7
+    assert (tmp_path / "bank_contact.png").stat().st_size > 10_000
+    assert (tmp_path / "bank_wavefront_mtf.png").stat().st_size > 10_000
+
+
+def test_compare_methods_reports_similarity(tmp_path, capsys):
+    out = tmp_path / "compare.png"
+    args = ["compare-methods", "--eye", "normal_mean", "--pupils-mm", "3,6", "--defocus-d", "0,1,2",
+            "--width-px", "640", "-o", str(out)]  # fmt: skip
+    assert main(args) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    small, large = ([float(v) for v in line.split(":")[1].split(",")] for line in lines[-2:])
+    assert out.stat().st_size > 10_000 and all(0 <= v <= 1 for v in small + large)
+    assert large[0] > small[0]  # a larger pupil is more geometric: diffraction matters less
+    assert min(large) > 0.85

@@ -59,8 +59,8 @@ def ray_kernels(
     """One kernel per plane: (k, k) for a single wavelength, else (3, k, k) RGB; unit energy per channel."""
     wavefront = eye.simulated_wavefront
     x64, y64 = pupil_samples(eye.pupil_diameter_mm, rays)
-    gx64, gy64 = wavefront.slope(x64, y64)  # mrad
-    x, y, gx, gy = (a.astype(np.float32) for a in (x64, y64, gx64, gy64))
+    x, y = x64.astype(np.float32), y64.astype(np.float32)
+    gx, gy = wavefront.slope(x, y)  # mrad, float32 like the samples
     weights = channel_weights(wavelengths_nm)
     apodisation = {lam: eye.intensity_apodisation(x64, y64, lam) for lam in wavelengths_nm}
     to_px = np.float32(1e-3 / pitch_rad)

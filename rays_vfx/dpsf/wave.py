@@ -4,10 +4,11 @@ A = √(Stiles–Crawford η) inside the pupil.
 
 Sampling. A pupil plane of side L gives PSF samples λ/L radians apart. L is chosen per wavelength so that
 ``oversampling`` samples (odd) fall in each image pixel — every wavelength lands on the same angular grid, as in
-ISETBio — and so that Q = L/pupil ≥ 4 (twice Nyquist for the intensity, so pixels integrate their area). The grid must also span the PSF: N ≥
-oversampling × (2h + 1) for a kernel of half-size h pixels, which is the same condition as the wavefront phase
-changing by less than π between pupil samples; and at least 128 samples cross the pupil. Each pixel is the sum of its oversampling² samples (box filter: the
-pixel's area), and each channel is normalised to unit energy.
+ISETBio — and so that Q = L/pupil ≥ 4 (twice Nyquist for the intensity, so pixels integrate their area). The
+grid must also span the PSF: N ≥ oversampling × (2h + 1) for a kernel of half-size h pixels, which is the same
+condition as the wavefront phase changing by less than π between pupil samples; and at least 128 samples cross
+the pupil. Each pixel is the sum of its oversampling² samples (box filter: the pixel's area), and each channel
+is normalised to unit energy.
 """
 
 from __future__ import annotations

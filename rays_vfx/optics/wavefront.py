@@ -65,7 +65,7 @@ class Wavefront:
 
     def slope(self, x_mm: np.ndarray, y_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(∂W/∂x, ∂W/∂y) in µm per mm (= milliradians) at pupil positions in mm."""
-        r = self.pupil_radius_mm
+        r = np.asarray(self.pupil_radius_mm, dtype=np.asarray(x_mm).dtype)  # keeps float32 samples float32
         gx, gy = weighted_gradient(dict(self.coefficients_um), np.asarray(x_mm) / r, np.asarray(y_mm) / r)
         return gx / r, gy / r
 

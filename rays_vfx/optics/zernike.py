@@ -112,33 +112,65 @@ def zernike_gradient(n: int, m: int, x: np.ndarray, y: np.ndarray) -> tuple[np.n
 def weighted_gradient(
     coefficients: dict[tuple[int, int], float], x: np.ndarray, y: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Σ c·∇Z_n^m at normalised pupil coordinates, sharing the polar coordinates and harmonics between terms.
+    """Σ c·∇Z_n^m at normalised pupil coordinates.
 
-    ∂/∂x = cosθ ∂/∂ρ − (sinθ/ρ) ∂/∂θ and ∂/∂y = sinθ ∂/∂ρ + (cosθ/ρ) ∂/∂θ, with R/ρ evaluated as a polynomial
-    (every power ≥ 1 when m ≠ 0), so the centre needs no special case.
+    ∂/∂x = cosθ ∂/∂ρ − (sinθ/ρ) ∂/∂θ and ∂/∂y = sinθ ∂/∂ρ + (cosθ/ρ) ∂/∂θ. Terms of one m share their angular
+    factor, so their radial parts are summed first into two polynomials (dR/dρ and R/ρ, the latter free of 1/ρ
+    since every power is ≥ 1 when m ≠ 0), each evaluated once by Horner's rule.
     """
     for n, m in coefficients:
         _check_nm(n, m)
-    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    rho, theta = np.hypot(x, y), np.arctan2(y, x)
-    cos_t, sin_t = np.cos(theta), np.sin(theta)
-    harmonics = {k: (np.cos(k * theta), np.sin(k * theta)) for k in {abs(m) for _, m in coefficients}}
+    dtype = np.float32 if np.asarray(x).dtype == np.float32 else np.float64  # float32 in, float32 out
+    x, y = np.asarray(x, dtype=dtype), np.asarray(y, dtype=dtype)
+    rho = np.hypot(x, y)
+    safe = np.where(rho > 0, rho, dtype(1.0))
+    cos_t, sin_t = np.where(rho > 0, x / safe, dtype(1.0)), y / safe
+    harmonics = _harmonics(cos_t, sin_t, max((abs(m) for _, m in coefficients), default=0))
     gx, gy = np.zeros_like(rho), np.zeros_like(rho)
-    for (n, m), c in coefficients.items():
+    for m in sorted({m for _, m in coefficients}):
         k = abs(m)
-        weight = c * normalisation(n, m)
-        d_radial = _radial(n, k, rho, derivative=True)
+        derivative: dict[int, float] = {}  # power -> coefficient of d/dρ Σ c·N·R
+        over_rho: dict[int, float] = {}  # power -> coefficient of Σ c·N·R/ρ
+        for (n, m_term), c in coefficients.items():
+            if m_term != m:
+                continue
+            weight = c * normalisation(n, m)
+            for power, a in radial_coefficients(n, k):
+                if power > 0:
+                    derivative[power - 1] = derivative.get(power - 1, 0.0) + weight * a * power
+                    over_rho[power - 1] = over_rho.get(power - 1, 0.0) + weight * a
+        d_radial = _horner(derivative, rho)
         if m == 0:
-            gx += weight * d_radial * cos_t
-            gy += weight * d_radial * sin_t
+            gx += d_radial * cos_t
+            gy += d_radial * sin_t
             continue
         cos_k, sin_k = harmonics[k]
         angular, d_angular = (cos_k, -k * sin_k) if m > 0 else (sin_k, k * cos_k)
         radial_term = d_radial * angular
-        tangential = _radial_over_rho(n, k, rho) * d_angular
-        gx += weight * (radial_term * cos_t - tangential * sin_t)
-        gy += weight * (radial_term * sin_t + tangential * cos_t)
+        tangential = _horner(over_rho, rho) * d_angular
+        gx += radial_term * cos_t - tangential * sin_t
+        gy += radial_term * sin_t + tangential * cos_t
     return gx, gy
+
+
+def _harmonics(cos_t: np.ndarray, sin_t: np.ndarray, k_max: int) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """cos kθ and sin kθ for k = 0..k_max by the angle-addition recurrence (no trigonometric calls)."""
+    out = {0: (np.ones_like(cos_t), np.zeros_like(cos_t))}
+    for k in range(1, k_max + 1):
+        c, s = out[k - 1]
+        out[k] = (c * cos_t - s * sin_t, s * cos_t + c * sin_t)
+    return out
+
+
+def _horner(polynomial: dict[int, float], rho: np.ndarray) -> np.ndarray:
+    """Σ a_p ρ^p by Horner's rule."""
+    if not polynomial:
+        return np.zeros_like(rho)
+    out = np.full_like(rho, polynomial.get(max(polynomial), 0.0))
+    for power in range(max(polynomial) - 1, -1, -1):
+        out *= rho
+        out += rho.dtype.type(polynomial.get(power, 0.0))
+    return out
 
 
 def radial_monomial_matrix(m_abs: int, max_order: int) -> tuple[list[int], np.ndarray]:

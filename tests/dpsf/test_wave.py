@@ -93,7 +93,9 @@ def test_matches_hcipy(coefficients, pixels_per_airy):
     aperture = hcipy.evaluate_supersampled(hcipy.make_circular_aperture(pupil_m), grid, 4)
     phase = 2 * np.pi * (-eye.simulated_wavefront.opd_um(grid.x * 1e3, grid.y * 1e3)) / (LAMBDA_NM * 1e-3)
     focal = hcipy.make_uniform_grid((n, n), (n * pitch / sub, n * pitch / sub))
-    image = hcipy.FraunhoferPropagator(grid, focal, focal_length=1.0)(hcipy.Wavefront(aperture * np.exp(1j * phase), lam_m))
+    image = hcipy.FraunhoferPropagator(grid, focal, focal_length=1.0)(
+        hcipy.Wavefront(aperture * np.exp(1j * phase), lam_m)
+    )
     reference = np.asarray(image.power.shaped).reshape(2 * half + 1, sub, 2 * half + 1, sub).sum(axis=(1, 3))[::-1]
     reference /= reference.sum()
     assert np.abs(ours - reference).sum() < HCIPY_L1_TOL

@@ -242,7 +242,10 @@ def main() -> None:
         )
         meta[name] = {k: spec[k] for k in ("focal_length_mm", "f_number", "focus_distance_m")}
         meta[name].update(
-            sensor_width_mm=SENSOR_WIDTH_MM, samples=args.samples, width=args.width, height=args.height,
+            sensor_width_mm=SENSOR_WIDTH_MM,
+            samples=args.samples,
+            width=args.width,
+            height=args.height,
             depth_filter_px=args.depth_filter_px,
         )
     (args.outdir / "blender_scenes.json").write_text(json.dumps(meta, indent=2))
