@@ -21,10 +21,13 @@ from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.bank_file import write_bank
 from rays_vfx.errors import InputError, RaysError
 from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_parts
+from rays_vfx.io.sequence import frame_path, parse_frames
 from rays_vfx.io.wavefront_files import load_wavefront, preset_names
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.job import ChannelOptions, DepthOptions, EyeView, PlaneOptions, render_file
+from rays_vfx.pipeline.job import ChannelOptions, DepthOptions, EyeView, PlaneOptions
+from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
+from rays_vfx.pipeline.shot import usd_sequence_job
 from rays_vfx.render.composite import RenderSettings
 from rays_vfx.reports import contact_sheet, ray_versus_wave, wavefront_and_mtf
 
@@ -59,9 +62,15 @@ def _parser() -> argparse.ArgumentParser:
     info.add_argument("file", type=Path)
     _add_channel_flags(info)
 
-    render = sub.add_parser("render", help="defocus an EXR through a thin lens or an eye")
-    render.add_argument("input", type=Path, help="sharp scene-linear EXR with depth")
-    render.add_argument("-o", "--output", type=Path, required=True, help="output EXR")
+    render = sub.add_parser("render", help="defocus EXR frames through a thin lens, an eye, or a USD shot's camera")
+    render.add_argument("input", help="sharp scene-linear EXR with depth, a frame pattern (####, %%04d, $F4), or a "
+                        "USD shot (shot.usda) holding the job's settings")  # fmt: skip
+    render.add_argument("-o", "--output", help="output EXR or frame pattern")
+    shot = render.add_argument_group("USD shot (rack focus)")
+    shot.add_argument("--usd", type=Path, help="USD stage whose camera (and eye) drive the frames")
+    shot.add_argument("--camera", help="camera prim path (default: the shot's, or the only camera)")
+    shot.add_argument("--eye-prim", help="prim with RaysEyeAPI (default: the shot's, or the camera if it has one)")
+    shot.add_argument("--frames", help="frame range, e.g. 1001-1096 or 1001-1096x2")
     lens = render.add_argument_group("lens (a camera)")
     lens.add_argument("--focal-length-mm", type=float)
     lens.add_argument("--fstop", type=float, help="f-number N (aperture diameter = f/N)")
@@ -71,8 +80,8 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument(
         "--focus-distance-m",
         type=float,
-        required=True,
-        help="planar distance in focus (a lens's focus, an eye's accommodation; inf allowed for eyes)",
+        help="planar distance in focus (a lens's focus, an eye's accommodation; inf allowed for eyes); "
+        "with --usd the camera's time-sampled focusDistance is used instead",
     )
     _add_eye_flags(render, required=False)
     render.add_argument("--fov-deg", type=float, help="horizontal field of view of the frame (with --eye)")
@@ -177,20 +186,37 @@ def _optics(args: argparse.Namespace) -> ThinLens | EyeView:
 
 
 def _render(args: argparse.Namespace) -> None:
-    report = render_file(
-        args.input,
-        args.output,
-        _optics(args),
-        depth=DepthOptions(kind=args.depth_kind, unit_m=args.depth_unit_m),
-        channels=_channels(args),
-        planes=PlaneOptions(coc_step_px=args.coc_step_px, max_planes=args.max_planes),
-        settings=RenderSettings(fill_occluded=not args.no_fill),
-    )
-    timing = ", ".join(f"{k} {v:.2f}s" for k, v in report.seconds.items())
-    print(
-        f"{args.output}: {report.planes} planes, {report.step_diopters:.4f} D apart, "
-        f"largest kernel {report.largest_kernel_px:.0f} px ({timing})"
-    )
+    options = {
+        "depth": DepthOptions(kind=args.depth_kind, unit_m=args.depth_unit_m),
+        "channels": _channels(args),
+        "planes": PlaneOptions(coc_step_px=args.coc_step_px, max_planes=args.max_planes),
+        "settings": RenderSettings(fill_occluded=not args.no_fill),
+    }
+    usd = args.usd or (Path(args.input) if Path(args.input).suffix in (".usd", ".usda", ".usdc") else None)
+    if usd is None:
+        if args.output is None:
+            raise InputError("render needs -o/--output")
+        if args.focus_distance_m is None:
+            raise InputError("render needs --focus-distance-m (or a USD camera with --usd)")
+        optics = _optics(args)
+        frames = parse_frames(args.frames) if args.frames else [0]
+        job = SequenceJob(args.input, args.output, frames, lambda _frame: optics, **options)
+    else:
+        base = SequenceJob("" if args.usd is None else args.input, args.output or "", [], lambda _f: None, **options)
+        job = usd_sequence_job(usd, base, camera=args.camera, eye=args.eye_prim, frames=args.frames,
+                               plane_step_diopters=args.plane_step_d)  # fmt: skip
+    for frame, report in render_sequence(job):
+        target = frame_path(job.output_pattern, frame)
+        if report is None:
+            print(f"{target}: fStop = 0, no depth of field: passed through")
+            continue
+        timing = ", ".join(f"{k} {v:.2f}s" for k, v in report.seconds.items())
+        print(
+            f"{target}: {report.planes} planes, {report.step_diopters:.4f} D apart, "
+            f"largest kernel {report.largest_kernel_px:.0f} px ({timing})"
+        )
+    if job.banks.builds:
+        print(f"{len(job.frames)} frame(s), {job.banks.builds} DPSF bank(s) built")
 
 
 def _dpsf(args: argparse.Namespace) -> None:

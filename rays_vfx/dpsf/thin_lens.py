@@ -18,8 +18,11 @@ from rays_vfx.optics.lens import ThinLens
 SUPERSAMPLING = 4
 
 
-def aperture_kernel(diameter_px: float, *, blades: int = 0, rotation_deg: float = 0.0) -> np.ndarray:
-    """Unit-energy image of an aperture of ``diameter_px`` (circle, or a polygon inscribed in that circle).
+def aperture_kernel(
+    diameter_px: float, *, blades: int = 0, rotation_deg: float = 0.0, squeeze: float = 1.0
+) -> np.ndarray:
+    """Unit-energy image of an aperture of ``diameter_px`` (circle, or a polygon inscribed in that circle),
+    ``squeeze`` times narrower than tall (anamorphic bokeh).
 
     Below one pixel in diameter the kernel is the identity (a single 1). Returns a square float32 array of odd
     size 2h + 1, h = ceil(diameter/2 + 1/2).
@@ -32,6 +35,7 @@ def aperture_kernel(diameter_px: float, *, blades: int = 0, rotation_deg: float 
     ss = SUPERSAMPLING
     offsets = (np.arange(n * ss) + 0.5) / ss - 0.5 - half  # subsample centres, pixel units
     x, y = np.meshgrid(offsets, offsets)
+    x = x * squeeze
     if blades == 0:
         inside_margin = radius - np.hypot(x, y)
     else:

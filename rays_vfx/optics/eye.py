@@ -52,7 +52,8 @@ def sce_rho_per_mm2(wavelength_nm: float) -> float:
 class Eye:
     """A viewer: measured ``wavefront`` seen through a ``pupil_diameter_mm`` pupil (≤ the measured one),
     accommodated to ``focus_distance_m``. ``reference_wavelength_nm`` is where the wavefront's refraction
-    holds (the LCA is zero there); ``stiles_crawford`` turns the apodisation on."""
+    holds (the LCA is zero there); ``stiles_crawford`` turns the apodisation on, with a constant ρ if
+    ``stiles_crawford_rho_per_mm2`` is given, else Berendschot's ρ(λ)."""
 
     wavefront: Wavefront
     pupil_diameter_mm: float
@@ -60,6 +61,7 @@ class Eye:
     reference_wavelength_nm: float = 555.0
     chromatic_aberration: bool = True
     stiles_crawford: bool = True
+    stiles_crawford_rho_per_mm2: float | None = None
 
     def __post_init__(self) -> None:
         if not (self.pupil_diameter_mm > 0 and math.isfinite(self.pupil_diameter_mm)):
@@ -95,7 +97,8 @@ class Eye:
         """Stiles–Crawford η = 10^(−ρ r²) (1 when off)."""
         if not self.stiles_crawford:
             return np.ones(np.broadcast(x_mm, y_mm).shape)
-        return 10.0 ** (-sce_rho_per_mm2(wavelength_nm) * (np.asarray(x_mm) ** 2 + np.asarray(y_mm) ** 2))
+        rho = self.stiles_crawford_rho_per_mm2 or sce_rho_per_mm2(wavelength_nm)
+        return 10.0 ** (-rho * (np.asarray(x_mm) ** 2 + np.asarray(y_mm) ** 2))
 
 
 def pixel_pitch_rad(fov_deg: float, width_px: int) -> float:

@@ -28,7 +28,8 @@ from rays_vfx.errors import InputError
 
 @dataclass(frozen=True)
 class ThinLens:
-    """A camera lens focused at ``focus_distance_m``; ``blades`` = 0 means a circular aperture.
+    """A camera lens focused at ``focus_distance_m``; ``blades`` = 0 means a circular aperture. An anamorphic lens
+    (``anamorphic_squeeze`` > 1) images its aperture that many times taller than wide in the desqueezed frame.
 
     Distances are measured from the lens along the optical axis (planar depth, as an EXR Z pass).
     """
@@ -39,6 +40,7 @@ class ThinLens:
     sensor_width_mm: float
     blades: int = 0
     blade_rotation_deg: float = 0.0
+    anamorphic_squeeze: float = 1.0
 
     def __post_init__(self) -> None:
         checks = {
@@ -55,6 +57,8 @@ class ThinLens:
                 f"lens: focus_distance_m={self.focus_distance_m} is inside the focal length "
                 f"({self.focal_length_mm} mm): such a lens cannot focus there"
             )
+        if not (np.isfinite(self.anamorphic_squeeze) and self.anamorphic_squeeze >= 1):
+            raise InputError(f"lens: anamorphic_squeeze must be >= 1, got {self.anamorphic_squeeze}")
         if self.blades != 0 and self.blades < 3:
             raise InputError(f"lens: blades must be 0 (circular) or >= 3, got {self.blades}")
 

@@ -47,6 +47,9 @@ class Wavefront:
             if not np.isfinite(value):
                 raise InputError(f"wavefront {self.source}: coefficient ({n}, {m}) is {value}")
 
+    def __hash__(self) -> int:  # the coefficients are a mapping: hash its items (banks are cached by optics)
+        return hash((tuple(sorted(self.coefficients_um.items())), self.pupil_diameter_mm, self.wavelength_nm))
+
     @property
     def pupil_radius_mm(self) -> float:
         return 0.5 * self.pupil_diameter_mm

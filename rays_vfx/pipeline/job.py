@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -81,6 +82,25 @@ class EyeView:
 FrameOptics = ThinLens | EyeView
 
 
+class BankCache:
+    """DPSF banks of recent frames, keyed by the optics and the planes (bounded): a sequence whose optics do not
+    change between frames builds its bank once."""
+
+    def __init__(self, max_entries: int = 8) -> None:
+        self._entries: dict[tuple, DpsfBank] = {}
+        self.max_entries = max_entries
+        self.builds = 0
+
+    def get(self, optics: FrameOptics, width: int, diopters: np.ndarray, build: Callable[[], DpsfBank]) -> DpsfBank:
+        key = (optics, width, diopters.tobytes())
+        if key not in self._entries:
+            if len(self._entries) >= self.max_entries:
+                self._entries.pop(next(iter(self._entries)))
+            self._entries[key] = build()
+            self.builds += 1
+        return self._entries[key]
+
+
 def frame_depth_m(frame: FlatFrame, optics: FrameOptics, depth: DepthOptions) -> np.ndarray:
     """The frame's planar depth in metres (inf = far), validated."""
     metres = depth_to_metres(frame.depth_raw, frame.rgba[..., 3], unit_m=depth.unit_m, path=frame.path)
@@ -94,21 +114,31 @@ def frame_depth_m(frame: FlatFrame, optics: FrameOptics, depth: DepthOptions) ->
     return metres
 
 
-def frame_bank(optics: FrameOptics, depth_m: np.ndarray, alpha: np.ndarray, planes: PlaneOptions) -> DpsfBank:
+def frame_bank(
+    optics: FrameOptics,
+    depth_m: np.ndarray,
+    alpha: np.ndarray,
+    planes: PlaneOptions,
+    banks: BankCache | None = None,
+) -> DpsfBank:
     """Planes uniform in diopters over the frame's visible depths, anchored on the focus (a lens's focus, an
     eye's accommodation), and their kernels. A lens spaces them by blur steps, an eye by ``plane_step_diopters``."""
     width = depth_m.shape[1]
     far, near = visible_range_diopters(inverse_depth(depth_m), alpha)
     if isinstance(optics, ThinLens):
         step = plane_step_diopters(optics, width, planes.coc_step_px)
-        diopters = uniform_planes(far, near, step, anchor_diopters=optics.focus_diopters, max_planes=planes.max_planes)
-        return thin_lens_bank(optics, width, diopters)
-    anchor = optics.eye.accommodation_diopters
-    diopters = uniform_planes(
-        far, near, optics.plane_step_diopters, anchor_diopters=anchor, max_planes=planes.max_planes
-    )
-    pitch = pixel_pitch_rad(optics.fov_deg, width)
-    return eye_bank(optics.eye, diopters, pitch, optics.wavelengths_nm, method=optics.method)
+        anchor = optics.focus_diopters
+    else:
+        step, anchor = optics.plane_step_diopters, optics.eye.accommodation_diopters
+    diopters = uniform_planes(far, near, step, anchor_diopters=anchor, max_planes=planes.max_planes)
+
+    def build() -> DpsfBank:
+        if isinstance(optics, ThinLens):
+            return thin_lens_bank(optics, width, diopters)
+        pitch = pixel_pitch_rad(optics.fov_deg, width)
+        return eye_bank(optics.eye, diopters, pitch, optics.wavelengths_nm, method=optics.method)
+
+    return (banks or BankCache()).get(optics, width, diopters, build)
 
 
 def optics_attributes(optics: FrameOptics, bank: DpsfBank) -> dict[str, str | float | int]:
@@ -147,6 +177,7 @@ def render_file(
     planes: PlaneOptions = PlaneOptions(),  # noqa: B008
     settings: RenderSettings = RenderSettings(),  # noqa: B008
     cache: SpectrumCache | None = None,
+    banks: BankCache | None = None,
 ) -> FrameReport:
     """Defocus one EXR frame through a thin lens or an eye and write it in the input's channel layout."""
     clock = time.perf_counter()
@@ -167,7 +198,7 @@ def render_file(
     )
     depth_m = frame_depth_m(frame, optics, depth)
     lap("read")
-    bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes)
+    bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks)
     lap("bank")
     result = defocus(frame.rgba, depth_m, bank, settings, cache)
     lap("defocus")

@@ -1,0 +1,40 @@
+"""Frame patterns and ranges (fileseq): ``####`` (one digit per #, as Nuke), ``%04d`` and ``$F4``; ranges like
+``1001-1096``, ``1001-1096x2`` or ``1,5,10-12``. A path without a pattern is a still that serves every frame."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import fileseq
+
+from rays_vfx.errors import InputError
+
+
+def is_sequence(pattern: str) -> bool:
+    """Whether ``pattern`` names a frame sequence (has a frame-number placeholder)."""
+    return bool(_sequence(pattern).padding())
+
+
+def _sequence(pattern: str) -> fileseq.FileSequence:
+    try:
+        return fileseq.FileSequence(str(pattern), pad_style=fileseq.PAD_STYLE_HASH1)
+    except fileseq.ParseException as error:
+        raise InputError(f"bad frame pattern {pattern!r}: {error}") from None
+
+
+def frame_path(pattern: str, frame: int) -> Path:
+    """The file of ``frame`` in ``pattern`` (the pattern itself for a still)."""
+    sequence = _sequence(pattern)
+    return Path(sequence.frame(frame)) if sequence.padding() else Path(pattern)
+
+
+def parse_frames(text: str) -> list[int]:
+    """Frame numbers of a range expression, in order."""
+    try:
+        frames = [int(f) for f in fileseq.FrameSet(str(text).strip())]
+    except (fileseq.ParseException, ValueError) as error:
+        message = str(error).splitlines()[0]
+        raise InputError(f"bad frame range {text!r}: {message}") from None
+    if not frames:
+        raise InputError(f"bad frame range {text!r}: no frames")
+    return frames
