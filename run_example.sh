@@ -1,17 +1,28 @@
 #!/usr/bin/env bash
-# Render the shipped example shot: a procedural scene with exact depth, defocused by a 50 mm f/1.4 lens
-# focused at 3 m. Sets up the project's virtual environment on first use. Output: renders/example/.
+# Render the shipped example shots (inputs generated procedurally with exact depth; outputs in renders/).
+# Sets up the project's virtual environment on first use.
 set -euo pipefail
 cd "$(dirname "$0")"
 tools/venv.sh
-.venv/bin/python example_shots/make_example.py example_shots/still
-mkdir -p renders/example
-.venv/bin/rays-vfx info example_shots/still/scene.exr
-.venv/bin/rays-vfx render example_shots/still/scene.exr -o renders/example/scene_50mm_f1.4_3m.exr \
+rays=.venv/bin/rays-vfx
+.venv/bin/python example_shots/make_example.py
+
+# 1. A still through a thin lens: 50 mm f/1.4 focused at 3 m.
+$rays info example_shots/still/scene.exr
+$rays render example_shots/still/scene.exr -o renders/example/scene_50mm_f1.4_3m.exr \
   --focal-length-mm 50 --fstop 1.4 --focus-distance-m 3 --sensor-width-mm 36
-# The same frame as a patient sees it: keratoconus, 5 mm pupil, accommodated to the figure at 3 m.
-.venv/bin/rays-vfx render example_shots/still/scene.exr -o renders/example/scene_keratoconus_5mm.exr \
-  --eye keratoconus --pupil-mm 5 --fov-deg 39.6 --focus-distance-m 3
-# That eye's DPSF bank, with its contact sheet and wavefront/MTF plot beside it.
-.venv/bin/rays-vfx dpsf --eye keratoconus --pupil-mm 5 --fov-deg 39.6 --width-px 960 --focus-distance-m 3 \
-  -o renders/example/keratoconus_bank.exr
+
+# 2. The rack focus: the USD camera's keyed focus pulls from the toy (1.2 m) to the figure (3.5 m) over 48 frames.
+$rays render example_shots/tin_toy/shot.usda
+$rays contact-sheet renders/tin_toy/tin_toy.####.exr --frames 1001-1048 -o renders/tin_toy/contact_sheet.png
+
+# 3. Patients: the vision-simulation room and a tumbling-E chart at 6 m, one USD eye each.
+for patient in AberrationFree Astigmatic PreLASIK PostLASIK Keratoconus; do
+  $rays render example_shots/room/room.usda --eye-prim /Patients/$patient -o renders/room/$patient.exr
+  $rays render example_shots/snellen/snellen.usda --eye-prim /Patients/$patient -o renders/snellen/$patient.exr
+done
+
+# 4. One eye's DPSF bank, with its contact sheet and wavefront/MTF plot beside it.
+$rays dpsf --eye keratoconus --pupil-mm 5 --fov-deg 46 --width-px 640 --focus-distance-m 2 \
+  -o renders/room/keratoconus_bank.exr
+echo "done: renders/example, renders/tin_toy (see contact_sheet.png), renders/room, renders/snellen"

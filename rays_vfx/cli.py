@@ -20,7 +20,7 @@ from rays_vfx.dpsf import METHODS, eye_bank
 from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.bank_file import write_bank
 from rays_vfx.errors import InputError, RaysError
-from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_parts
+from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_flat, read_parts
 from rays_vfx.io.sequence import frame_path, parse_frames
 from rays_vfx.io.wavefront_files import load_wavefront, preset_names
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad
@@ -29,7 +29,7 @@ from rays_vfx.pipeline.job import ChannelOptions, DepthOptions, EyeView, PlaneOp
 from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
 from rays_vfx.pipeline.shot import usd_sequence_job
 from rays_vfx.render.composite import RenderSettings
-from rays_vfx.reports import contact_sheet, ray_versus_wave, wavefront_and_mtf
+from rays_vfx.reports import contact_sheet, frames_contact_sheet, ray_versus_wave, wavefront_and_mtf
 
 EXIT_INTERNAL = 70
 EXIT_INTERRUPTED = 130
@@ -104,6 +104,12 @@ def _parser() -> argparse.ArgumentParser:
     dpsf.add_argument("--far-d", type=float, default=0.0, help="farthest plane, diopters (default 0 = infinity)")
     dpsf.add_argument("--plane-step-d", type=float, default=0.25)
     dpsf.add_argument("-o", "--output", type=Path, required=True, help="bank EXR; PNGs are written beside it")
+
+    sheet = sub.add_parser("contact-sheet", help="a PNG of thumbnails of a frame sequence (sRGB preview)")
+    sheet.add_argument("pattern", help="EXR frame pattern (####, %%04d, $F4)")
+    sheet.add_argument("--frames", required=True, help="frame range, e.g. 1001-1048")
+    sheet.add_argument("--columns", type=int, default=8)
+    sheet.add_argument("-o", "--output", type=Path, required=True, help="PNG")
 
     compare = sub.add_parser("compare-methods", help="plot where ray- and wave-optics DPSFs differ")
     compare.add_argument("--eye", required=True, help="preset name or wavefront file")
@@ -233,6 +239,15 @@ def _dpsf(args: argparse.Namespace) -> None:
           f"{pitch * 180 * 60 / 3.141592653589793:.3f} arcmin/px; {description}")  # fmt: skip
 
 
+def _contact_sheet(args: argparse.Namespace) -> None:
+    images = []
+    for frame in parse_frames(args.frames):
+        flat = read_flat(frame_path(args.pattern, frame))
+        images.append((str(frame), flat.rgba))
+    frames_contact_sheet(images, args.output, columns=args.columns)
+    print(f"{args.output}: {len(images)} frames")
+
+
 def _compare(args: argparse.Namespace) -> None:
     eye, _ = _eye(argparse.Namespace(eye=args.eye, pupil_mm=None, no_lca=True, no_sce=False), math.inf)
     pupils = [min(p, eye.wavefront.pupil_diameter_mm) for p in _floats(args.pupils_mm, "--pupils-mm")]
@@ -247,7 +262,9 @@ def _compare(args: argparse.Namespace) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        {"info": _info, "render": _render, "dpsf": _dpsf, "compare-methods": _compare}[args.command](args)
+        {"info": _info, "render": _render, "dpsf": _dpsf, "compare-methods": _compare, "contact-sheet": _contact_sheet}[
+            args.command
+        ](args)
     except RaysError as error:
         print(f"rays-vfx: error: {error}", file=sys.stderr)
         return error.exit_code

@@ -18,6 +18,7 @@ from rays_vfx.dpsf.bank import DpsfBank  # noqa: E402
 from rays_vfx.dpsf.ray import ray_kernels  # noqa: E402
 from rays_vfx.dpsf.wave import wave_kernels  # noqa: E402
 from rays_vfx.optics.eye import Eye  # noqa: E402
+from rays_vfx.quality import srgb_encode  # noqa: E402
 
 _ARCMIN_PER_RAD = 180 * 60 / math.pi
 
@@ -134,3 +135,20 @@ def ray_versus_wave(
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return results
+
+
+def frames_contact_sheet(images: Sequence[tuple[str, np.ndarray]], path: Path, columns: int = 8) -> None:
+    """Thumbnails of (label, scene-linear RGBA) frames, sRGB-encoded for viewing (a preview, not colour
+    management: OCIO display transforms are the output stage's job)."""
+    rows = math.ceil(len(images) / columns)
+    height, width = images[0][1].shape[:2]
+    fig, axes = plt.subplots(rows, columns, figsize=(2.0 * columns, 2.0 * rows * height / width + 0.3 * rows),
+                             squeeze=False)  # fmt: skip
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, (label, image) in zip(axes.ravel(), images, strict=False):
+        ax.imshow(srgb_encode(image[..., :3]))
+        ax.set_title(label, fontsize=7)
+    fig.tight_layout(pad=0.3)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

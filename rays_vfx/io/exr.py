@@ -311,9 +311,12 @@ def write_like(
 
 
 def write_parts(out_path: Path, specs: Sequence[oiio.ImageSpec], pixels: Sequence[np.ndarray]) -> None:
-    """Write a (multi-part) EXR atomically: temporary file in the destination folder, then rename."""
-    if not out_path.parent.is_dir():
-        raise OutputError(f"{out_path}: output folder {out_path.parent} does not exist")
+    """Write a (multi-part) EXR atomically: temporary file in the destination folder (made if missing), then
+    rename."""
+    try:
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise OutputError(f"{out_path}: cannot create the output folder: {error.strerror}") from None
     tmp = out_path.with_name(f".{out_path.stem}.tmp{os.getpid()}{out_path.suffix}")
     try:
         out = oiio.ImageOutput.create(str(tmp))

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import fileseq
@@ -10,9 +11,13 @@ import fileseq
 from rays_vfx.errors import InputError
 
 
+_PLACEHOLDER = re.compile(r"#+|@+|%0?\d*d|\$F\d*")
+
+
 def is_sequence(pattern: str) -> bool:
-    """Whether ``pattern`` names a frame sequence (has a frame-number placeholder)."""
-    return bool(_sequence(pattern).padding())
+    """Whether ``pattern`` names a frame sequence (has a frame-number placeholder); other paths are stills and
+    never reach the pattern parser (a name like ``shot_f1.4.exr`` is not a sequence)."""
+    return bool(_PLACEHOLDER.search(Path(str(pattern)).name))
 
 
 def _sequence(pattern: str) -> fileseq.FileSequence:
@@ -24,8 +29,9 @@ def _sequence(pattern: str) -> fileseq.FileSequence:
 
 def frame_path(pattern: str, frame: int) -> Path:
     """The file of ``frame`` in ``pattern`` (the pattern itself for a still)."""
-    sequence = _sequence(pattern)
-    return Path(sequence.frame(frame)) if sequence.padding() else Path(pattern)
+    if not is_sequence(pattern):
+        return Path(pattern)
+    return Path(_sequence(pattern).frame(frame))
 
 
 def parse_frames(text: str) -> list[int]:

@@ -140,9 +140,11 @@ def test_write_keeps_layout_formats_other_channels_and_records_attributes(write_
 
 def test_failed_write_leaves_no_file(write_exr, tmp_path):
     frame = read_flat(write_exr("in.exr", _named(("R", "G", "B", "A"), "Z")))
-    with pytest.raises(OutputError, match="does not exist"):
-        write_like(frame, frame.rgba, tmp_path / "missing_dir" / "out.exr")
-    assert not (tmp_path / "missing_dir").exists()
+    (tmp_path / "a_file").write_text("not a folder")
+    with pytest.raises(OutputError, match="cannot create the output folder"):
+        write_like(frame, frame.rgba, tmp_path / "a_file" / "out.exr")
+    write_like(frame, frame.rgba, tmp_path / "new" / "folder" / "out.exr")  # missing folders are made
+    assert (tmp_path / "new" / "folder" / "out.exr").is_file()
 
 
 def test_oiio_reads_what_we_write_as_exr(write_exr):

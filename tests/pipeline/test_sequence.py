@@ -21,6 +21,7 @@ def test_patterns_and_ranges():
     for pattern in ("out.####.exr", "out.%04d.exr", "out.$F4.exr"):
         assert is_sequence(pattern) and frame_path(pattern, 7).name == "out.0007.exr"
     assert not is_sequence("still.exr") and frame_path("still.exr", 1001).name == "still.exr"
+    assert frame_path("renders/scene_50mm_f1.4_3m.exr", 3).name == "scene_50mm_f1.4_3m.exr"
     assert parse_frames("1001-1010x3") == [1001, 1004, 1007, 1010]
     assert parse_frames("1,5,10-12") == [1, 5, 10, 11, 12]
     for bad in ("10-x", "", "a-b"):
