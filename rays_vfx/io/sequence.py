@@ -10,7 +10,6 @@ import fileseq
 
 from rays_vfx.errors import InputError
 
-
 _PLACEHOLDER = re.compile(r"#+|@+|%0?\d*d|\$F\d*")
 
 
