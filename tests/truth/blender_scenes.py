@@ -8,7 +8,9 @@ For each scene this writes, into OUTDIR:
   writes no Z pass into multilayer EXRs);
 * ``<scene>.truth.exr``   - the same camera with Cycles thin-lens depth of field, at a high sample count;
 * ``<scene>.blender_defocus.exr`` - Blender's own compositor Defocus node on the pinhole colour and depth
-  (the peer to beat), with blur_max raised so it is not clamped.
+  (the peer to beat), with blur_max just above the scene's largest blur so it is not clamped;
+* with ``--rack-focus``: ``rack.usda`` (Blender's USD export of an animated focus pull), the pinhole passes, and
+  ``rack.truth.<frame>.exr`` at frames 1, 24 and 48.
 
 Shading is pure emission, so every pass is noise-free up to the aperture sampling.
 
@@ -213,6 +215,37 @@ def blender_defocus(scene: bpy.types.Scene, color: Path, depth: Path, out: Path,
     scene.compositing_node_group = None
 
 
+#: The rack-focus truth: the occluder scene with Blender keyframes (Bezier-eased) pulling focus over 48 frames,
+#: exported with Blender's own USD exporter (a metre stage), rendered at these frames.
+RACK_KEYS_M = {1: 1.6, 24: 2.2, 48: 3.0}
+RACK_FRAMES = (1, 24, 48)
+
+
+def rack_focus(outdir: Path, width: int, height: int, samples: int) -> dict:
+    """``rack.usda`` (Blender's USD export of the camera), ``rack.pinhole/depth.exr`` and the truth per frame."""
+    spec = SCENES["occluder"]
+    scene = build_scene(spec, width, height)
+    camera = scene.camera.data
+    camera.dof.use_dof = True  # Blender exports fStop and focusDistance only for a camera with depth of field
+    for frame, focus in RACK_KEYS_M.items():
+        camera.dof.focus_distance = focus
+        camera.dof.keyframe_insert("focus_distance", frame=frame)
+    scene.frame_start, scene.frame_end = 1, max(RACK_KEYS_M)
+    bpy.ops.wm.usd_export(
+        filepath=str(outdir / "rack.usda"), export_animation=True, export_meshes=False, export_materials=False,
+        export_lights=False,
+    )  # fmt: skip
+    scene.frame_set(1)
+    render(scene, outdir / "rack.pinhole.exr", samples=64, dof=False)
+    scene.view_layers[0].material_override = _depth_material()
+    render(scene, outdir / "rack.depth.exr", samples=16, dof=False, filter_px=0.01)
+    scene.view_layers[0].material_override = None
+    for frame in RACK_FRAMES:
+        scene.frame_set(frame)
+        render(scene, outdir / f"rack.truth.{frame:04d}.exr", samples=samples, dof=True)
+    return {"frames": list(RACK_FRAMES), "keys_m": {str(k): v for k, v in RACK_KEYS_M.items()}, "samples": samples}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("outdir", type=Path)
@@ -221,10 +254,11 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=4096)
     parser.add_argument("--scenes", default=",".join(SCENES))
     parser.add_argument("--depth-filter-px", type=float, default=0.01, help="pixel filter of the depth pass")
+    parser.add_argument("--rack-focus", action="store_true", help="also the USD-exported rack-focus truth")
     args = parser.parse_args()
     args.outdir.mkdir(parents=True, exist_ok=True)
     meta = {}
-    for name in args.scenes.split(","):
+    for name in filter(None, args.scenes.split(",")):
         spec = SCENES[name]
         scene = build_scene(spec, args.width, args.height)
         stem = args.outdir / name
@@ -248,6 +282,8 @@ def main() -> None:
             height=args.height,
             depth_filter_px=args.depth_filter_px,
         )
+    if args.rack_focus:
+        meta["rack"] = rack_focus(args.outdir, args.width, args.height, args.samples)
     (args.outdir / "blender_scenes.json").write_text(json.dumps(meta, indent=2))
 
 

@@ -71,6 +71,23 @@ def pack(raw: Path, out: Path, scene: str, meta: dict) -> dict:
     return meta
 
 
+def pack_rack(raw: Path, out: Path, meta: dict) -> dict:
+    """The rack-focus truth: the pinhole passes as one Blender-style multilayer EXR (ViewLayer.Combined.RGBA +
+    ViewLayer.Depth.Z, the naming a real Blender render uses), the truth frames, and Blender's USD export."""
+    pinhole = _read(raw / "rack.pinhole.exr")
+    depth = _read(raw / "rack.depth.exr")[..., 0]
+    height, width = depth.shape
+    names = tuple(f"ViewLayer.Combined.{c}" for c in "RGBA") + ("ViewLayer.Depth.Z",)
+    write_parts(out / "rack.input.exr", [_spec(width, height, names, (oiio.HALF,) * 4 + (oiio.FLOAT,))],
+                [np.concatenate([pinhole[..., :4], depth[..., None]], axis=-1)])  # fmt: skip
+    for frame in meta["frames"]:
+        truth = _read(raw / f"rack.truth.{frame:04d}.exr")
+        write_parts(out / f"rack.truth.{frame:04d}.exr", [_spec(width, height, ("R", "G", "B"), (oiio.HALF,) * 3)],
+                    [truth[..., :3]])  # fmt: skip
+    (out / "rack.usda").write_text((raw / "rack.usda").read_text())
+    return meta
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--bpy-python", required=True, help="a Python interpreter with bpy==5.0.1")
@@ -78,26 +95,23 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=180)
     parser.add_argument("--samples", type=int, default=4096)
     parser.add_argument("--out", type=Path, default=DATA, help="where to write (default tests/truth/data)")
+    parser.add_argument("--rack-only", action="store_true", help="only (re)make the rack-focus truth")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp)
+        scenes = "" if args.rack_only else ",".join(["occluder", "near_focus"])
         subprocess.run(
-            [
-                args.bpy_python,
-                str(Path(__file__).parent / "blender_scenes.py"),
-                str(raw),
-                "--width",
-                str(args.width),
-                "--height",
-                str(args.height),
-                "--samples",
-                str(args.samples),
-            ],
+            [args.bpy_python, str(Path(__file__).parent / "blender_scenes.py"), str(raw), "--width",
+             str(args.width), "--height", str(args.height), "--samples", str(args.samples), "--scenes", scenes,
+             "--rack-focus"],
             check=True,
-        )
-        scenes = json.loads((raw / "blender_scenes.json").read_text())
-        packed = {name: pack(raw, args.out, name, meta) for name, meta in scenes.items()}
+        )  # fmt: skip
+        made = json.loads((raw / "blender_scenes.json").read_text())
+        rack = pack_rack(raw, args.out, made.pop("rack"))
+        previous = json.loads((args.out / "scenes.json").read_text()) if args.rack_only else {}
+        packed = previous if args.rack_only else {name: pack(raw, args.out, name, meta) for name, meta in made.items()}
+    (args.out / "rack.json").write_text(json.dumps(rack, indent=2) + "\n")
     (args.out / "scenes.json").write_text(json.dumps(packed, indent=2) + "\n")
     print(json.dumps(packed, indent=2))
 

@@ -45,3 +45,30 @@ def test_beats_blender_defocus_against_cycles_truth(scene):
     floors, lead = FLOORS_DB[scene], LEAD_OVER_BLENDER_DB[scene]
     assert scores[0] >= floors[0] and scores[1] >= floors[1], scores
     assert scores[0] >= peer[0] + lead[0] and scores[1] >= peer[1] + lead[1], (scores, peer)
+
+
+RACK = json.loads((DATA / "rack.json").read_text())
+#: Rack-focus floors (dB, overall / edges): measured 2026-12-13 at frames 1/24/48 (43.1/40.2, 43.3/40.5, 43.1/39.9)
+#: less 1 dB; the issue's bar is 34 dB.
+RACK_FLOORS_DB = (42.0, 38.8)
+
+
+def test_rack_focus_from_blenders_own_usd_export(tmp_path):
+    """A real DCC export: Blender 5.0.1's USD exporter (metre stage, focalLength 0.5, Bezier-eased focusDistance
+    samples) driving a still Blender-style multilayer EXR, against Cycles at the start, middle and end."""
+    from rays_vfx.cli import main
+    from rays_vfx.io.exr import depth_to_metres
+
+    frames = ",".join(str(f) for f in RACK["frames"])
+    out = tmp_path / "rack.####.exr"
+    assert main(["render", "--usd", str(DATA / "rack.usda"), str(DATA / "rack.input.exr"), "-o", str(out),
+                 "--frames", frames]) == 0  # fmt: skip
+    still = read_flat(DATA / "rack.input.exr")
+    assert still.layout.depth.name == "ViewLayer.Depth.Z"
+    edges = occlusion_edge_mask(depth_to_metres(still.depth_raw, still.rgba[..., 3], unit_m=1, path=still.path))
+    for frame in RACK["frames"]:
+        ours = read_flat(tmp_path / f"rack.{frame:04d}.exr")
+        truth = _image(DATA / f"rack.truth.{frame:04d}.exr")
+        scores = (psnr_srgb(ours.rgba, truth), psnr_srgb(ours.rgba, truth, edges))
+        assert scores[0] >= RACK_FLOORS_DB[0] and scores[1] >= RACK_FLOORS_DB[1], (frame, scores)
+        assert psnr_srgb(still.rgba, truth) < scores[0] - 10  # the focus really moved the blur
