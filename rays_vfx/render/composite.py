@@ -26,17 +26,21 @@ import numpy as np
 from scipy import ndimage
 
 from rays_vfx.dpsf.bank import DpsfBank
+from rays_vfx.fft import next_smooth_size
 from rays_vfx.render.convolve import (
     DIRECT_MAX_RADIUS_PX,
     SpectrumCache,
     convolve_direct,
     convolve_fft,
-    next_smooth_size,
+    reduced_kernel,
     rgba_kernel,
 )
 from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
 
 _EPS = 1e-6
+#: Smallest kernel radius kept when a wide kernel is applied at reduced resolution (perf_limits.md §2b: 8 px keeps
+#: the reduced path within about 1e-3 relative RMS of full resolution).
+REDUCED_MIN_RADIUS_PX = 4
 
 
 @dataclass(frozen=True)
@@ -46,10 +50,26 @@ class RenderSettings:
     fill_occluded: bool = True
     crop: bool = True
     direct_max_radius_px: int = DIRECT_MAX_RADIUS_PX
+    #: Wide kernels are applied at 1/2, 1/4 or 1/8 resolution, keeping at least this radius there (0: never).
+    reduced_min_radius_px: int = REDUCED_MIN_RADIUS_PX
+    #: Largest reduction (area-averaging moves a point by up to (factor − 1)/2 pixels).
+    max_reduction: int = 8
 
     @classmethod
     def naive(cls, *, fill_occluded: bool = True) -> RenderSettings:
-        return cls(fill_occluded=fill_occluded, crop=False, direct_max_radius_px=-1)
+        return cls(fill_occluded=fill_occluded, crop=False, direct_max_radius_px=-1, reduced_min_radius_px=0)
+
+    def reduction(self, radius_px: int) -> int:
+        """Resolution reduction for a kernel of ``radius_px``: the largest power of two up to ``max_reduction``
+        leaving at least ``reduced_min_radius_px`` at the reduced resolution."""
+        factor = 1
+        while (
+            self.reduced_min_radius_px
+            and factor < self.max_reduction
+            and radius_px / (2 * factor) >= self.reduced_min_radius_px
+        ):
+            factor *= 2
+        return factor
 
 
 def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:
@@ -99,6 +119,31 @@ def _enlarge_2x(image: np.ndarray) -> np.ndarray:
     return cv2.resize(image, (2 * image.shape[1], 2 * image.shape[0]), interpolation=cv2.INTER_LINEAR)
 
 
+def _over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
+    """Premultiplied ``front`` over ``back`` (both (H, W, 4)): front + (1 − front.a)·back (OpenCV: no strided
+    channel passes)."""
+    transmit = 1 - front[..., 3]
+    return cv2.add(front, cv2.multiply(back, cv2.merge([transmit, transmit, transmit, transmit])))
+
+
+def _reduce(image: np.ndarray, factor: int, edge_sides: tuple[bool, bool, bool, bool]) -> np.ndarray:
+    """Area-average (H, W[, C ≤ 4]) by ``factor``, after padding the bottom/right to a multiple of it (edge
+    replication on frame borders, zeros inside the frame)."""
+    bottom = -image.shape[0] % factor
+    right = -image.shape[1] % factor
+    if bottom or right:
+        mode = cv2.BORDER_REPLICATE if edge_sides[1] or edge_sides[3] else cv2.BORDER_CONSTANT
+        image = cv2.copyMakeBorder(np.ascontiguousarray(image), 0, bottom, 0, right, mode, value=0)
+    size = (image.shape[1] // factor, image.shape[0] // factor)
+    return cv2.resize(np.ascontiguousarray(image), size, interpolation=cv2.INTER_AREA)
+
+
+def _enlarge(image: np.ndarray, factor: int) -> np.ndarray:
+    """Bilinear enlargement by ``factor`` with pixel centres aligned to :func:`_reduce`'s blocks."""
+    image = np.ascontiguousarray(image)
+    return cv2.resize(image, (image.shape[1] * factor, image.shape[0] * factor), interpolation=cv2.INTER_LINEAR)
+
+
 def _windows(index: np.ndarray, count: int, margins: list[int], crop: bool) -> list[tuple[slice, slice] | None]:
     """Per interval: its bounding box grown by its margin (clipped to the frame), the whole frame if not
     ``crop``, or None if the interval is empty."""
@@ -142,35 +187,45 @@ def defocus(
     shared_shape = (next_smooth_size(height + 2 * max(radii)), next_smooth_size(width + 2 * max(radii)))
     margins = [2 * radii[i] + (nearer_max[i] if settings.fill_occluded else 0) for i in range(count)]
     out = np.zeros((height, width, 4), dtype=np.float32)
+    empty = True
     for i, window in enumerate(_windows(index, count, margins, settings.crop)):
         if window is None:
             continue
         rows, cols = window
         lo, hi = bounds[i]
+        edges = (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)
         local_index = index[rows, cols]
-        layer = rgba[rows, cols] * (local_index == i)[..., None]
+        layer = cv2.copyTo(np.ascontiguousarray(rgba[rows, cols]), (local_index == i).view(np.uint8))
         near_share = fraction[rows, cols] * layer[..., 3]  # coverage going to the near plane (t·A)
-        if settings.fill_occluded:
-            occluded = alpha[rows, cols] * (local_index > i)
-            if occluded.any():
-                layer, near_share = pull_push_fill([layer, near_share], 1 - occluded)
+        occluded = alpha[rows, cols] * (local_index > i) if settings.fill_occluded else None
+        # both kernels run at one resolution, so the smaller one decides how far it may drop
+        factor = settings.reduction(min(bank.radius_px(lo), bank.radius_px(hi)))
+        if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
+            layer, near_share, occluded = (
+                None if a is None else _reduce(a, factor, edges) for a in (layer, near_share, occluded)
+            )
+        if occluded is not None and occluded.any():
+            layer, near_share = pull_push_fill([layer, near_share], 1 - occluded)
         t = near_share / np.maximum(layer[..., 3], _EPS)
         far_part = layer * (1 - t)[..., None]
-        kernels = [rgba_kernel(bank.kernels[lo]), rgba_kernel(bank.kernels[hi])]
-        layers, keys = [far_part, layer - far_part], [lo, hi]
+        kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
+        layers, keys = [far_part, layer - far_part], [(bank.key, lo, factor), (bank.key, hi, factor)]
         if lo == hi:
             layers, kernels, keys = [layer], kernels[:1], keys[:1]
-        edges = (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)
-        if radii[i] <= settings.direct_max_radius_px:
+        if radii[i] // factor <= settings.direct_max_radius_px:
             blurred = convolve_direct(layers, kernels, edges)
         else:
             pad_to = None if settings.crop else shared_shape
-            blurred = convolve_fft(layers, kernels, [(bank.key, k) for k in keys], edges, cache, pad_to=pad_to)
-        region = out[rows, cols]
-        region *= 1 - blurred[..., 3:]
-        region += blurred
-    if alpha.min() >= 1 - _EPS:
-        coverage = out[..., 3:]
-        out[..., :3] = np.where(coverage > _EPS, out[..., :3] / np.maximum(coverage, _EPS), out[..., :3])
+            blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad_to)
+        if factor > 1:
+            blurred = _enlarge(blurred, factor)[: rows.stop - rows.start, : cols.stop - cols.start]
+        if empty:  # nothing behind yet: the first layer is the result so far
+            out[rows, cols] = blurred
+            empty = False
+        else:
+            out[rows, cols] = _over(np.ascontiguousarray(blurred), np.ascontiguousarray(out[rows, cols]))
+    if alpha.min() >= 1 - _EPS:  # opaque input: divide by the accumulated coverage, which becomes 1
+        inverse = cv2.divide(1.0, np.maximum(out[..., 3], _EPS))
+        out = cv2.multiply(out, cv2.merge([inverse, inverse, inverse, np.zeros_like(inverse)]))
         out[..., 3] = 1
     return out

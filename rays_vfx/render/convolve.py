@@ -7,6 +7,7 @@ border, zeros elsewhere), convolved, and cropped back to its own window.
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from collections.abc import Hashable, Sequence
 
@@ -50,6 +51,28 @@ def kernel_spectrum(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     placed[..., : kernel.shape[-2], : kernel.shape[-1]] = kernel
     placed = np.roll(placed, (-half, -half), axis=(-2, -1))
     return scipy.fft.rfft2(placed, workers=FFT_WORKERS).astype(np.complex64)
+
+
+def reduced_kernel(kernel: np.ndarray, factor: int) -> np.ndarray:
+    """``kernel`` ((k, k) or (C, k, k)) integrated over pixels ``factor`` times larger, centred on the same point:
+    the kernel to convolve an image area-reduced by ``factor`` with. Exact area integration of the piecewise-
+    constant kernel (bilinear interpolation of its integral image at the new pixel edges); energy is kept."""
+    if factor == 1:
+        return kernel
+    size = kernel.shape[-1]
+    half = size // 2
+    half_low = math.ceil((half + 0.5) / factor - 0.5)
+    edges = half + 0.5 + (np.arange(2 * half_low + 2) - half_low - 0.5) * factor  # in fine pixel-edge units
+    edges = np.clip(edges, 0, size)
+    integral = np.zeros((*kernel.shape[:-2], size + 1, size + 1), dtype=np.float64)
+    integral[..., 1:, 1:] = kernel.cumsum(axis=-2).cumsum(axis=-1)
+    lower = np.floor(edges).astype(int).clip(0, size - 1)
+    frac = edges - lower
+    # integral image along rows then columns at the edges (bilinear in each axis)
+    rows = integral[..., lower, :] * (1 - frac)[:, None] + integral[..., lower + 1, :] * frac[:, None]
+    at_edges = rows[..., :, lower] * (1 - frac) + rows[..., :, lower + 1] * frac
+    reduced = np.diff(np.diff(at_edges, axis=-2), axis=-1)
+    return np.clip(reduced, 0, None).astype(np.float32)
 
 
 def rgba_kernel(kernel: np.ndarray) -> np.ndarray:

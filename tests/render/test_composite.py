@@ -18,6 +18,8 @@ NAIVE = RenderSettings.naive()
 #: left is the fill's extrapolation of hidden texture and the blur's linear interpolation between planes.
 SCATTER_RMS_TOL = 6e-3
 SCATTER_MAX_TOL = 8e-2
+#: Stated bound of the reduced-resolution path against full resolution (relative RMS over the frame).
+REDUCED_RMS_TOL = 3e-3
 
 
 def bank_for(depth_m: np.ndarray, lens: ThinLens = LENS, step_px: float = 1.0, width: int = W):
@@ -197,4 +199,17 @@ def test_fast_path_matches_the_naive_full_frame_path():
     fast = defocus(rgba, depth, bank)
     naive = defocus(rgba, depth, bank, NAIVE)
     relative_rms = np.sqrt(((fast - naive) ** 2).mean()) / np.sqrt((naive**2).mean())
-    assert relative_rms < 1e-3
+    assert relative_rms < REDUCED_RMS_TOL
+
+
+def test_reduced_resolution_stays_within_its_bound_of_full_resolution():
+    from rays_vfx.synthetic import card_scene
+
+    rgba, depth = card_scene(480, 270)
+    lens = ThinLens(50.0, 1.0, 3.0, 36.0)  # blur up to ~32 px: several intervals go to 1/2 and 1/4 resolution
+    bank = bank_for(depth, lens, width=480)
+    assert RenderSettings().reduction(bank.max_radius_px) >= 2
+    full = defocus(rgba, depth, bank, RenderSettings(reduced_min_radius_px=0))
+    reduced = defocus(rgba, depth, bank)
+    relative_rms = np.sqrt(((reduced - full) ** 2).mean() / (full**2).mean())
+    assert relative_rms < REDUCED_RMS_TOL

@@ -43,3 +43,25 @@ def test_smooth_sizes_and_spectrum_cache():
     for _ in range(3):
         convolve_fft([layer], [kernel], ["k"], ALL_EDGES, cache)
     assert cache.misses == 1
+
+
+@pytest.mark.parametrize("factor", [2, 4, 8])
+def test_reduced_kernel_is_the_kernel_at_coarser_pixels(factor):
+    from rays_vfx.render.convolve import reduced_kernel
+
+    kernel = aperture_kernel(48.0, blades=5, rotation_deg=10)
+    reduced = reduced_kernel(kernel, factor)
+    assert reduced.sum() == pytest.approx(1.0, abs=1e-5)
+    h = reduced.shape[0] // 2
+    yy, xx = np.mgrid[-h : h + 1, -h : h + 1]
+    fine_h = kernel.shape[0] // 2
+    fy, fx = np.mgrid[-fine_h : fine_h + 1, -fine_h : fine_h + 1]
+    # same centroid, and the same second moment once pixel sizes are accounted for: the continuous kernel has
+    # the fine variance + 1/12 px²; grouping it into bins of width f adds f²/12 (Sheppard's correction)
+    assert (reduced * xx).sum() * factor == pytest.approx((kernel * fx).sum(), abs=0.05 * factor)
+    continuous_var = (kernel * fx**2).sum() + 1 / 12
+    assert ((reduced * xx**2).sum() - 1 / 12) * factor**2 == pytest.approx(continuous_var, rel=0.02)
+    direct = aperture_kernel(48.0 / factor, blades=5, rotation_deg=10)
+    size = min(direct.shape[0], reduced.shape[0])
+    crop = lambda k: k[(k.shape[0] - size) // 2 :][:size, (k.shape[0] - size) // 2 :][:, :size]  # noqa: E731
+    assert np.abs(crop(reduced) - crop(direct)).max() < 0.25 * direct.max()
