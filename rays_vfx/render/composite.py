@@ -119,11 +119,15 @@ def _enlarge_2x(image: np.ndarray) -> np.ndarray:
     return cv2.resize(image, (2 * image.shape[1], 2 * image.shape[0]), interpolation=cv2.INTER_LINEAR)
 
 
-def _over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
-    """Premultiplied ``front`` over ``back`` (both (H, W, 4)): front + (1 − front.a)·back (OpenCV: no strided
-    channel passes)."""
-    transmit = 1 - front[..., 3]
-    return cv2.add(front, cv2.multiply(back, cv2.merge([transmit, transmit, transmit, transmit])))
+def _over_in_place(front: np.ndarray, back: np.ndarray) -> None:
+    """back ← front + (1 − front.a)·back for premultiplied (H, W, 4) layers; ``back`` may be a strided view."""
+    transmit = 1 - front[..., 3:4]
+    if back.flags.c_contiguous:  # OpenCV avoids numpy's strided broadcast passes
+        cv2.multiply(back, cv2.merge([transmit, transmit, transmit, transmit]), dst=back)
+        cv2.add(back, front, dst=back)
+    else:
+        back *= transmit
+        back += front
 
 
 def _reduce(image: np.ndarray, factor: int, edge_sides: tuple[bool, bool, bool, bool]) -> np.ndarray:
@@ -223,9 +227,9 @@ def defocus(
             out[rows, cols] = blurred
             empty = False
         else:
-            out[rows, cols] = _over(np.ascontiguousarray(blurred), np.ascontiguousarray(out[rows, cols]))
+            _over_in_place(np.ascontiguousarray(blurred), out[rows, cols])
     if alpha.min() >= 1 - _EPS:  # opaque input: divide by the accumulated coverage, which becomes 1
         inverse = cv2.divide(1.0, np.maximum(out[..., 3], _EPS))
-        out = cv2.multiply(out, cv2.merge([inverse, inverse, inverse, np.zeros_like(inverse)]))
-        out[..., 3] = 1
+        cv2.multiply(out, cv2.merge([inverse, inverse, inverse, inverse]), dst=out)
+        out[..., 3] = 1  # exactly, not a·(1/a)
     return out

@@ -40,7 +40,9 @@ def assign_intervals(diopters: np.ndarray, plane_diopters: np.ndarray) -> tuple[
     planes = np.asarray(plane_diopters, dtype=np.float64)
     if len(planes) == 1:
         return np.zeros(diopters.shape, np.int32), np.zeros(diopters.shape, np.float32)
-    step = planes[1] - planes[0]
-    position = np.clip((diopters - planes[0]) / step, 0, len(planes) - 1)
-    index = np.minimum(np.floor(position), len(planes) - 2).astype(np.int32)
-    return index, (position - index).astype(np.float32)
+    step = np.float32(planes[1] - planes[0])
+    position = (np.asarray(diopters, dtype=np.float32) - np.float32(planes[0])) / step
+    np.clip(position, 0, len(planes) - 1, out=position)
+    index = np.minimum(position.astype(np.int32), len(planes) - 2)  # floor: position ≥ 0
+    position -= index
+    return index, position
