@@ -20,6 +20,7 @@ from rays_vfx.dpsf import METHODS, eye_bank
 from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.bank_file import write_bank
 from rays_vfx.errors import InputError, RaysError
+from rays_vfx.io.color import ColorOptions
 from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_flat, read_parts
 from rays_vfx.io.sequence import frame_path, parse_frames
 from rays_vfx.io.wavefront_files import load_wavefront, preset_names
@@ -94,6 +95,11 @@ def _parser() -> argparse.ArgumentParser:
     planes.add_argument("--max-planes", type=int, default=256)
     planes.add_argument("--no-fill", action="store_true", help="no occlusion fill (plain layered blur)")
     _add_channel_flags(render)
+    color = render.add_argument_group("colour (OpenColorIO)")
+    color.add_argument("--ocio", help="OCIO config (default: $OCIO, else ocio://studio-config-latest)")
+    color.add_argument("--input-colorspace", help="colorspace of the input (default: the file's, else scene_linear)")
+    color.add_argument("--display", help="display for PNG/JPEG/TIFF/DPX outputs (default: the config's)")
+    color.add_argument("--view", help="view for display-referred outputs (default: the display's)")
 
     dpsf = sub.add_parser("dpsf", help="build an eye's DPSF bank (multi-part EXR) with a contact sheet and MTF plot")
     _add_eye_flags(dpsf, required=True)
@@ -197,6 +203,7 @@ def _render(args: argparse.Namespace) -> None:
         "channels": _channels(args),
         "planes": PlaneOptions(coc_step_px=args.coc_step_px, max_planes=args.max_planes),
         "settings": RenderSettings(fill_occluded=not args.no_fill),
+        "color": ColorOptions(args.ocio, args.input_colorspace, args.display, args.view),
     }
     usd = args.usd or (Path(args.input) if Path(args.input).suffix in (".usd", ".usda", ".usdc") else None)
     if usd is None:

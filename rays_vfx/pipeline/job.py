@@ -15,6 +15,7 @@ from rays_vfx import __version__
 from rays_vfx.dpsf import eye_bank
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
+from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
 from rays_vfx.io.exr import FlatFrame, depth_to_metres, read_flat, write_like
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens, planar_depth_from_ray_distance
@@ -101,6 +102,12 @@ class BankCache:
         return self._entries[key]
 
 
+def frame_colorspace(frame: FlatFrame) -> str | None:
+    """The colorspace the file says its colour is in (OpenImageIO's ``oiio:ColorSpace``), if any."""
+    value = frame.parts[frame.layout.color[0].part].spec.getattribute("oiio:ColorSpace")
+    return str(value) if value else None
+
+
 def frame_depth_m(frame: FlatFrame, optics: FrameOptics, depth: DepthOptions) -> np.ndarray:
     """The frame's planar depth in metres (inf = far), validated."""
     metres = depth_to_metres(frame.depth_raw, frame.rgba[..., 3], unit_m=depth.unit_m, path=frame.path)
@@ -178,6 +185,7 @@ def render_file(
     settings: RenderSettings = RenderSettings(),  # noqa: B008
     cache: SpectrumCache | None = None,
     banks: BankCache | None = None,
+    color: ColorPipeline | None = None,
 ) -> FrameReport:
     """Defocus one EXR frame through a thin lens or an eye and write it in the input's channel layout."""
     clock = time.perf_counter()
@@ -197,12 +205,17 @@ def render_file(
         depth_part=channels.depth_part,
     )
     depth_m = frame_depth_m(frame, optics, depth)
+    color = color or ColorPipeline(ColorOptions(), file_colorspace=frame_colorspace(frame), output_path=out_path)
     lap("read")
     bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks)
     lap("bank")
-    result = defocus(frame.rgba, depth_m, bank, settings, cache)
+    result = defocus(color.linearise(frame.rgba), depth_m, bank, settings, cache)
     lap("defocus")
-    write_like(frame, result, out_path, attributes=optics_attributes(optics, bank))
+    attributes = optics_attributes(optics, bank) | {"rays:color": color.describe()}
+    if color.display_referred:
+        write_display(out_path, color.for_display(result), attributes)
+    else:
+        write_like(frame, result, out_path, attributes=attributes | {"oiio:ColorSpace": color.linear_space})
     lap("write")
     max_blur = max(k.shape[-1] for k in bank.kernels)
     return FrameReport(len(bank.diopters), bank.step_diopters, float(max_blur), seconds)

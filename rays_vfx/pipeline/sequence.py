@@ -7,7 +7,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 from rays_vfx.errors import InputError
-from rays_vfx.io.exr import read_flat, write_like
+from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
+from rays_vfx.io.exr import read_flat, read_parts, write_like
 from rays_vfx.io.sequence import frame_path, is_sequence
 from rays_vfx.pipeline.job import (
     BankCache,
@@ -35,6 +36,7 @@ class SequenceJob:
     channels: ChannelOptions = ChannelOptions()
     planes: PlaneOptions = PlaneOptions()
     settings: RenderSettings = RenderSettings()
+    color: ColorOptions = ColorOptions()
     banks: BankCache = field(default_factory=BankCache, compare=False)
     spectra: SpectrumCache = field(default_factory=SpectrumCache, compare=False)
 
@@ -46,6 +48,7 @@ def render_sequence(job: SequenceJob) -> Iterator[tuple[int, FrameReport | None]
             f"output {job.output_pattern!r} has no frame pattern (####, %04d or $F4) but {len(job.frames)} frames "
             "are rendered"
         )
+    color = color_for(job)  # every processor the job needs, before frame 1
     for frame in job.frames:
         source = frame_path(job.input_pattern, frame)
         target = frame_path(job.output_pattern, frame)
@@ -58,11 +61,25 @@ def render_sequence(job: SequenceJob) -> Iterator[tuple[int, FrameReport | None]
                 rgba_part=job.channels.rgba_part,
                 depth_part=job.channels.depth_part,
             )
-            write_like(flat, flat.rgba, target, attributes={"rays:method": "none (fStop = 0: no depth of field)"})
+            attributes = {"rays:method": "none (fStop = 0: no depth of field)"}
+            if color.display_referred:
+                write_display(target, color.for_display(color.linearise(flat.rgba)), attributes)
+            else:
+                write_like(flat, color.linearise(flat.rgba), target, attributes=attributes)
             yield frame, None
             continue
         report = render_file(
             source, target, optics, depth=job.depth, channels=job.channels, planes=job.planes,
-            settings=job.settings, cache=job.spectra, banks=job.banks,
+            settings=job.settings, cache=job.spectra, banks=job.banks, color=color,
         )  # fmt: skip
         yield frame, report
+
+
+def color_for(job: SequenceJob) -> ColorPipeline:
+    """The job's colour processors, from its options and the first input frame's header."""
+    first = frame_path(job.input_pattern, job.frames[0])
+    parts = read_parts(first, pixels=False)
+    part = next((p for p in parts if job.channels.rgba_part in (None, p.name)), parts[0])
+    value = part.spec.getattribute("oiio:ColorSpace")
+    target = frame_path(job.output_pattern, job.frames[0])
+    return ColorPipeline(job.color, file_colorspace=str(value) if value else None, output_path=target)

@@ -1,0 +1,65 @@
+import numpy as np
+import OpenImageIO as oiio
+import PyOpenColorIO as OCIO
+import pytest
+
+from rays_vfx.cli import main
+from rays_vfx.errors import InputError
+from rays_vfx.io.color import BUILTIN_CONFIG, ColorOptions, ColorPipeline
+from tests.conftest import rgbaz
+
+LENS = ["--focal-length-mm", "50", "--fstop", "2", "--focus-distance-m", "3"]
+
+
+def test_defaults_and_environment(monkeypatch):
+    monkeypatch.delenv("OCIO", raising=False)
+    pipeline = ColorPipeline(ColorOptions(), file_colorspace=None, output_path="out.exr")
+    assert pipeline.config_name == BUILTIN_CONFIG and pipeline.working == "ACEScg"
+    assert pipeline.to_linear is None and not pipeline.display_referred
+    monkeypatch.setenv("OCIO", "ocio://default")
+    assert ColorPipeline(ColorOptions(), file_colorspace=None, output_path="o.exr").config_name == "ocio://default"
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (ColorOptions(config="/no/such/config.ocio"), "cannot be loaded"),
+        (ColorOptions(input_colorspace="Nope"), "input colorspace 'Nope'"),
+        (ColorOptions(display="Nope"), "display 'Nope'"),
+        (ColorOptions(view="Nope"), "view 'Nope'"),
+    ],
+)
+def test_bad_names_fail_before_any_frame(options, message):
+    with pytest.raises(InputError, match=message):
+        ColorPipeline(options, file_colorspace=None, output_path="out.png")
+
+
+def test_display_encoded_input_is_linearised_before_the_blur():
+    pipeline = ColorPipeline(ColorOptions(input_colorspace="sRGB Encoded Rec.709 (sRGB)"), file_colorspace=None,
+                             output_path="out.exr")  # fmt: skip
+    grey = np.full((2, 2, 4), 0.5, np.float32)
+    grey[..., 3] = 1
+    linear = pipeline.linearise(grey)
+    assert np.allclose(linear[..., :3], 0.2140, atol=2e-3)  # sRGB 0.5 → 0.214 linear; grey stays grey in ACEScg
+    assert pipeline.linear_space == "ACEScg"
+
+
+def test_png_output_is_display_referred_and_exr_is_tagged(write_exr, tmp_path):
+    rgba = np.full((24, 32, 4), 0.18, np.float32)
+    rgba[..., 3] = 1
+    depth = np.full((24, 32), 1.0, np.float32)
+    path = write_exr("grey.exr", rgbaz(rgba, depth))
+    assert main(["render", str(path), "-o", str(tmp_path / "grey.png"), *LENS]) == 0
+    png = oiio.ImageBuf(str(tmp_path / "grey.png"))
+    assert png.spec().format == oiio.UINT8
+    config = OCIO.Config.CreateFromFile(BUILTIN_CONFIG)
+    display = config.getDefaultDisplay()
+    processor = config.getProcessor("ACEScg", display, config.getDefaultView(display), OCIO.TRANSFORM_DIR_FORWARD)
+    expected = np.array([[[0.18, 0.18, 0.18, 1.0]]], np.float32)
+    processor.getDefaultCPUProcessor().applyRGBA(expected)
+    assert np.allclose(png.get_pixels(oiio.FLOAT)[12, 16, :3], expected[0, 0, :3], atol=1 / 255)
+    assert main(["render", str(path), "-o", str(tmp_path / "grey.exr"), *LENS]) == 0
+    exr = oiio.ImageInput.open(str(tmp_path / "grey.exr"))
+    tagged = exr.spec().getattribute("oiio:ColorSpace")  # OpenImageIO may store the interop id (lin_ap1_scene)
+    assert config.getColorSpace(tagged).getName() == "ACEScg"
+    exr.close()
