@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from rays_vfx import __version__
 from rays_vfx.dpsf import METHODS, eye_bank
@@ -94,6 +95,7 @@ def _parser() -> argparse.ArgumentParser:
     planes.add_argument("--plane-step-d", type=float, default=0.25, help="eye: plane spacing in diopters")
     planes.add_argument("--max-planes", type=int, default=256)
     planes.add_argument("--no-fill", action="store_true", help="no occlusion fill (plain layered blur)")
+    render.add_argument("--overwrite", action="store_true", help="render every frame (default: skip up-to-date ones)")
     _add_channel_flags(render)
     color = render.add_argument_group("colour (OpenColorIO)")
     color.add_argument("--ocio", help="OCIO config (default: $OCIO, else ocio://studio-config-latest)")
@@ -204,6 +206,7 @@ def _render(args: argparse.Namespace) -> None:
         "planes": PlaneOptions(coc_step_px=args.coc_step_px, max_planes=args.max_planes),
         "settings": RenderSettings(fill_occluded=not args.no_fill),
         "color": ColorOptions(args.ocio, args.input_colorspace, args.display, args.view),
+        "overwrite": args.overwrite,
     }
     usd = args.usd or (Path(args.input) if Path(args.input).suffix in (".usd", ".usda", ".usdc") else None)
     if usd is None:
@@ -218,13 +221,15 @@ def _render(args: argparse.Namespace) -> None:
         base = SequenceJob("" if args.usd is None else args.input, args.output or "", [], lambda _f: None, **options)
         job = usd_sequence_job(usd, base, camera=args.camera, eye=args.eye_prim, frames=args.frames,
                                plane_step_diopters=args.plane_step_d)  # fmt: skip
-    for frame, report in render_sequence(job):
+    frames = tqdm(render_sequence(job), total=len(job.frames), unit="frame", disable=len(job.frames) < 2, leave=False)
+    for frame, status, report in frames:
         target = frame_path(job.output_pattern, frame)
         if report is None:
-            print(f"{target}: fStop = 0, no depth of field: passed through")
+            reason = "fStop = 0, no depth of field: passed through" if status == "passed through" else "up to date"
+            frames.write(f"{target}: {reason}")
             continue
         timing = ", ".join(f"{k} {v:.2f}s" for k, v in report.seconds.items())
-        print(
+        frames.write(
             f"{target}: {report.planes} planes, {report.step_diopters:.4f} D apart, "
             f"largest kernel {report.largest_kernel_px:.0f} px ({timing})"
         )

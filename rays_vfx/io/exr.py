@@ -334,3 +334,19 @@ def write_parts(out_path: Path, specs: Sequence[oiio.ImageSpec], pixels: Sequenc
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def recorded_attribute(path: Path | str, name: str) -> str | None:
+    """A header attribute of an existing image of any format OpenImageIO reads (None if absent or unreadable)."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        oiio.geterror()  # clear it: an unreadable old output is simply rendered again
+        return None
+    try:
+        value = inp.spec().getattribute(name)
+        return None if value is None else str(value)
+    finally:
+        inp.close()

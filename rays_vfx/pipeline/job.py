@@ -186,6 +186,7 @@ def render_file(
     cache: SpectrumCache | None = None,
     banks: BankCache | None = None,
     color: ColorPipeline | None = None,
+    attributes: dict[str, str | float | int] | None = None,
 ) -> FrameReport:
     """Defocus one EXR frame through a thin lens or an eye and write it in the input's channel layout."""
     clock = time.perf_counter()
@@ -211,7 +212,7 @@ def render_file(
     lap("bank")
     result = defocus(color.linearise(frame.rgba), depth_m, bank, settings, cache)
     lap("defocus")
-    attributes = optics_attributes(optics, bank) | {"rays:color": color.describe()}
+    attributes = optics_attributes(optics, bank) | {"rays:color": color.describe()} | (attributes or {})
     if color.display_referred:
         write_display(out_path, color.for_display(result), attributes)
     else:

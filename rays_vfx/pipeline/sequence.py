@@ -1,14 +1,23 @@
 """Frame sequences: one optics per frame (a rack focus, an eye accommodating), frames rendered one by one, DPSF
-banks reused while the optics and the planes stay the same."""
+banks reused while the optics and the planes stay the same.
+
+Resume: every output frame records ``rays:jobHash``, a hash of its input file's bytes, its optics and every
+setting that changes pixels, and the software version. A rerun skips frames whose output already carries the
+same hash (frames are written atomically, so an existing output is complete) and renders the others; a crash
+leaves at most a hidden temporary file, which is removed. ``overwrite`` renders everything again.
+"""
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 
-from rays_vfx.errors import InputError
+from rays_vfx import __version__
+from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
-from rays_vfx.io.exr import read_flat, read_parts, write_like
+from rays_vfx.io.exr import read_flat, read_parts, recorded_attribute, write_like
 from rays_vfx.io.sequence import frame_path, is_sequence
 from rays_vfx.pipeline.job import (
     BankCache,
@@ -37,12 +46,14 @@ class SequenceJob:
     planes: PlaneOptions = PlaneOptions()
     settings: RenderSettings = RenderSettings()
     color: ColorOptions = ColorOptions()
+    overwrite: bool = False
     banks: BankCache = field(default_factory=BankCache, compare=False)
     spectra: SpectrumCache = field(default_factory=SpectrumCache, compare=False)
 
 
-def render_sequence(job: SequenceJob) -> Iterator[tuple[int, FrameReport | None]]:
-    """Render frame by frame, yielding (frame, report); the report is None for a passed-through frame."""
+def render_sequence(job: SequenceJob) -> Iterator[tuple[int, str, FrameReport | None]]:
+    """Render frame by frame, yielding (frame, status, report): status is "rendered", "passed through" (no depth
+    of field; report None) or "up to date" (resumed; report None)."""
     if len(job.frames) > 1 and not is_sequence(job.output_pattern):
         raise InputError(
             f"output {job.output_pattern!r} has no frame pattern (####, %04d or $F4) but {len(job.frames)} frames "
@@ -52,7 +63,13 @@ def render_sequence(job: SequenceJob) -> Iterator[tuple[int, FrameReport | None]
     for frame in job.frames:
         source = frame_path(job.input_pattern, frame)
         target = frame_path(job.output_pattern, frame)
+        remove_stale_temporaries(target)
         optics = job.optics_at(frame)
+        key = job_hash(job, source, optics, color)
+        if not job.overwrite and recorded_attribute(target, "rays:jobHash") == key:
+            yield frame, "up to date", None
+            continue
+        attributes = {"rays:jobHash": key, "rays:inputHash": file_hash(source)}
         if optics is None:
             flat = read_flat(
                 source,
@@ -61,18 +78,43 @@ def render_sequence(job: SequenceJob) -> Iterator[tuple[int, FrameReport | None]
                 rgba_part=job.channels.rgba_part,
                 depth_part=job.channels.depth_part,
             )
-            attributes = {"rays:method": "none (fStop = 0: no depth of field)"}
+            attributes["rays:method"] = "none (fStop = 0: no depth of field)"
             if color.display_referred:
                 write_display(target, color.for_display(color.linearise(flat.rgba)), attributes)
             else:
                 write_like(flat, color.linearise(flat.rgba), target, attributes=attributes)
-            yield frame, None
+            yield frame, "passed through", None
             continue
         report = render_file(
             source, target, optics, depth=job.depth, channels=job.channels, planes=job.planes,
-            settings=job.settings, cache=job.spectra, banks=job.banks, color=color,
+            settings=job.settings, cache=job.spectra, banks=job.banks, color=color, attributes=attributes,
         )  # fmt: skip
-        yield frame, report
+        yield frame, "rendered", report
+
+
+def file_hash(path: Path) -> str:
+    """SHA-1 of a file's bytes."""
+    digest = hashlib.sha1()
+    with open(path, "rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def job_hash(job: SequenceJob, source: Path, optics: FrameOptics | None, color: ColorPipeline) -> str:
+    """Hash of everything that decides a frame's pixels."""
+    if not source.is_file():
+        raise MissingFileError(f"{source}: no such input frame")
+    settings = (repr(optics), job.depth, job.channels, job.planes, job.settings, color.describe(), __version__)
+    return hashlib.sha1((file_hash(source) + repr(settings)).encode()).hexdigest()
+
+
+def remove_stale_temporaries(target: Path) -> None:
+    """Delete temporary files a killed writer left beside ``target`` (their writer's process is gone)."""
+    for stale in target.parent.glob(f".{target.stem}.tmp*{target.suffix}") if target.parent.is_dir() else []:
+        pid = stale.name[len(target.stem) + 5 : -len(target.suffix)]
+        if pid.isdigit() and not Path(f"/proc/{pid}").exists():
+            stale.unlink(missing_ok=True)
 
 
 def color_for(job: SequenceJob) -> ColorPipeline:

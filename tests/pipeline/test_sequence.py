@@ -112,3 +112,26 @@ def test_several_frames_need_an_output_pattern(rack_focus_shot, tmp_path, capsys
     assert main(["render", "--usd", str(shot), str(still), "-o", str(tmp_path / "x.####.exr"), "--frames", "9-x"]) == 2
     assert main(["render", "--usd", str(shot), "--camera", "/Nope", str(still), "-o", "x.exr"]) == 2
     assert "no camera at /Nope" in capsys.readouterr().err
+
+
+def test_rerun_resumes_skipping_complete_frames_and_redoing_the_rest(tmp_path, write_exr):
+    rgba, depth = card_scene(96, 54, cards=CARDS, highlights=0)
+    still = write_exr("scene.exr", rgbaz(rgba, depth))
+    out = str(tmp_path / "out" / "f.####.exr")
+
+    def job(focus_m: float, **options) -> SequenceJob:
+        return SequenceJob(str(still), out, [1, 2, 3], lambda _f: ThinLens(50, 2.0, focus_m, 36), **options)
+
+    assert [status for _, status, _ in render_sequence(job(2.0))] == ["rendered"] * 3
+    first = (tmp_path / "out" / "f.0002.exr").read_bytes()
+    assert [status for _, status, _ in render_sequence(job(2.0))] == ["up to date"] * 3
+    (tmp_path / "out" / "f.0003.exr").write_bytes(first[:100])  # a damaged frame is rendered again
+    stale = tmp_path / "out" / ".f.0001.tmp999999999.exr"  # left by a killed writer
+    stale.write_bytes(b"partial")
+    assert [status for _, status, _ in render_sequence(job(2.0))] == ["up to date", "up to date", "rendered"]
+    assert not stale.exists()
+    assert (tmp_path / "out" / "f.0002.exr").read_bytes() == first  # untouched
+    assert [status for _, status, _ in render_sequence(job(2.5))] == ["rendered"] * 3  # the optics changed
+    assert [status for _, status, _ in render_sequence(job(2.5, overwrite=True))] == ["rendered"] * 3
+    (part,) = read_parts(tmp_path / "out" / "f.0001.exr")
+    assert len(part.spec.getattribute("rays:inputHash")) == 40 and part.spec.getattribute("rays:software")
