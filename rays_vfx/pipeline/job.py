@@ -102,6 +102,17 @@ class BankCache:
         return self._entries[key]
 
 
+def read_frame(path: Path | str, channels: ChannelOptions) -> FlatFrame:
+    """Read a flat EXR frame with the job's channel choices."""
+    return read_flat(
+        path,
+        rgba_layer=channels.rgba_layer,
+        depth_channel=channels.depth_channel,
+        rgba_part=channels.rgba_part,
+        depth_part=channels.depth_part,
+    )
+
+
 def frame_colorspace(frame: FlatFrame) -> str | None:
     """The colorspace the file says its colour is in (OpenImageIO's ``oiio:ColorSpace``), if any."""
     value = frame.parts[frame.layout.color[0].part].spec.getattribute("oiio:ColorSpace")
@@ -198,13 +209,7 @@ def render_file(
         seconds[stage] = now - clock
         clock = now
 
-    frame = read_flat(
-        in_path,
-        rgba_layer=channels.rgba_layer,
-        depth_channel=channels.depth_channel,
-        rgba_part=channels.rgba_part,
-        depth_part=channels.depth_part,
-    )
+    frame = read_frame(in_path, channels)
     depth_m = frame_depth_m(frame, optics, depth)
     color = color or ColorPipeline(ColorOptions(), file_colorspace=frame_colorspace(frame), output_path=out_path)
     lap("read")

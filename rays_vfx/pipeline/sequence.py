@@ -17,7 +17,7 @@ from pathlib import Path
 from rays_vfx import __version__
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
-from rays_vfx.io.exr import read_flat, read_parts, recorded_attribute, write_like
+from rays_vfx.io.exr import read_parts, recorded_attribute, write_like
 from rays_vfx.io.sequence import frame_path, is_sequence
 from rays_vfx.pipeline.job import (
     BankCache,
@@ -26,6 +26,7 @@ from rays_vfx.pipeline.job import (
     FrameOptics,
     FrameReport,
     PlaneOptions,
+    read_frame,
     render_file,
 )
 from rays_vfx.render.composite import RenderSettings
@@ -71,13 +72,7 @@ def render_sequence(job: SequenceJob) -> Iterator[tuple[int, str, FrameReport | 
             continue
         attributes = {"rays:jobHash": key, "rays:inputHash": file_hash(source)}
         if optics is None:
-            flat = read_flat(
-                source,
-                rgba_layer=job.channels.rgba_layer,
-                depth_channel=job.channels.depth_channel,
-                rgba_part=job.channels.rgba_part,
-                depth_part=job.channels.depth_part,
-            )
+            flat = read_frame(source, job.channels)
             attributes["rays:method"] = "none (fStop = 0: no depth of field)"
             if color.display_referred:
                 write_display(target, color.for_display(color.linearise(flat.rgba)), attributes)
