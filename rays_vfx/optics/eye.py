@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -73,7 +74,7 @@ class Eye:
     def accommodation_diopters(self) -> float:
         return 0.0 if math.isinf(self.focus_distance_m) else 1.0 / self.focus_distance_m
 
-    @property
+    @cached_property
     def simulated_wavefront(self) -> Wavefront:
         """The measured wavefront rescaled to the simulation pupil (refuses to enlarge), without piston and tilt:
         they move the image, not its blur, and an aberrometer's tilt is fixation, not optics."""

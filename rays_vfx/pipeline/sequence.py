@@ -66,11 +66,14 @@ def render_sequence(job: SequenceJob) -> Iterator[tuple[int, str, FrameReport | 
         target = frame_path(job.output_pattern, frame)
         remove_stale_temporaries(target)
         optics = job.optics_at(frame)
-        key = job_hash(job, source, optics, color)
+        if not source.is_file():
+            raise MissingFileError(f"{source}: no such input frame")
+        input_hash = file_hash(source)
+        key = job_hash(job, input_hash, optics, color)
         if not job.overwrite and recorded_attribute(target, "rays:jobHash") == key:
             yield frame, "up to date", None
             continue
-        attributes = {"rays:jobHash": key, "rays:inputHash": file_hash(source)}
+        attributes = {"rays:jobHash": key, "rays:inputHash": input_hash}
         if optics is None:
             flat = read_frame(source, job.channels)
             attributes["rays:method"] = "none (fStop = 0: no depth of field)"
@@ -96,12 +99,10 @@ def file_hash(path: Path) -> str:
     return digest.hexdigest()
 
 
-def job_hash(job: SequenceJob, source: Path, optics: FrameOptics | None, color: ColorPipeline) -> str:
-    """Hash of everything that decides a frame's pixels."""
-    if not source.is_file():
-        raise MissingFileError(f"{source}: no such input frame")
+def job_hash(job: SequenceJob, input_hash: str, optics: FrameOptics | None, color: ColorPipeline) -> str:
+    """Hash of everything that decides a frame's pixels: the input's bytes (their hash), optics and settings."""
     settings = (repr(optics), job.depth, job.channels, job.planes, job.settings, color.describe(), __version__)
-    return hashlib.sha1((file_hash(source) + repr(settings)).encode()).hexdigest()
+    return hashlib.sha1((input_hash + repr(settings)).encode()).hexdigest()
 
 
 def remove_stale_temporaries(target: Path) -> None:
