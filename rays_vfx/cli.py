@@ -1,7 +1,8 @@
 """Command line: argument parsing only; the work is done in :mod:`rays_vfx.pipeline`.
 
 Exit codes: 0 success; 1 other rays_vfx error; 2 bad input; 3 missing file; 4 output failed; 70 internal error
-(a bug: please report it with the traceback printed by ``RAYS_DEBUG=1``); 130 interrupted.
+(a bug: please report it with the traceback printed by ``RAYS_DEBUG=1``); 130 interrupted (Ctrl-C or SIGTERM;
+no partial output is left).
 """
 
 from __future__ import annotations
@@ -9,7 +10,9 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -271,8 +274,15 @@ def _compare(args: argparse.Namespace) -> None:
         print(f"{pupil:g} mm: " + ", ".join(f"{v:.3f}" for v in values))
 
 
+def _terminate(signum: int, _frame) -> None:
+    """SIGTERM (a farm stopping the job) unwinds like Ctrl-C: temporary files are removed on the way out."""
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         {"info": _info, "render": _render, "dpsf": _dpsf, "compare-methods": _compare, "contact-sheet": _contact_sheet}[
             args.command

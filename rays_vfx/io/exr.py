@@ -27,6 +27,19 @@ from rays_vfx.errors import InputError, MissingFileError, OutputError
 #: Depth at or beyond this value (in the file's units) means "nothing there": infinitely far.
 FAR_DEPTH_THRESHOLD = 1e9
 
+#: Memory a job may plan to use, in MiB ($RAYS_MEMORY_BUDGET_MB; default 8192). Rendering a frame holds about
+#: WORKING_SET_FACTOR times its decoded float32 size (layers, pyramids, FFT buffers; measured at 4K: 1.8 GiB for
+#: a 141 MiB RGBA frame).
+MEMORY_BUDGET_MB = int(os.environ.get("RAYS_MEMORY_BUDGET_MB", "8192"))
+WORKING_SET_FACTOR = 14
+
+# Limits set after import, in code, so the environment cannot loosen them (reliability_anchors.md §0.2):
+# OpenImageIO rejects a header declaring more than this before allocating anything.
+oiio.attribute("limits:imagesize_MB", MEMORY_BUDGET_MB // 2)
+oiio.attribute("limits:resolution", 32768)
+oiio.attribute("limits:channels", 512)
+oiio.attribute("try_all_readers", 0)  # a file is read by the reader its name and magic choose, or not at all
+
 _COLOR_SUFFIXES = (("R", "G", "B", "A"), ("red", "green", "blue", "alpha"), ("r", "g", "b", "a"))
 _DEPTH_NAMES = ("Z", "depth.Z", "depth", "Depth.Z", "depth.z")
 
@@ -84,9 +97,12 @@ class FlatFrame:
 def _open(path: Path) -> oiio.ImageInput:
     if not path.is_file():
         raise MissingFileError(f"{path}: no such file")
-    inp = oiio.ImageInput.open(str(path))
+    try:
+        inp = oiio.ImageInput.open(str(path))
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: damaged header (text fields are not UTF-8)") from None
     if inp is None:
-        raise InputError(f"{path}: cannot be read as an image: {oiio.geterror().strip() or 'unknown format'}")
+        raise InputError(f"{path}: cannot be read as an image: {library_error(oiio) or 'unknown format'}")
     if inp.format_name() != "openexr":
         inp.close()
         raise InputError(f"{path}: is a {inp.format_name()} file, not OpenEXR")
@@ -97,29 +113,62 @@ def read_parts(path: Path | str, *, pixels: bool = True) -> list[ExrPart]:
     """Read every part's header and, if ``pixels``, all its channels as float32 (H, W, C)."""
     path = Path(path)
     inp = _open(path)
-    parts: list[ExrPart] = []
     try:
-        index = 0
-        while inp.seek_subimage(index, 0):
-            spec = inp.spec()
-            if spec.deep:
-                raise InputError(f"{path}: part {index} is deep; flat input expected here")
-            name = spec.getattribute("name") or spec.getattribute("oiio:subimagename") or f"part{index}"
-            part = ExrPart(index=index, name=str(name), spec=oiio.ImageSpec(spec))
-            if pixels:
-                data = inp.read_image(index, 0, 0, spec.nchannels, "float")
-                if data is None or inp.has_error:
-                    raise InputError(f"{path}: part '{part.name}' is damaged or truncated: {inp.geterror()}")
-                part.pixels = np.ascontiguousarray(
-                    np.asarray(data, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
-                )
-            parts.append(part)
-            index += 1
+        parts = _read_open_parts(inp, path, pixels)
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: damaged header (text fields are not UTF-8)") from None
     finally:
         inp.close()
     if not parts:
         raise InputError(f"{path}: contains no image parts")
     return parts
+
+
+def _read_open_parts(inp: oiio.ImageInput, path: Path, pixels: bool) -> list[ExrPart]:
+    parts: list[ExrPart] = []
+    index = 0
+    while inp.seek_subimage(index, 0):
+        spec = inp.spec()
+        if spec.deep:
+            raise InputError(f"{path}: part {index} is deep; flat input expected here")
+        name = spec.getattribute("name") or spec.getattribute("oiio:subimagename") or f"part{index}"
+        part = ExrPart(index=index, name=str(name), spec=oiio.ImageSpec(spec))
+        if pixels:
+            _check_budget(path, part)
+            data = inp.read_image(index, 0, 0, spec.nchannels, "float")
+            if data is None or inp.has_error:
+                raise InputError(f"{path}: part '{part.name}' is damaged or truncated: {library_error(inp)}")
+            part.pixels = np.ascontiguousarray(
+                np.asarray(data, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
+            )
+        parts.append(part)
+        index += 1
+    return parts
+
+
+def library_error(source) -> str:
+    """OpenImageIO's pending error (from the module or an ImageInput/ImageOutput) as one line; a damaged file
+    can make the message itself undecodable."""
+    try:
+        message = source.geterror()
+    except UnicodeDecodeError:
+        return "(the library's message is not valid text: the file is damaged)"
+    lines: list[str] = []
+    for line in str(message).strip().splitlines():
+        if line.strip() and line.strip() not in lines:
+            lines.append(line.strip())
+    return "; ".join(lines)
+
+
+def _check_budget(path: Path, part: ExrPart) -> None:
+    """Refuse, before allocating, a frame whose render would not fit the memory budget."""
+    spec = part.spec
+    decoded_mb = spec.width * spec.height * spec.nchannels * 4 / 2**20
+    if decoded_mb * WORKING_SET_FACTOR > MEMORY_BUDGET_MB:
+        raise InputError(
+            f"{path}: part '{part.name}' is {spec.width}x{spec.height}x{spec.nchannels}; rendering it needs about "
+            f"{decoded_mb * WORKING_SET_FACTOR:.0f} MiB, over the {MEMORY_BUDGET_MB} MiB budget (RAYS_MEMORY_BUDGET_MB)"
+        )
 
 
 def _part_index(parts: Sequence[ExrPart], name: str | None, path: Path, what: str) -> list[int]:
@@ -321,7 +370,7 @@ def write_parts(out_path: Path, specs: Sequence[oiio.ImageSpec], pixels: Sequenc
     try:
         out = oiio.ImageOutput.create(str(tmp))
         if out is None:
-            raise OutputError(f"{out_path}: cannot create an image writer: {oiio.geterror()}")
+            raise OutputError(f"{out_path}: cannot create an image writer: {library_error(oiio)}")
         ok = out.open(str(tmp), list(specs)) if len(specs) > 1 else out.open(str(tmp), specs[0])
         for index, (spec, data) in enumerate(zip(specs, pixels, strict=True)):
             if index > 0:
@@ -329,8 +378,11 @@ def write_parts(out_path: Path, specs: Sequence[oiio.ImageSpec], pixels: Sequenc
             ok = ok and out.write_image(np.ascontiguousarray(data, dtype=np.float32))
         ok = out.close() and ok
         if not ok:
-            raise OutputError(f"{out_path}: write failed: {out.geterror() or oiio.geterror()}")
-        os.replace(tmp, out_path)
+            raise OutputError(f"{out_path}: write failed: {library_error(out) or library_error(oiio)}")
+        try:
+            os.replace(tmp, out_path)
+        except OSError as error:
+            raise OutputError(f"{out_path}: cannot move the finished frame into place: {error.strerror}") from None
     finally:
         if tmp.exists():
             tmp.unlink()

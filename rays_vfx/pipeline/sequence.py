@@ -60,7 +60,10 @@ def render_sequence(job: SequenceJob) -> Iterator[tuple[int, str, FrameReport | 
             f"output {job.output_pattern!r} has no frame pattern (####, %04d or $F4) but {len(job.frames)} frames "
             "are rendered"
         )
-    color = color_for(job)  # every processor the job needs, before frame 1
+    return _frames(job, color_for(job))  # every check and processor before frame 1, not when iteration starts
+
+
+def _frames(job: SequenceJob, color: ColorPipeline) -> Iterator[tuple[int, str, FrameReport | None]]:
     for frame in job.frames:
         source = frame_path(job.input_pattern, frame)
         target = frame_path(job.output_pattern, frame)
