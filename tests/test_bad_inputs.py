@@ -151,3 +151,21 @@ def test_bad_colour_and_frames(good_exr, tmp_path, capsys):
     out = str(tmp_path / "out.####.exr")
     check_refused(capsys, tmp_path, ["render", str(good_exr), *LENS, "--frames", "10-x", "-o", out], "'10-x'")
     check_refused(capsys, tmp_path, ["render", str(good_exr), *LENS, "--frames", "1-3"], "no frame pattern")
+
+
+def test_usd_layers_outside_the_allowed_folders_are_refused(good_exr, tmp_path, capsys, monkeypatch):
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    (outside / "cam.usda").write_text("#usda 1.0\n")
+    shot_dir = tmp_path / "shot"
+    shot_dir.mkdir()
+    shot = shot_dir / "shot.usda"
+    shot.write_text("#usda 1.0\n(\n    subLayers = [@../elsewhere/cam.usda@]\n)\n")
+    args = ["render", "--usd", str(shot), str(good_exr), "--frames", "1"]
+    check_refused(capsys, tmp_path, args, "outside the allowed folders")
+    monkeypatch.setenv("RAYS_USD_ALLOWED_ROOTS", str(outside))
+    check_refused(capsys, tmp_path, args, "no UsdGeom.Camera")  # allowed now: fails later, for its own reason
+    (shot_dir / "ref.usda").write_text('#usda 1.0\ndef "X" ( references = @/etc/passwd@ ) {}\n')
+    monkeypatch.delenv("RAYS_USD_ALLOWED_ROOTS")
+    check_refused(capsys, tmp_path, ["render", "--usd", str(shot_dir / "ref.usda"), str(good_exr), "--frames", "1"],
+                  "'/etc/passwd'")  # fmt: skip

@@ -58,3 +58,34 @@ def test_sigterm_stops_within_ten_seconds_and_removes_partial_files(big_frame, t
         assert code == 130 and not out.exists()
         assert b"interrupted" in process.stderr.read()
     assert not list(tmp_path.glob(".out*")), "temporary file left behind"
+
+
+def _limit_file_size():  # a full disk, as the writer sees it: writes past 64 KiB fail with EFBIG
+    import resource
+
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
+
+
+def test_a_full_disk_is_reported_not_hidden(big_frame, tmp_path):
+    out = tmp_path / "out.exr"
+    result = subprocess.run(
+        [sys.executable, "-m", "rays_vfx.cli", "render", str(big_frame), "-o", str(out), *LENS],
+        capture_output=True, preexec_fn=_limit_file_size, timeout=60,
+    )  # fmt: skip
+    err = result.stderr.decode().strip()
+    assert result.returncode == 4, err
+    assert err.startswith(f"rays-vfx: error: {out}: write failed") and len(err.splitlines()) == 1
+    assert not out.exists() and not list(tmp_path.glob(".out*"))
+
+
+def test_rerun_is_byte_identical_and_concurrent_writers_do_not_corrupt(big_frame, tmp_path):
+    first, second = tmp_path / "a.exr", tmp_path / "b.exr"
+    for out in (first, second):
+        assert subprocess.run([sys.executable, "-m", "rays_vfx.cli", "render", str(big_frame), "-o", str(out), *LENS],
+                              capture_output=True).returncode == 0  # fmt: skip
+    assert first.read_bytes() == second.read_bytes()
+    shared = tmp_path / "same.exr"
+    writers = [start(big_frame, shared) for _ in range(2)]
+    assert [w.wait(timeout=60) for w in writers] == [0, 0]
+    assert shared.read_bytes() == first.read_bytes()  # whichever rename landed last, the frame is whole

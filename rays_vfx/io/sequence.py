@@ -10,6 +10,9 @@ import fileseq
 
 from rays_vfx.errors import InputError
 
+#: More frames than this in one range is taken for a typo.
+MAX_FRAMES = 1_000_000
+
 _PLACEHOLDER = re.compile(r"#+|@+|%0?\d*d|\$F\d*")
 
 
@@ -36,9 +39,12 @@ def frame_path(pattern: str, frame: int) -> Path:
 def parse_frames(text: str) -> list[int]:
     """Frame numbers of a range expression, in order."""
     try:
-        frames = [int(f) for f in fileseq.FrameSet(str(text).strip())]
-    except (fileseq.ParseException, ValueError) as error:
-        message = str(error).splitlines()[0]
+        frame_set = fileseq.FrameSet(str(text).strip())
+        if len(frame_set) > MAX_FRAMES:
+            raise InputError(f"bad frame range {text!r}: {len(frame_set)} frames, more than {MAX_FRAMES}")
+        frames = [int(f) for f in frame_set]
+    except (fileseq.ParseException, ValueError, ArithmeticError, OverflowError) as error:
+        message = (str(error).splitlines() or [type(error).__name__])[0]
         raise InputError(f"bad frame range {text!r}: {message}") from None
     if not frames:
         raise InputError(f"bad frame range {text!r}: no frames")

@@ -13,6 +13,7 @@ module after a stage was opened is checked and refused.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -85,11 +86,49 @@ class ShotSettings:
     output_colorspace: str
 
 
+def allowed_roots(root_layer: Path) -> list[Path]:
+    """Folders a stage may read layers from: the root layer's own folder, and those in $RAYS_USD_ALLOWED_ROOTS
+    (separated by the OS path separator)."""
+    extra = [Path(p).resolve() for p in os.environ.get("RAYS_USD_ALLOWED_ROOTS", "").split(os.pathsep) if p]
+    return [root_layer.resolve().parent, *extra]
+
+
+def check_layer_paths(path: Path) -> None:
+    """Refuse, before composing, a stage whose sublayers, references or payloads leave the allowed folders
+    (a shot file from elsewhere must not make rays_vfx read arbitrary files)."""
+    roots = allowed_roots(path)
+    pending, seen = [path.resolve()], set()
+    while pending:
+        layer_path = pending.pop()
+        if layer_path in seen:
+            continue
+        seen.add(layer_path)
+        layer = Sdf.Layer.FindOrOpen(str(layer_path))
+        if layer is None:
+            raise InputError(f"{path}: cannot open layer {layer_path}")
+        for asset in layer.GetCompositionAssetDependencies():
+            target = (layer_path.parent / asset).resolve() if not Path(asset).is_absolute() else Path(asset).resolve()
+            if not any(target.is_relative_to(root) for root in roots):
+                raise InputError(
+                    f"{path}: layer {layer_path.name} refers to {asset!r}, outside the allowed folders "
+                    f"({', '.join(str(r) for r in roots)}; extend with RAYS_USD_ALLOWED_ROOTS)"
+                )
+            if target.is_file():
+                pending.append(target)
+
+
 def open_stage(path: Path | str) -> Usd.Stage:
-    """Open a USD layer, with a clear error for a missing or unreadable file."""
+    """Open a USD layer, with a clear error for a missing or unreadable file or one reaching outside the
+    allowed folders."""
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(f"{path}: no such USD file")
+    try:
+        check_layer_paths(path)
+    except InputError:
+        raise
+    except Exception as error:  # pxr raises Tf.ErrorException with a multi-line message
+        raise InputError(f"{path}: cannot be opened as USD: {str(error).strip().splitlines()[-1]}") from None
     try:
         stage = Usd.Stage.Open(str(path))
     except Exception as error:  # pxr raises Tf.ErrorException with a multi-line message
