@@ -30,6 +30,7 @@ from rays_vfx.io.sequence import frame_path, parse_frames
 from rays_vfx.io.wavefront_files import load_wavefront, preset_names
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens
+from rays_vfx.pipeline.distributed import render_on_cluster
 from rays_vfx.pipeline.job import ChannelOptions, DepthOptions, EyeView, PlaneOptions
 from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
 from rays_vfx.pipeline.shot import usd_sequence_job
@@ -76,6 +77,9 @@ def _parser() -> argparse.ArgumentParser:
     shot.add_argument("--camera", help="camera prim path (default: the shot's, or the only camera)")
     shot.add_argument("--eye-prim", help="prim with RaysEyeAPI (default: the shot's, or the camera if it has one)")
     shot.add_argument("--frames", help="frame range, e.g. 1001-1096 or 1001-1096x2")
+    farm = render.add_argument_group("scale-out (Dask distributed)")
+    farm.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://10.0.0.5:8786: frames become tasks")
+    farm.add_argument("--workers", type=int, help="start a local cluster of N worker processes on loopback")
     lens = render.add_argument_group("lens (a camera)")
     lens.add_argument("--focal-length-mm", type=float)
     lens.add_argument("--fstop", type=float, help="f-number N (aperture diameter = f/N)")
@@ -224,6 +228,11 @@ def _render(args: argparse.Namespace) -> None:
         base = SequenceJob("" if args.usd is None else args.input, args.output or "", [], lambda _f: None, **options)
         job = usd_sequence_job(usd, base, camera=args.camera, eye=args.eye_prim, frames=args.frames,
                                plane_step_diopters=args.plane_step_d)  # fmt: skip
+    if args.scheduler or args.workers:
+        done = render_on_cluster(job, scheduler=args.scheduler, workers=args.workers or 0)
+        for frame, status in tqdm(done, total=len(job.frames), unit="frame", leave=False):
+            print(f"{frame_path(job.output_pattern, frame)}: {status}")
+        return
     frames = tqdm(render_sequence(job), total=len(job.frames), unit="frame", disable=len(job.frames) < 2, leave=False)
     for frame, status, report in frames:
         target = frame_path(job.output_pattern, frame)
