@@ -103,6 +103,12 @@ def _parser() -> argparse.ArgumentParser:
     planes.add_argument("--max-planes", type=int, default=256)
     planes.add_argument("--no-fill", action="store_true", help="no occlusion fill (plain layered blur)")
     render.add_argument("--overwrite", action="store_true", help="render every frame (default: skip up-to-date ones)")
+    render.add_argument(
+        "--aovs",
+        choices=("defocus", "passthrough"),
+        default="defocus",
+        help="other channels: defocused like the beauty (IDs/cryptomatte untouched), or all untouched",
+    )
     _add_channel_flags(render)
     color = render.add_argument_group("colour (OpenColorIO)")
     color.add_argument("--ocio", help="OCIO config (default: $OCIO, else ocio://studio-config-latest)")
@@ -214,6 +220,7 @@ def _render(args: argparse.Namespace) -> None:
         "settings": RenderSettings(fill_occluded=not args.no_fill),
         "color": ColorOptions(args.ocio, args.input_colorspace, args.display, args.view),
         "overwrite": args.overwrite,
+        "aov_mode": args.aovs,
     }
     usd = args.usd or (Path(args.input) if Path(args.input).suffix in (".usd", ".usda", ".usdc") else None)
     if usd is None:

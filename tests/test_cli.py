@@ -142,3 +142,26 @@ def test_compare_methods_reports_similarity(tmp_path, capsys):
     assert out.stat().st_size > 10_000 and all(0 <= v <= 1 for v in small + large)
     assert large[0] > small[0]  # a larger pupil is more geometric: diffraction matters less
     assert min(large) > 0.85
+
+
+def test_aovs_are_defocused_with_the_beauty_and_ids_pass_through(write_exr, tmp_path):
+    rgba, depth = card_scene(96, 54)
+    channels = rgbaz(rgba, depth)
+    channels |= {"diffuse.R": rgba[..., 0] * 0.5, "diffuse.G": rgba[..., 1] * 0.5, "diffuse.B": rgba[..., 2] * 0.5}
+    object_id = np.floor(depth).astype(np.float32)
+    channels |= {"crypto00.R": object_id, "objectId": object_id}
+    path = write_exr("aov.exr", channels)
+    out = tmp_path / "out.exr"
+    assert main(["render", str(path), "-o", str(out), *LENS_FLAGS]) == 0
+    (part,) = read_parts(out)
+    get = lambda name: part.pixels[..., part.channel_names.index(name)]  # noqa: E731
+    assert np.allclose(get("diffuse.R"), 0.5 * get("R"), rtol=2e-3, atol=2e-3)  # half floats: the beauty's weights
+    assert np.allclose(get("diffuse.B"), 0.5 * get("B"), rtol=2e-3, atol=2e-3)
+    assert not np.allclose(get("diffuse.G"), rgba[..., 1] * 0.5, atol=1e-2)  # it really was blurred
+    assert np.array_equal(get("crypto00.R"), object_id) and np.array_equal(get("objectId"), object_id)
+    passthrough = tmp_path / "pass.exr"
+    assert main(["render", str(path), "-o", str(passthrough), *LENS_FLAGS, "--aovs", "passthrough"]) == 0
+    (kept,) = read_parts(passthrough)
+    assert np.allclose(
+        kept.pixels[..., kept.channel_names.index("diffuse.G")], rgba[..., 1] * 0.5, rtol=1e-3, atol=1e-3
+    )

@@ -315,6 +315,27 @@ def read_flat(
     return FlatFrame(path=path, parts=parts, layout=layout, rgba=rgba, depth_raw=channel(layout.depth).copy())
 
 
+#: Channel names that carry identities, not light: passed through untouched (cryptomatte, object/material IDs).
+_ID_CHANNEL = re.compile(r"(crypto|(^|[._])id([._]|$)|objectid|materialid|object_id|material_id)", re.IGNORECASE)
+
+
+def aov_channels(frame: FlatFrame) -> list[ChannelRef]:
+    """Channels other than colour, alpha and depth in parts the size of the colour's: the AOVs to defocus with
+    the beauty's plane weights. ID and cryptomatte channels are left out (passed through untouched)."""
+    layout = frame.layout
+    taken = {*layout.color, layout.depth, *([layout.alpha] if layout.alpha else [])}
+    size = frame.rgba.shape[:2]
+    refs = []
+    for part in frame.parts:
+        if part.pixels is None or part.pixels.shape[:2] != size:
+            continue
+        for index, name in enumerate(part.channel_names):
+            ref = ChannelRef(part.index, index, name)
+            if ref not in taken and not _ID_CHANNEL.search(name) and not name.endswith(("ZBack", "depth.Z")):
+                refs.append(ref)
+    return refs
+
+
 def depth_to_metres(depth_raw: np.ndarray, alpha: np.ndarray, *, unit_m: float, path: Path) -> np.ndarray:
     """Validate a depth pass and scale it to metres; ≥ 1e9, +inf or zero alpha become +inf (infinitely far).
 
@@ -338,14 +359,18 @@ def write_like(
     out_path: Path | str,
     *,
     attributes: Mapping[str, str | float | int] | None = None,
+    channels: Mapping[ChannelRef, np.ndarray] | None = None,
 ) -> None:
-    """Write ``rgba`` into the input's channel layout (every other channel passed through) at ``out_path``.
+    """Write ``rgba`` into the input's channel layout at ``out_path``; ``channels`` replace other channels (the
+    defocused AOVs); every remaining channel is passed through.
 
     The file is written under a temporary name in the same folder and renamed, so a reader never sees a
     partial frame and a failed write leaves nothing behind.
     """
     out_path = Path(out_path)
     pixels = [p.pixels.copy() for p in frame.parts]  # type: ignore[union-attr]
+    for ref, values in (channels or {}).items():
+        pixels[ref.part][:, :, ref.channel] = values
     for k, ref in enumerate(frame.layout.color):
         pixels[ref.part][:, :, ref.channel] = rgba[:, :, k]
     if frame.layout.alpha:

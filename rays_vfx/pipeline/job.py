@@ -16,7 +16,7 @@ from rays_vfx.dpsf import eye_bank
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
 from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
-from rays_vfx.io.exr import FlatFrame, depth_to_metres, read_flat, write_like
+from rays_vfx.io.exr import ChannelRef, FlatFrame, aov_channels, depth_to_metres, read_flat, write_like
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens, planar_depth_from_ray_distance
 from rays_vfx.render.composite import RenderSettings, defocus
@@ -24,6 +24,9 @@ from rays_vfx.render.convolve import SpectrumCache
 from rays_vfx.render.planes import inverse_depth, visible_range_diopters
 
 DepthKind = Literal["planar", "distance"]
+#: What happens to channels other than colour, alpha and depth: "defocus" (ID and cryptomatte channels are still
+#: passed through) or "passthrough" (all untouched).
+AovMode = Literal["defocus", "passthrough"]
 
 
 @dataclass(frozen=True)
@@ -185,6 +188,26 @@ def optics_attributes(optics: FrameOptics, bank: DpsfBank) -> dict[str, str | fl
     }
 
 
+def defocus_aovs(
+    frame: FlatFrame, depth_m: np.ndarray, bank: DpsfBank, settings: RenderSettings, cache: SpectrumCache | None
+) -> dict[ChannelRef, np.ndarray]:
+    """Defocus the frame's AOVs with exactly the beauty's planes, weights, fill and coverage: three channels at a
+    time ride in the colour slots beside the beauty's own alpha and depth."""
+    refs = aov_channels(frame)
+    alpha = frame.rgba[..., 3]
+    out: dict[ChannelRef, np.ndarray] = {}
+    for start in range(0, len(refs), 3):
+        group = refs[start : start + 3]
+        stack = np.zeros_like(frame.rgba)
+        for k, ref in enumerate(group):
+            stack[..., k] = frame.parts[ref.part].pixels[..., ref.channel]  # type: ignore[index]
+        stack[..., 3] = alpha
+        blurred = defocus(stack, depth_m, bank, settings, cache)
+        for k, ref in enumerate(group):
+            out[ref] = blurred[..., k]
+    return out
+
+
 def render_file(
     in_path: Path | str,
     out_path: Path | str,
@@ -198,6 +221,7 @@ def render_file(
     banks: BankCache | None = None,
     color: ColorPipeline | None = None,
     attributes: dict[str, str | float | int] | None = None,
+    aov_mode: AovMode = "defocus",
 ) -> FrameReport:
     """Defocus one EXR frame through a thin lens or an eye and write it in the input's channel layout."""
     clock = time.perf_counter()
@@ -216,12 +240,14 @@ def render_file(
     bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks)
     lap("bank")
     result = defocus(color.linearise(frame.rgba), depth_m, bank, settings, cache)
+    aovs = defocus_aovs(frame, depth_m, bank, settings, cache) if aov_mode == "defocus" else {}
     lap("defocus")
     attributes = optics_attributes(optics, bank) | {"rays:color": color.describe()} | (attributes or {})
     if color.display_referred:
         write_display(out_path, color.for_display(result), attributes)
     else:
-        write_like(frame, result, out_path, attributes=attributes | {"oiio:ColorSpace": color.linear_space})
+        write_like(frame, result, out_path, attributes=attributes | {"oiio:ColorSpace": color.linear_space},
+                   channels=aovs)  # fmt: skip
     lap("write")
     max_blur = max(k.shape[-1] for k in bank.kernels)
     return FrameReport(len(bank.diopters), bank.step_diopters, float(max_blur), seconds)

@@ -20,6 +20,7 @@ from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
 from rays_vfx.io.exr import read_parts, recorded_attribute, write_like
 from rays_vfx.io.sequence import frame_path, is_sequence
 from rays_vfx.pipeline.job import (
+    AovMode,
     BankCache,
     ChannelOptions,
     DepthOptions,
@@ -48,6 +49,7 @@ class SequenceJob:
     settings: RenderSettings = RenderSettings()
     color: ColorOptions = ColorOptions()
     overwrite: bool = False
+    aov_mode: AovMode = "defocus"
     banks: BankCache = field(default_factory=BankCache, compare=False)
     spectra: SpectrumCache = field(default_factory=SpectrumCache, compare=False)
 
@@ -89,6 +91,7 @@ def _frames(job: SequenceJob, color: ColorPipeline) -> Iterator[tuple[int, str, 
         report = render_file(
             source, target, optics, depth=job.depth, channels=job.channels, planes=job.planes,
             settings=job.settings, cache=job.spectra, banks=job.banks, color=color, attributes=attributes,
+            aov_mode=job.aov_mode,
         )  # fmt: skip
         yield frame, "rendered", report
 
@@ -104,7 +107,8 @@ def file_hash(path: Path) -> str:
 
 def job_hash(job: SequenceJob, input_hash: str, optics: FrameOptics | None, color: ColorPipeline) -> str:
     """Hash of everything that decides a frame's pixels: the input's bytes (their hash), optics and settings."""
-    settings = (repr(optics), job.depth, job.channels, job.planes, job.settings, color.describe(), __version__)
+    settings = (repr(optics), job.depth, job.channels, job.planes, job.settings, job.aov_mode, color.describe(),
+                __version__)  # fmt: skip
     return hashlib.sha1((input_hash + repr(settings)).encode()).hexdigest()
 
 
