@@ -31,6 +31,7 @@ from rays_vfx.io.wavefront_files import load_wavefront, preset_names
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.distributed import render_on_cluster
+from rays_vfx.pipeline.graph import load_graph
 from rays_vfx.pipeline.job import ChannelOptions, DepthOptions, EyeView, PlaneOptions
 from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
 from rays_vfx.pipeline.shot import usd_sequence_job
@@ -125,6 +126,10 @@ def _parser() -> argparse.ArgumentParser:
     dpsf.add_argument("--far-d", type=float, default=0.0, help="farthest plane, diopters (default 0 = infinity)")
     dpsf.add_argument("--plane-step-d", type=float, default=0.25)
     dpsf.add_argument("-o", "--output", type=Path, required=True, help="bank EXR; PNGs are written beside it")
+
+    run = sub.add_parser("run", help="run a node graph (JSON, schema rays_vfx.Graph.1) frame by frame")
+    run.add_argument("graph", type=Path)
+    run.add_argument("--frames", default="1", help="frame range")
 
     sheet = sub.add_parser("contact-sheet", help="a PNG of thumbnails of a frame sequence (sRGB preview)")
     sheet.add_argument("pattern", help="EXR frame pattern (####, %%04d, $F4)")
@@ -270,6 +275,12 @@ def _dpsf(args: argparse.Namespace) -> None:
           f"{pitch * 180 * 60 / 3.141592653589793:.3f} arcmin/px; {description}")  # fmt: skip
 
 
+def _run(args: argparse.Namespace) -> None:
+    graph = load_graph(args.graph)
+    for frame, outputs in graph.run(parse_frames(args.frames)):
+        print(f"frame {frame}: " + ", ".join(f"{name} → {value}" for name, value in outputs.items()))
+
+
 def _contact_sheet(args: argparse.Namespace) -> None:
     images = []
     for frame in parse_frames(args.frames):
@@ -300,9 +311,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminate)
     try:
-        {"info": _info, "render": _render, "dpsf": _dpsf, "compare-methods": _compare, "contact-sheet": _contact_sheet}[
-            args.command
-        ](args)
+        {
+            "info": _info,
+            "render": _render,
+            "dpsf": _dpsf,
+            "compare-methods": _compare,
+            "contact-sheet": _contact_sheet,
+            "run": _run,
+        }[args.command](args)
     except RaysError as error:
         print(f"rays-vfx: error: {error}", file=sys.stderr)
         return error.exit_code

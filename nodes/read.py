@@ -1,0 +1,45 @@
+"""Read: an EXR frame (or a still) with its depth options."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from rays_vfx.io.exr import FlatFrame, read_flat
+from rays_vfx.io.sequence import frame_path, is_sequence
+from rays_vfx.pipeline.job import DepthOptions
+from rays_vfx.pipeline.node import Node, Plug
+
+
+@dataclass(frozen=True)
+class Plate:
+    """A read frame and how to read its depth pass."""
+
+    frame: FlatFrame
+    depth: DepthOptions
+
+
+class Read(Node):
+    """Read a sharp scene-linear EXR with depth; the path may be a frame pattern (####, %04d, $F4) or a still."""
+
+    plugs = {
+        "path": Plug(str, "", "EXR file or frame pattern"),
+        "rgba_layer": Plug(str, None, "colour layer prefix; None auto-detects"),
+        "depth_channel": Plug(str, None, "depth channel name; None auto-detects"),
+        "depth_kind": Plug(str, "planar", "'planar' Z or 'distance' from the camera"),
+        "depth_unit_m": Plug(float, 1.0, "metres per depth unit"),
+    }
+
+    def depends_on_frame(self) -> bool:
+        return is_sequence(self.params["path"])
+
+    def hash(self, frame: int, input_hashes) -> str:  # the file's identity is part of the output's
+        source = frame_path(self.params["path"], frame)
+        stamp = source.stat() if source.is_file() else None
+        base = super().hash(frame, input_hashes)
+        return f"{base}:{stamp.st_size}:{stamp.st_mtime_ns}" if stamp else base
+
+    def compute(self, inputs: dict[str, Any], frame: int) -> Plate:
+        flat = read_flat(frame_path(self.params["path"], frame), rgba_layer=self.params["rgba_layer"],
+                         depth_channel=self.params["depth_channel"])  # fmt: skip
+        return Plate(flat, DepthOptions(kind=self.params["depth_kind"], unit_m=self.params["depth_unit_m"]))

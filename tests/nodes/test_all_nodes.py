@@ -1,0 +1,96 @@
+"""Meta-tests over every discovered node (after Gaffer's GafferTest.TestCase): constructs with defaults, is
+documented, and its hash changes when any plug changes; plus plugin discovery and a graph run."""
+
+import json
+import logging
+
+import numpy as np
+import pytest
+
+from rays_vfx.cli import main
+from rays_vfx.io.exr import read_parts
+from rays_vfx.pipeline.node import Node, discover_nodes
+from rays_vfx.synthetic import card_scene
+from tests.conftest import rgbaz
+
+BUILT_INS = ["Camera", "ColorTransform", "DPSFBank", "Defocus", "Eye", "Read", "Write"]
+NODES = discover_nodes()
+
+
+def test_built_in_nodes_are_found_through_the_entry_point_group():
+    assert set(BUILT_INS) <= set(NODES)
+
+
+@pytest.mark.parametrize("name", BUILT_INS)
+def test_node_constructs_with_defaults_and_is_documented(name):
+    node = NODES[name]()
+    assert isinstance(node, Node) and set(node.params) == set(node.plugs)
+    assert (type(node).__doc__ or "").strip(), f"{name} has no description"
+    for plug_name, plug in node.plugs.items():
+        assert plug.doc.strip(), f"{name}.{plug_name} is undocumented"
+
+
+def _other_value(plug):
+    if plug.type is bool:
+        return not plug.default
+    if plug.type in (int, float):
+        return plug.type((plug.default or 0) + 1)
+    return f"{plug.default or ''}-changed"
+
+
+@pytest.mark.parametrize("name", BUILT_INS)
+def test_hash_changes_with_every_plug(name):
+    node_type = NODES[name]
+    base = node_type().hash(1, {"x": "upstream"})
+    for plug_name, plug in node_type.plugs.items():
+        changed = node_type(**{plug_name: _other_value(plug)})
+        assert changed.hash(1, {"x": "upstream"}) != base, f"{name}.{plug_name} does not reach the hash"
+    assert node_type().hash(1, {"x": "other upstream"}) != base
+
+
+def test_broken_plugins_are_logged_and_skipped(tmp_path, monkeypatch, caplog):
+    manifest = tmp_path / "manifest.json"
+    manifest.write_text(json.dumps({"nodes": {"Broken": "no_such_module:Node", "NotANode": "json:dumps",
+                                              "Extra": "nodes.read:Read"}}))  # fmt: skip
+    monkeypatch.setenv("RAYS_NODE_MANIFESTS", f"{manifest}:{tmp_path / 'missing.json'}")
+    with caplog.at_level(logging.WARNING, logger="rays_vfx.nodes"):
+        found = discover_nodes()
+    assert "Extra" in found and "Broken" not in found and "NotANode" not in found
+    assert set(BUILT_INS) <= set(found)
+    assert "Broken" in caplog.text and "missing.json" in caplog.text
+
+
+def test_a_graph_renders_like_the_command_line(write_exr, tmp_path, capsys):
+    rgba, depth = card_scene(96, 54)
+    still = write_exr("still.exr", rgbaz(rgba, depth))
+    graph = {
+        "schema": "rays_vfx.Graph.1",
+        "nodes": {
+            "read": {"type": "Read", "params": {"path": "still.exr"}},
+            "lens": {"type": "Camera", "params": {"focal_length_mm": 50, "f_number": 1.4, "focus_distance_m": 3}},
+            "bank": {"type": "DPSFBank", "inputs": {"optics": "lens", "plate": "read"}},
+            "defocus": {"type": "Defocus", "inputs": {"plate": "read", "bank": "bank", "optics": "lens"}},
+            "write": {"type": "Write", "params": {"path": "graph.####.exr"},
+                      "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"}},
+        },
+        "outputs": ["write"],
+    }  # fmt: skip
+    (tmp_path / "graph.json").write_text(json.dumps(graph))
+    assert main(["run", str(tmp_path / "graph.json"), "--frames", "1-2"]) == 0
+    assert "frame 2: write →" in capsys.readouterr().out
+    flags = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3"]
+    assert main(["render", str(still), "-o", str(tmp_path / "cli.exr"), *flags]) == 0
+    ours, cli = read_parts(tmp_path / "graph.0002.exr")[0], read_parts(tmp_path / "cli.exr")[0]
+    assert np.array_equal(ours.pixels, cli.pixels)
+
+
+def test_bad_graphs_name_the_problem(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"schema": "rays_vfx.Graph.1", "nodes": {"x": {"type": "Nope"}}}))
+    assert main(["run", str(bad)]) == 2
+    assert "node 'x' has unknown type 'Nope'" in capsys.readouterr().err
+    bad.write_text(json.dumps({"schema": "rays_vfx.Graph.1", "nodes": {"d": {"type": "Defocus", "inputs": {}}}}))
+    assert main(["run", str(bad)]) == 2
+    assert "needs inputs" in capsys.readouterr().err
+    bad.write_text(json.dumps({"schema": "other"}))
+    assert main(["run", str(bad)]) == 2
