@@ -25,6 +25,7 @@ from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.bank_file import write_bank
 from rays_vfx.errors import InputError, RaysError
 from rays_vfx.io.color import ColorOptions
+from rays_vfx.io.deep import is_deep, read_deep
 from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_flat, read_parts
 from rays_vfx.io.sequence import frame_path, parse_frames
 from rays_vfx.io.wavefront_files import load_wavefront, preset_names
@@ -152,6 +153,13 @@ def _channels(args: argparse.Namespace) -> ChannelOptions:
 
 
 def _info(args: argparse.Namespace) -> None:
+    if is_deep(args.file):
+        deep = read_deep(args.file)
+        counts = np.bincount(deep.pixel, minlength=deep.height * deep.width)
+        print(f"deep image {deep.width}x{deep.height}: {len(deep.z)} samples, {deep.samples_per_pixel:.2f} per pixel "
+              f"(max {counts.max()}), {int(np.count_nonzero(deep.zback > deep.z))} volumetric")  # fmt: skip
+        print(f"depth range: {deep.z.min():.6g} .. {deep.zback.max():.6g}")
+        return
     parts = read_parts(args.file)
     for part in parts:
         spec = part.spec

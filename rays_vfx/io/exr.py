@@ -427,3 +427,17 @@ def recorded_attribute(path: Path | str, name: str) -> str | None:
         return None if value is None else str(value)
     finally:
         inp.close()
+
+
+def write_rgba_z(
+    path: Path | str, rgba: np.ndarray, z: np.ndarray, attributes: Mapping[str, str | float | int]
+) -> None:
+    """Write a new flat EXR: R G B A as half, Z as float (inf where nothing was seen), atomically."""
+    height, width = z.shape
+    spec = oiio.ImageSpec(width, height, 5, oiio.HALF)
+    spec.channelnames = ("R", "G", "B", "A", "Z")
+    spec.channelformats = (oiio.HALF,) * 4 + (oiio.FLOAT,)
+    spec.attribute("compression", "zip")
+    for key, value in attributes.items():
+        spec.attribute(key, value)
+    write_parts(Path(path), [spec], [np.concatenate([rgba, z[..., None]], axis=-1)])

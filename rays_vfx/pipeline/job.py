@@ -15,12 +15,23 @@ from rays_vfx import __version__
 from rays_vfx.dpsf import eye_bank
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
+from rays_vfx.errors import InputError
 from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
-from rays_vfx.io.exr import ChannelRef, FlatFrame, aov_channels, depth_to_metres, read_flat, write_like
+from rays_vfx.io.deep import is_deep, read_deep
+from rays_vfx.io.exr import (
+    ChannelRef,
+    FlatFrame,
+    aov_channels,
+    depth_to_metres,
+    read_flat,
+    write_like,
+    write_rgba_z,
+)
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens, planar_depth_from_ray_distance
 from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.convolve import SpectrumCache
+from rays_vfx.render.deep import defocus_deep
 from rays_vfx.render.planes import inverse_depth, visible_range_diopters
 
 DepthKind = Literal["planar", "distance"]
@@ -141,10 +152,13 @@ def frame_bank(
     alpha: np.ndarray,
     planes: PlaneOptions,
     banks: BankCache | None = None,
+    *,
+    width: int | None = None,
 ) -> DpsfBank:
     """Planes uniform in diopters over the frame's visible depths, anchored on the focus (a lens's focus, an
-    eye's accommodation), and their kernels. A lens spaces them by blur steps, an eye by ``plane_step_diopters``."""
-    width = depth_m.shape[1]
+    eye's accommodation), and their kernels. A lens spaces them by blur steps, an eye by ``plane_step_diopters``.
+    ``width`` is the frame's (default: ``depth_m``'s, which for deep samples is just a list of depths)."""
+    width = width or depth_m.shape[1]
     far, near = visible_range_diopters(inverse_depth(depth_m), alpha)
     if isinstance(optics, ThinLens):
         step = plane_step_diopters(optics, width, planes.coc_step_px)
@@ -233,6 +247,8 @@ def render_file(
         seconds[stage] = now - clock
         clock = now
 
+    if is_deep(in_path):
+        return render_deep_file(in_path, out_path, optics, depth, planes, settings, cache, banks, color, attributes)
     frame = read_frame(in_path, channels)
     depth_m = frame_depth_m(frame, optics, depth)
     color = color or ColorPipeline(ColorOptions(), file_colorspace=frame_colorspace(frame), output_path=out_path)
@@ -251,3 +267,41 @@ def render_file(
     lap("write")
     max_blur = max(k.shape[-1] for k in bank.kernels)
     return FrameReport(len(bank.diopters), bank.step_diopters, float(max_blur), seconds)
+
+
+def render_deep_file(
+    in_path: Path | str,
+    out_path: Path | str,
+    optics: FrameOptics,
+    depth: DepthOptions,
+    planes: PlaneOptions,
+    settings: RenderSettings,
+    cache: SpectrumCache | None,
+    banks: BankCache | None,
+    color: ColorPipeline | None,
+    attributes: dict[str, str | float | int] | None,
+) -> FrameReport:
+    """Defocus a deep EXR (exact occlusion from its samples) into a flat RGBA + Z EXR (Z: the nearest sample)."""
+    start = time.perf_counter()
+    if depth.kind != "planar":
+        raise InputError(f"{in_path}: deep input needs planar depth (Z/ZBack), not --depth-kind {depth.kind}")
+    deep = read_deep(in_path, depth_unit_m=depth.unit_m)
+    color = color or ColorPipeline(ColorOptions(), file_colorspace=None, output_path=out_path)
+    deep.rgba = color.linearise(deep.rgba[None])[0]
+    read_s = time.perf_counter() - start
+    sample_depths = deep.z[None, :]
+    bank = frame_bank(optics, sample_depths, np.ones_like(sample_depths), planes, banks, width=deep.width)
+    result = defocus_deep(deep, bank, settings, cache)
+    render_s = time.perf_counter() - start - read_s
+    nearest = np.full(deep.height * deep.width, np.inf, dtype=np.float32)
+    np.minimum.at(nearest, deep.pixel, deep.z)
+    header = optics_attributes(optics, bank) | {"rays:color": color.describe(), "rays:deepSamples": len(deep.z)}
+    header |= attributes or {}
+    if color.display_referred:
+        write_display(out_path, color.for_display(result), header)
+    else:
+        write_rgba_z(
+            out_path, result, nearest.reshape(deep.height, deep.width), header | {"oiio:ColorSpace": color.linear_space}
+        )
+    seconds = {"read": read_s, "defocus": render_s, "write": time.perf_counter() - start - read_s - render_s}
+    return FrameReport(len(bank.diopters), bank.step_diopters, float(max(k.shape[-1] for k in bank.kernels)), seconds)

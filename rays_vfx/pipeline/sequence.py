@@ -17,6 +17,7 @@ from pathlib import Path
 from rays_vfx import __version__
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
+from rays_vfx.io.deep import is_deep
 from rays_vfx.io.exr import read_parts, recorded_attribute, write_like
 from rays_vfx.io.sequence import frame_path, is_sequence
 from rays_vfx.pipeline.job import (
@@ -123,6 +124,8 @@ def remove_stale_temporaries(target: Path) -> None:
 def color_for(job: SequenceJob) -> ColorPipeline:
     """The job's colour processors, from its options and the first input frame's header."""
     first = frame_path(job.input_pattern, job.frames[0])
+    if is_deep(first):
+        return ColorPipeline(job.color, file_colorspace=None, output_path=frame_path(job.output_pattern, job.frames[0]))
     parts = read_parts(first, pixels=False)
     part = next((p for p in parts if job.channels.rgba_part in (None, p.name)), parts[0])
     value = part.spec.getattribute("oiio:ColorSpace")

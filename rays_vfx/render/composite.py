@@ -201,35 +201,60 @@ def defocus(
         local_index = index[rows, cols]
         layer = cv2.copyTo(np.ascontiguousarray(rgba[rows, cols]), (local_index == i).view(np.uint8))
         near_share = fraction[rows, cols] * layer[..., 3]  # coverage going to the near plane (t·A)
-        occluded = alpha[rows, cols] * (local_index > i) if settings.fill_occluded else None
-        # both kernels run at one resolution, so the smaller one decides how far it may drop
-        factor = settings.reduction(min(bank.radius_px(lo), bank.radius_px(hi)))
-        if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
-            layer, near_share, occluded = (
-                None if a is None else _reduce(a, factor, edges) for a in (layer, near_share, occluded)
-            )
-        if occluded is not None and occluded.any():
-            layer, near_share = pull_push_fill([layer, near_share], 1 - occluded)
-        t = near_share / np.maximum(layer[..., 3], _EPS)
-        far_part = layer * (1 - t)[..., None]
-        kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
-        layers, keys = [far_part, layer - far_part], [(bank.key, lo, factor), (bank.key, hi, factor)]
-        if lo == hi:
-            layers, kernels, keys = [layer], kernels[:1], keys[:1]
-        if radii[i] // factor <= settings.direct_max_radius_px:
-            blurred = convolve_direct(layers, kernels, edges)
-        else:
-            pad_to = None if settings.crop else shared_shape
-            blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad_to)
-        if factor > 1:
-            blurred = _enlarge(blurred, factor)[: rows.stop - rows.start, : cols.stop - cols.start]
+        known = 1 - alpha[rows, cols] * (local_index > i) if settings.fill_occluded else None
+        pad_to = None if settings.crop else shared_shape
+        blurred = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to)
         if empty:  # nothing behind yet: the first layer is the result so far
             out[rows, cols] = blurred
             empty = False
         else:
             _over_in_place(np.ascontiguousarray(blurred), out[rows, cols])
-    if alpha.min() >= 1 - _EPS:  # opaque input: divide by the accumulated coverage, which becomes 1
-        inverse = cv2.divide(1.0, np.maximum(out[..., 3], _EPS))
-        cv2.multiply(out, cv2.merge([inverse, inverse, inverse, inverse]), dst=out)
-        out[..., 3] = 1  # exactly, not a·(1/a)
+    if alpha.min() >= 1 - _EPS:
+        normalise_coverage(out)
     return out
+
+
+def normalise_coverage(out: np.ndarray) -> None:
+    """For an opaque input: divide by the accumulated coverage, which becomes exactly 1."""
+    inverse = cv2.divide(1.0, np.maximum(out[..., 3], _EPS))
+    cv2.multiply(out, cv2.merge([inverse, inverse, inverse, inverse]), dst=out)
+    out[..., 3] = 1  # exactly, not a·(1/a)
+
+
+def blur_interval(
+    layer: np.ndarray,
+    near_share: np.ndarray,
+    known: np.ndarray | None,
+    bank: DpsfBank,
+    lo: int,
+    hi: int,
+    settings: RenderSettings,
+    cache: SpectrumCache,
+    edges: tuple[bool, bool, bool, bool],
+    pad_to: tuple[int, int] | None,
+) -> np.ndarray:
+    """Fill, split and blur one depth interval's layer (H, W, 4): ``near_share`` is the coverage going to the
+    near plane (t·A), ``known`` the share of each pixel known for this interval (None: no fill). Wide kernels run
+    at reduced resolution; the result is at the layer's resolution."""
+    height, width = layer.shape[:2]
+    radius = max(bank.radius_px(lo), bank.radius_px(hi))
+    # both kernels run at one resolution, so the smaller one decides how far it may drop
+    factor = settings.reduction(min(bank.radius_px(lo), bank.radius_px(hi)))
+    if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
+        layer, near_share = _reduce(layer, factor, edges), _reduce(near_share, factor, edges)
+        known = None if known is None else _reduce(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
+    if known is not None and (known < 1).any():
+        layer, near_share = pull_push_fill([layer, near_share], known)
+    t = near_share / np.maximum(layer[..., 3], _EPS)
+    far_part = layer * (1 - t)[..., None]
+    kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
+    layers, keys = [far_part, layer - far_part], [(bank.key, lo, factor), (bank.key, hi, factor)]
+    if lo == hi:
+        layers, kernels, keys = [layer], kernels[:1], keys[:1]
+    if radius // factor <= settings.direct_max_radius_px:
+        blurred = convolve_direct(layers, kernels, edges)
+    else:
+        blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad_to if factor == 1 else None)
+    if factor > 1:
+        blurred = _enlarge(blurred, factor)[:height, :width]
+    return blurred

@@ -1,0 +1,96 @@
+"""Layered defocus of deep images: exact occlusion from the samples the flat image hides.
+
+Samples are split into the depth intervals of the bank (a volumetric sample, Z < ZBack, is cut into slices of
+equal thickness whose alphas 1 − (1 − a)^(1/K) multiply back to its own, colour scaled by alpha: the OpenEXR
+deep-splitting rule, so the in-focus composite is unchanged). Each interval's layer is its own samples composited
+front to back per pixel; layers are blurred with the interval's two kernels and composited front to back. Where
+an interval has samples the layer is exact; where it has none behind a nearer surface (the deep image recorded
+nothing there) the same pull-push fill as the flat renderer extends it, so a deep image with one sample per pixel
+renders like the equivalent flat image.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rays_vfx.dpsf.bank import DpsfBank
+from rays_vfx.fft import next_smooth_size
+from rays_vfx.io.deep import DeepFrame
+from rays_vfx.render.composite import RenderSettings, blur_interval, normalise_coverage
+from rays_vfx.render.convolve import SpectrumCache
+from rays_vfx.render.planes import assign_intervals, interval_count
+
+#: Most slices a volumetric sample is cut into.
+MAX_SLICES = 64
+_ALPHA_MAX = 1 - 1e-7
+
+
+def slice_volumes(deep: DeepFrame, step_diopters: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(pixel, premultiplied rgba, depth) of every sample, volumetric ones cut into slices no thicker than a
+    plane step (in diopters)."""
+    front, back = 1.0 / deep.z, 1.0 / deep.zback
+    span = front - back
+    slices = np.ones(len(deep.z), dtype=np.int64)
+    if step_diopters > 0:
+        slices = np.clip(np.ceil(span / step_diopters).astype(np.int64) + 1, 1, MAX_SLICES)
+        slices[deep.zback <= deep.z] = 1
+    owner = np.repeat(np.arange(len(deep.z)), slices)
+    position = np.arange(len(owner)) - np.repeat(np.cumsum(slices) - slices, slices)
+    count = slices[owner].astype(np.float32)
+    alpha = np.clip(deep.rgba[owner, 3], 0, _ALPHA_MAX)
+    slice_alpha = 1 - (1 - alpha) ** (1 / count)
+    scale = np.where(alpha > 0, slice_alpha / np.maximum(alpha, 1e-12), 1 / count)
+    rgba = deep.rgba[owner] * scale[:, None]
+    rgba[:, 3] = np.where(alpha > 0, slice_alpha, 0)
+    depth = deep.z[owner] + (position + 0.5) / count * (deep.zback[owner] - deep.z[owner])
+    return deep.pixel[owner], rgba.astype(np.float32), depth.astype(np.float32)
+
+
+def defocus_deep(
+    deep: DeepFrame,
+    bank: DpsfBank,
+    settings: RenderSettings = RenderSettings(),  # noqa: B008 (frozen dataclass)
+    cache: SpectrumCache | None = None,
+) -> np.ndarray:
+    """Defocus a deep frame through ``bank``: premultiplied RGBA (H, W, 4)."""
+    cache = cache if cache is not None else SpectrumCache()
+    height, width = deep.height, deep.width
+    pixel, rgba, depth = slice_volumes(deep, bank.step_diopters)
+    index, fraction = assign_intervals(1.0 / depth, bank.diopters)
+    order = np.lexsort((depth, pixel, index))  # by interval, then pixel, then front to back
+    pixel, rgba, index, fraction = pixel[order], rgba[order], index[order], fraction[order]
+    # transmittance in front of each sample within its own (interval, pixel) group
+    log_t = np.log1p(-np.clip(rgba[:, 3], 0, _ALPHA_MAX)).astype(np.float64)
+    total = np.cumsum(log_t)
+    group = np.flatnonzero(np.r_[True, (index[1:] != index[:-1]) | (pixel[1:] != pixel[:-1])])
+    group_start = np.repeat(group, np.diff(np.r_[group, len(pixel)]))
+    before = np.where(group_start > 0, total[np.maximum(group_start - 1, 0)], 0.0)
+    contribution = rgba * np.exp(total - log_t - before).astype(np.float32)[:, None]
+    count = interval_count(bank.diopters)
+    edges = (True, True, True, True)
+    radius = max(bank.radius_px(i) for i in range(len(bank.diopters)))
+    pad_to = (next_smooth_size(height + 2 * radius), next_smooth_size(width + 2 * radius))
+    bounds = np.searchsorted(index, np.arange(count + 1))
+    size = height * width
+    nearer_transmittance = np.ones(size, dtype=np.float32)  # unblurred, of the intervals already done
+    out = np.zeros((height, width, 4), dtype=np.float32)
+    transmittance = np.ones((height, width, 1), dtype=np.float32)  # blurred, for front-to-back compositing
+    for i in range(count - 1, -1, -1):  # near to far
+        first, last = bounds[i], bounds[i + 1]
+        if first == last:
+            continue
+        where, values, t = pixel[first:last], contribution[first:last], fraction[first:last]
+        layer = np.stack([np.bincount(where, values[:, c], size) for c in range(4)], axis=-1).astype(np.float32)
+        near_share = np.bincount(where, values[:, 3] * t, size).astype(np.float32)
+        present = np.bincount(where, minlength=size) > 0
+        known = np.where(present, 1, nearer_transmittance).reshape(height, width) if settings.fill_occluded else None
+        lo, hi = i, min(i + 1, len(bank.diopters) - 1)
+        blurred = blur_interval(layer.reshape(height, width, 4), near_share.reshape(height, width), known, bank, lo,
+                                hi, settings, cache, edges, pad_to)  # fmt: skip
+        out += transmittance * blurred
+        transmittance *= 1 - blurred[..., 3:]
+        nearer_transmittance *= 1 - layer[:, 3]
+    flat_alpha = 1 - np.exp(np.bincount(pixel, log_t, size))  # the in-focus composite's coverage
+    if flat_alpha.min() >= 1 - 1e-5:
+        normalise_coverage(out)
+    return out

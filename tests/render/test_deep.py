@@ -1,0 +1,102 @@
+"""Deep input: exact occlusion from the samples the flat image hides."""
+
+import numpy as np
+import pytest
+
+from rays_vfx.cli import main
+from rays_vfx.errors import InputError
+from rays_vfx.io.deep import read_deep, write_deep
+from rays_vfx.io.exr import read_parts
+from rays_vfx.optics.lens import ThinLens
+from rays_vfx.render.composite import RenderSettings, defocus
+from rays_vfx.render.deep import defocus_deep
+from rays_vfx.synthetic import card_scene
+from tests.render.test_composite import bank_for, scatter_reference
+
+LENS = ThinLens(50.0, 1.4, 3.0, 36.0)
+
+
+def deep_from_flat(path, rgba, depth):
+    h, w = depth.shape
+    write_deep(path, h, w, [[(*rgba[y, x], depth[y, x], depth[y, x])] for y in range(h) for x in range(w)])
+    return read_deep(path)
+
+
+def test_one_sample_per_pixel_renders_like_the_flat_image(tmp_path):
+    rgba, depth = card_scene(160, 90)
+    deep = deep_from_flat(tmp_path / "d.exr", rgba, depth)
+    bank = bank_for(depth)
+    flat = defocus(rgba, depth, bank, RenderSettings(crop=False))
+    assert np.abs(defocus_deep(deep, bank) - flat).max() < 1e-4
+
+
+def test_hidden_background_revealed_by_blur_matches_a_full_scene_scatter(tmp_path):
+    height, width = 48, 64
+    lens = ThinLens(50.0, 2.0, 2.0, 36.0 * width / 160 * 0.5)
+    y, x = np.mgrid[0:height, 0:width] / 8.0
+    ones = np.ones((height, width, 1))
+    wall = np.concatenate([0.5 + 0.4 * np.sin(x + 0.3 * y)[..., None], 0.5 + 0.4 * np.cos(0.7 * y)[..., None],
+                           (0.4 + 0.3 * np.sin(x * y / 6))[..., None], ones], -1)  # fmt: skip
+    card = np.concatenate([0.9 * ones, 0.2 * ones, 0.1 * ones, ones], -1)
+    full = np.ones((height, width), bool)
+    near = np.zeros_like(full)
+    near[14:36, 20:44] = True
+    wall_depth, card_depth = np.full((height, width), 6.0), np.full((height, width), 1.1)
+    surfaces = [(wall, wall_depth, full), (card, card_depth, near)]
+    expected = scatter_reference(surfaces, lens, width)
+    samples = []
+    for yy in range(height):
+        for xx in range(width):
+            pixel = [(*wall[yy, xx], 6.0, 6.0)]  # the wall is recorded behind the card too
+            if near[yy, xx]:
+                pixel.insert(0, (*card[yy, xx], 1.1, 1.1))
+            samples.append(pixel)
+    write_deep(tmp_path / "hidden.exr", height, width, samples)
+    deep = read_deep(tmp_path / "hidden.exr")
+    flat_rgba, flat_depth = np.where(near[..., None], card, wall), np.where(near, card_depth, wall_depth)
+    bank = bank_for(flat_depth.astype(np.float32), lens, width=width)
+    deep_error = defocus_deep(deep, bank)[..., :3] - expected
+    flat_error = defocus(flat_rgba.astype(np.float32), flat_depth.astype(np.float32), bank)[..., :3] - expected
+    deep_rms, flat_rms = np.sqrt((deep_error**2).mean()), np.sqrt((flat_error**2).mean())
+    assert deep_rms < 2e-3 and deep_rms < 0.5 * flat_rms  # the recorded background beats the invented one
+
+
+def test_volumetric_samples_keep_the_in_focus_composite(tmp_path):
+    # one volumetric sample (alpha 0.6 from 2 m to 4 m) over an opaque wall, through a pinhole-like lens
+    samples = [[(0.3, 0.2, 0.1, 0.6, 2.0, 4.0), (0.1, 0.1, 0.4, 1.0, 8.0, 8.0)] for _ in range(8 * 8)]
+    write_deep(tmp_path / "v.exr", 8, 8, samples)
+    deep = read_deep(tmp_path / "v.exr")
+    pinhole = ThinLens(50.0, 10_000.0, 3.0, 36.0)  # blur far below a pixel: identity kernels
+    bank = bank_for(np.array([[2.0, 8.0]], np.float32), pinhole, step_px=1e-6, width=8)
+    assert len(bank.diopters) > 3  # the volume spans several intervals and is sliced
+    out = defocus_deep(deep, bank)
+    expected = np.array([0.3, 0.2, 0.1]) + 0.4 * np.array([0.1, 0.1, 0.4])
+    assert np.allclose(out[..., :3], expected, atol=1e-5) and np.allclose(out[..., 3], 1.0)
+
+
+def test_deep_files_through_the_command_line_and_bad_deep_files(tmp_path, capsys):
+    rgba, depth = card_scene(64, 36)
+    deep_from_flat(tmp_path / "d.exr", rgba, depth)
+    out = tmp_path / "out.exr"
+    flags = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3"]
+    assert main(["info", str(tmp_path / "d.exr")]) == 0
+    assert "2304 samples, 1.00 per pixel" in capsys.readouterr().out
+    assert main(["render", str(tmp_path / "d.exr"), "-o", str(out), *flags]) == 0
+    (part,) = read_parts(out)
+    assert part.channel_names == ("R", "G", "B", "A", "Z") and part.spec.getattribute("rays:deepSamples") == 2304
+    data = (tmp_path / "d.exr").read_bytes()
+    (tmp_path / "cut.exr").write_bytes(data[: len(data) // 2])
+    assert main(["render", str(tmp_path / "cut.exr"), "-o", str(tmp_path / "x.exr"), *flags]) == 2
+    assert "cut.exr" in capsys.readouterr().err and not (tmp_path / "x.exr").exists()
+    write_deep(tmp_path / "nan.exr", 1, 2, [[(0, 0, 0, 1, float("nan"), 1)], [(0, 0, 0, 1, 2, 2)]])
+    with pytest.raises(InputError, match="1 deep sample"):
+        read_deep(tmp_path / "nan.exr")
+
+
+def test_sample_cap(tmp_path, monkeypatch):
+    import rays_vfx.io.deep as deep_module
+
+    write_deep(tmp_path / "many.exr", 2, 2, [[(0, 0, 0, 0.5, 1 + k, 1 + k) for k in range(5)]] * 4)
+    monkeypatch.setattr(deep_module, "MAX_DEEP_SAMPLES", 10)
+    with pytest.raises(InputError, match="20 deep samples, more than the 10"):
+        read_deep(tmp_path / "many.exr")
