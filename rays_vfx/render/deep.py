@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
-from rays_vfx.fft import next_smooth_size
 from rays_vfx.io.deep import DeepFrame
 from rays_vfx.render.composite import RenderSettings, blur_interval, normalise_coverage
 from rays_vfx.render.convolve import SpectrumCache
@@ -27,23 +26,28 @@ _ALPHA_MAX = 1 - 1e-7
 
 def slice_volumes(deep: DeepFrame, step_diopters: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(pixel, premultiplied rgba, depth) of every sample, volumetric ones cut into slices no thicker than a
-    plane step (in diopters)."""
-    front, back = 1.0 / deep.z, 1.0 / deep.zback
-    span = front - back
-    slices = np.ones(len(deep.z), dtype=np.int64)
-    if step_diopters > 0:
-        slices = np.clip(np.ceil(span / step_diopters).astype(np.int64) + 1, 1, MAX_SLICES)
-        slices[deep.zback <= deep.z] = 1
-    owner = np.repeat(np.arange(len(deep.z)), slices)
-    position = np.arange(len(owner)) - np.repeat(np.cumsum(slices) - slices, slices)
+    plane step (in diopters); point samples pass through as they are."""
+    volume = np.flatnonzero(deep.zback > deep.z)
+    if step_diopters <= 0 or volume.size == 0:
+        return deep.pixel, deep.rgba, deep.z
+    z, zback = deep.z[volume], deep.zback[volume]
+    slices = np.clip(np.ceil((1.0 / z - 1.0 / zback) / step_diopters).astype(np.int64) + 1, 1, MAX_SLICES)
+    owner = np.repeat(np.arange(volume.size), slices)
+    position = (np.arange(owner.size) - np.repeat(np.cumsum(slices) - slices, slices)).astype(np.float32)
     count = slices[owner].astype(np.float32)
-    alpha = np.clip(deep.rgba[owner, 3], 0, _ALPHA_MAX)
+    alpha = np.clip(deep.rgba[volume[owner], 3], 0, _ALPHA_MAX)
     slice_alpha = 1 - (1 - alpha) ** (1 / count)
-    scale = np.where(alpha > 0, slice_alpha / np.maximum(alpha, 1e-12), 1 / count)
-    rgba = deep.rgba[owner] * scale[:, None]
+    scale = np.where(alpha > 0, slice_alpha / np.maximum(alpha, 1e-12), 1 / count).astype(np.float32)
+    rgba = deep.rgba[volume[owner]] * scale[:, None]
     rgba[:, 3] = np.where(alpha > 0, slice_alpha, 0)
-    depth = deep.z[owner] + (position + 0.5) / count * (deep.zback[owner] - deep.z[owner])
-    return deep.pixel[owner], rgba.astype(np.float32), depth.astype(np.float32)
+    depth = z[owner] + (position + 0.5) / count * (zback[owner] - z[owner])
+    points = np.ones(len(deep.z), dtype=bool)
+    points[volume] = False
+    return (
+        np.concatenate([deep.pixel[points], deep.pixel[volume[owner]]]),
+        np.concatenate([deep.rgba[points], rgba.astype(np.float32)]),
+        np.concatenate([deep.z[points], depth.astype(np.float32)]),
+    )
 
 
 def defocus_deep(
@@ -68,8 +72,6 @@ def defocus_deep(
     contribution = rgba * np.exp(total - log_t - before).astype(np.float32)[:, None]
     count = interval_count(bank.diopters)
     edges = (True, True, True, True)
-    radius = max(bank.radius_px(i) for i in range(len(bank.diopters)))
-    pad_to = (next_smooth_size(height + 2 * radius), next_smooth_size(width + 2 * radius))
     bounds = np.searchsorted(index, np.arange(count + 1))
     size = height * width
     nearer_transmittance = np.ones(size, dtype=np.float32)  # unblurred, of the intervals already done
@@ -86,7 +88,7 @@ def defocus_deep(
         known = np.where(present, 1, nearer_transmittance).reshape(height, width) if settings.fill_occluded else None
         lo, hi = i, min(i + 1, len(bank.diopters) - 1)
         blurred = blur_interval(layer.reshape(height, width, 4), near_share.reshape(height, width), known, bank, lo,
-                                hi, settings, cache, edges, pad_to)  # fmt: skip
+                                hi, settings, cache, edges, None)  # fmt: skip
         out += transmittance * blurred
         transmittance *= 1 - blurred[..., 3:]
         nearer_transmittance *= 1 - layer[:, 3]
