@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +19,7 @@ from rays_vfx.dpsf.bank import DpsfBank  # noqa: E402
 from rays_vfx.dpsf.ray import ray_kernels  # noqa: E402
 from rays_vfx.dpsf.wave import wave_kernels  # noqa: E402
 from rays_vfx.optics.eye import Eye  # noqa: E402
+from rays_vfx.optics.wavefront import Wavefront  # noqa: E402
 from rays_vfx.quality import srgb_encode  # noqa: E402
 
 _ARCMIN_PER_RAD = 180 * 60 / math.pi
@@ -52,27 +54,10 @@ def wavefront_and_mtf(eye: Eye, path: Path, title: str = "", wavelength_nm: floa
     c = np.linspace(-r, r, 201)
     x, y = np.meshgrid(c, c)
     w = np.where(x**2 + y**2 <= r * r, wavefront.opd_um(x, y), np.nan)
-    pitch = 0.25 / _ARCMIN_PER_RAD  # quarter-arcminute pixels: the MTF reaches 120 cycles/degree
-    bank = eye_bank(eye, np.array([eye.accommodation_diopters]), pitch, [wavelength_nm], method="wave")
-    psf = bank.kernels[0]
-    n = 512
-    padded = np.zeros((n, n))
-    padded[: psf.shape[0], : psf.shape[1]] = psf
-    mtf = np.abs(np.fft.fft2(padded))
-    mtf /= mtf[0, 0]
-    freq = np.fft.fftfreq(n, d=pitch) * math.pi / 180  # cycles per degree
-    fx, fy = np.meshgrid(freq, freq)
-    radius = np.hypot(fx, fy)
-    edges = np.linspace(0, 60, 61)
-    which = np.digitize(radius.ravel(), edges)
-    profile = [mtf.ravel()[which == i].mean() for i in range(1, len(edges))]
-    perfect = Eye(type(wavefront)({}, eye.pupil_diameter_mm), eye.pupil_diameter_mm, eye.focus_distance_m,
-                  eye.reference_wavelength_nm, False, eye.stiles_crawford)  # fmt: skip
-    ideal_psf = eye_bank(perfect, np.array([perfect.accommodation_diopters]), pitch, [wavelength_nm], method="wave")
-    ideal = np.zeros((n, n))
-    ideal[: ideal_psf.kernels[0].shape[0], : ideal_psf.kernels[0].shape[1]] = ideal_psf.kernels[0]
-    ideal_mtf = np.abs(np.fft.fft2(ideal))
-    ideal_profile = [(ideal_mtf / ideal_mtf[0, 0]).ravel()[which == i].mean() for i in range(1, len(edges))]
+    edges = np.linspace(0, 60, 61)  # cycles per degree
+    profile = _radial_mtf(eye, wavelength_nm, edges)
+    ideal = replace(eye, wavefront=Wavefront({}, eye.pupil_diameter_mm), chromatic_aberration=False)
+    ideal_profile = _radial_mtf(ideal, wavelength_nm, edges)
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
     image = left.imshow(w, extent=(-r, r, -r, r), origin="lower", cmap="RdBu_r")
@@ -93,6 +78,19 @@ def wavefront_and_mtf(eye: Eye, path: Path, title: str = "", wavelength_nm: floa
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _radial_mtf(eye: Eye, wavelength_nm: float, edges: np.ndarray) -> list[float]:
+    """Radial average of |FFT(PSF)| at the accommodation plane, in bins of ``edges`` (cycles/degree)."""
+    pitch = 0.25 / _ARCMIN_PER_RAD  # quarter-arcminute pixels: the MTF reaches 120 cycles/degree
+    psf = eye_bank(eye, np.array([eye.accommodation_diopters]), pitch, [wavelength_nm], method="wave").kernels[0]
+    n = 512
+    padded = np.zeros((n, n))
+    padded[: psf.shape[0], : psf.shape[1]] = psf
+    mtf = np.abs(np.fft.fft2(padded))
+    freq = np.fft.fftfreq(n, d=pitch) * math.pi / 180
+    which = np.digitize(np.hypot(*np.meshgrid(freq, freq)).ravel(), edges)
+    return [float((mtf / mtf[0, 0]).ravel()[which == i].mean()) for i in range(1, len(edges))]
 
 
 def similarity(a: np.ndarray, b: np.ndarray) -> float:
@@ -118,7 +116,7 @@ def ray_versus_wave(
     results: dict[float, list[float]] = {}
     fig, ax = plt.subplots(figsize=(6, 4))
     for pupil in pupils_mm:
-        seen = Eye(eye.wavefront, pupil, eye.focus_distance_m, eye.reference_wavelength_nm, False, eye.stiles_crawford)
+        seen = replace(eye, pupil_diameter_mm=pupil, chromatic_aberration=False)
         planes = [seen.accommodation_diopters + d for d in defocus_diopters]
         ray = ray_kernels(seen, planes, pixel_pitch_rad, [wavelength_nm], rays=rays)
         wave = wave_kernels(seen, planes, pixel_pitch_rad, [wavelength_nm])

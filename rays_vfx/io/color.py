@@ -17,6 +17,7 @@ view fails at once, naming it.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,6 +103,20 @@ class ColorPipeline:
     def for_display(self, rgba: np.ndarray) -> np.ndarray:
         """Scene-linear premultiplied RGBA → display-referred, straight (unassociated) alpha."""
         return _apply_unpremultiplied(self.to_display, rgba, keep_straight=True)
+
+    def write(
+        self,
+        path: Path | str,
+        rgba: np.ndarray,
+        attributes: dict[str, str | float | int],
+        write_exr: Callable[..., None],
+    ) -> None:
+        """Write a scene-linear premultiplied result: display-referred through the view, or as EXR through
+        ``write_exr(attributes=...)`` (tagged with the scene-linear colorspace)."""
+        if self.display_referred:
+            write_display(path, self.for_display(rgba), attributes)
+        else:
+            write_exr(attributes=attributes | {"oiio:ColorSpace": self.linear_space})
 
     def describe(self) -> str:
         out = f"display {self.display} / view {self.view}" if self.display_referred else f"EXR in {self.linear_space}"

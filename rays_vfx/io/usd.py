@@ -125,12 +125,9 @@ def open_stage(path: Path | str) -> Usd.Stage:
         raise MissingFileError(f"{path}: no such USD file")
     try:
         check_layer_paths(path)
+        stage = Usd.Stage.Open(str(path))
     except InputError:
         raise
-    except Exception as error:  # pxr raises Tf.ErrorException with a multi-line message
-        raise InputError(f"{path}: cannot be opened as USD: {str(error).strip().splitlines()[-1]}") from None
-    try:
-        stage = Usd.Stage.Open(str(path))
     except Exception as error:  # pxr raises Tf.ErrorException with a multi-line message
         raise InputError(f"{path}: cannot be opened as USD: {str(error).strip().splitlines()[-1]}") from None
     if stage is None:

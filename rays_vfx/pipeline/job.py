@@ -6,6 +6,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Literal
 
@@ -16,7 +17,7 @@ from rays_vfx.dpsf import eye_bank
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
 from rays_vfx.errors import InputError
-from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
+from rays_vfx.io.color import ColorOptions, ColorPipeline
 from rays_vfx.io.deep import is_deep, read_deep
 from rays_vfx.io.exr import (
     ChannelRef,
@@ -259,11 +260,7 @@ def render_file(
     aovs = defocus_aovs(frame, depth_m, bank, settings, cache) if aov_mode == "defocus" else {}
     lap("defocus")
     attributes = optics_attributes(optics, bank) | {"rays:color": color.describe()} | (attributes or {})
-    if color.display_referred:
-        write_display(out_path, color.for_display(result), attributes)
-    else:
-        write_like(frame, result, out_path, attributes=attributes | {"oiio:ColorSpace": color.linear_space},
-                   channels=aovs)  # fmt: skip
+    color.write(out_path, result, attributes, partial(write_like, frame, result, out_path, channels=aovs))
     lap("write")
     max_blur = max(k.shape[-1] for k in bank.kernels)
     return FrameReport(len(bank.diopters), bank.step_diopters, float(max_blur), seconds)
@@ -297,11 +294,7 @@ def render_deep_file(
     np.minimum.at(nearest, deep.pixel, deep.z)
     header = optics_attributes(optics, bank) | {"rays:color": color.describe(), "rays:deepSamples": len(deep.z)}
     header |= attributes or {}
-    if color.display_referred:
-        write_display(out_path, color.for_display(result), header)
-    else:
-        write_rgba_z(
-            out_path, result, nearest.reshape(deep.height, deep.width), header | {"oiio:ColorSpace": color.linear_space}
-        )
+    z = nearest.reshape(deep.height, deep.width)
+    color.write(out_path, result, header, partial(write_rgba_z, out_path, result, z))
     seconds = {"read": read_s, "defocus": render_s, "write": time.perf_counter() - start - read_s - render_s}
     return FrameReport(len(bank.diopters), bank.step_diopters, float(max(k.shape[-1] for k in bank.kernels)), seconds)

@@ -12,11 +12,12 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 from rays_vfx import __version__
 from rays_vfx.errors import InputError, MissingFileError
-from rays_vfx.io.color import ColorOptions, ColorPipeline, write_display
+from rays_vfx.io.color import ColorOptions, ColorPipeline
 from rays_vfx.io.deep import is_deep
 from rays_vfx.io.exr import read_parts, recorded_attribute, write_like
 from rays_vfx.io.sequence import frame_path, is_sequence
@@ -83,10 +84,8 @@ def _frames(job: SequenceJob, color: ColorPipeline) -> Iterator[tuple[int, str, 
         if optics is None:
             flat = read_frame(source, job.channels)
             attributes["rays:method"] = "none (fStop = 0: no depth of field)"
-            if color.display_referred:
-                write_display(target, color.for_display(color.linearise(flat.rgba)), attributes)
-            else:
-                write_like(flat, color.linearise(flat.rgba), target, attributes=attributes)
+            linear = color.linearise(flat.rgba)
+            color.write(target, linear, attributes, partial(write_like, flat, linear, target))
             yield frame, "passed through", None
             continue
         report = render_file(
