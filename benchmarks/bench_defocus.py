@@ -27,12 +27,14 @@ import numpy as np
 
 def measure(width: int, height: int, f_number: float, planes: int, naive: bool, repeats: int, out: str) -> dict:
     """Run in a child process: warm once, time ``repeats`` frames, save the result, report peak RSS."""
+    from rays_vfx.memory import retain_freed_memory
     from rays_vfx.optics.lens import ThinLens
     from rays_vfx.pipeline.job import PlaneOptions, frame_bank
     from rays_vfx.render.composite import RenderSettings, defocus
     from rays_vfx.render.convolve import SpectrumCache
     from rays_vfx.synthetic import card_scene
 
+    retain_freed_memory()  # as the CLI does
     lens = ThinLens(50.0, f_number, 3.0, 36.0)
     rgba, depth = card_scene(width, height)
     bank = frame_bank(lens, depth, rgba[..., 3], PlaneOptions(max_planes=planes))

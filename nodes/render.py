@@ -23,7 +23,7 @@ class DPSFBank(Node):
     inputs = ("optics", "plate")
     frame_dependent = False
     plugs = {
-        "coc_step_px": Plug(float, 1.0, "lens: largest blur step between planes (px)"),
+        "coc_step_px": Plug(float, PlaneOptions().coc_step_px, "lens: largest blur step between planes (px)"),
         "max_planes": Plug(int, 256, "cap on the number of planes"),
     }
 

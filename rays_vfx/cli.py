@@ -29,6 +29,7 @@ from rays_vfx.io.deep import is_deep, read_deep
 from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_flat, read_parts
 from rays_vfx.io.sequence import frame_path, parse_frames
 from rays_vfx.io.wavefront_files import load_wavefront, preset_names
+from rays_vfx.memory import retain_freed_memory
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.distributed import render_on_cluster
@@ -100,7 +101,9 @@ def _parser() -> argparse.ArgumentParser:
     depth.add_argument("--depth-kind", choices=("planar", "distance"), default="planar")
     depth.add_argument("--depth-unit-m", type=float, default=1.0, help="metres per depth unit (default 1)")
     planes = render.add_argument_group("planes")
-    planes.add_argument("--coc-step-px", type=float, default=1.0, help="lens: max blur step between planes (px)")
+    planes.add_argument(
+        "--coc-step-px", type=float, default=PlaneOptions().coc_step_px, help="lens: max blur step between planes (px)"
+    )
     planes.add_argument("--plane-step-d", type=float, default=0.25, help="eye: plane spacing in diopters")
     planes.add_argument("--max-planes", type=int, default=256)
     planes.add_argument("--no-fill", action="store_true", help="no occlusion fill (plain layered blur)")
@@ -316,6 +319,7 @@ def _terminate(signum: int, _frame) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    retain_freed_memory()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminate)
     try:

@@ -55,8 +55,11 @@ def test_sigterm_stops_within_ten_seconds_and_removes_partial_files(big_frame, t
     if code == 0:  # it had finished
         assert out.exists()
     else:
-        assert code == 130 and not out.exists()
+        assert code == 130
         assert b"interrupted" in process.stderr.read()
+        if out.exists():  # the stop came during the (background) write, which is completed rather than lost
+            (part,) = read_parts(out)
+            assert part.pixels.shape == (1080, 1920, 5) and np.all(np.isfinite(part.pixels))
     assert not list(tmp_path.glob(".out*")), "temporary file left behind"
 
 

@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 from rays_vfx.errors import InputError
+from rays_vfx.memory import retain_freed_memory
 from rays_vfx.pipeline.job import BankCache, FrameOptics
 from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
 from rays_vfx.render.convolve import SpectrumCache
@@ -34,6 +35,7 @@ _WORKER_SPECTRA = SpectrumCache()
 
 def _run_frame(task: FrameTask) -> tuple[int, str]:
     """On a worker: render one frame with the worker's own caches."""
+    retain_freed_memory()
     job = replace(task.job, frames=[task.frame], optics_at=_Fixed(task.optics), banks=_WORKER_BANKS,
                   spectra=_WORKER_SPECTRA)  # fmt: skip
     ((frame, status, _report),) = list(render_sequence(job))

@@ -30,6 +30,7 @@ from rays_vfx.io.exr import (
 )
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens, planar_depth_from_ray_distance
+from rays_vfx.pipeline.writer import Deliver, run_now
 from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.convolve import SpectrumCache
 from rays_vfx.render.deep import defocus_deep
@@ -61,9 +62,13 @@ class ChannelOptions:
 
 @dataclass(frozen=True)
 class PlaneOptions:
-    """Depth-plane spacing: blur-diameter step between neighbouring planes, and a cap on their number."""
+    """Depth-plane spacing: blur-diameter step between neighbouring planes, and a cap on their number.
 
-    coc_step_px: float = 1.0
+    The 1.5 px default: against the Cycles truth suite (tests/truth) it scores as 1 px does (occluder 42.9/40.0 dB
+    against 43.1/39.9 overall/edges, near_focus 46.3/43.4 against 46.2/43.4) with a third fewer planes; 2 px
+    loses 0.5-2 dB. Between planes a pixel's blur is interpolated linearly (see rays_vfx.render.planes)."""
+
+    coc_step_px: float = 1.5
     max_planes: int = 256
 
 
@@ -237,8 +242,10 @@ def render_file(
     color: ColorPipeline | None = None,
     attributes: dict[str, str | float | int] | None = None,
     aov_mode: AovMode = "defocus",
+    deliver: Deliver = run_now,
 ) -> FrameReport:
-    """Defocus one EXR frame through a thin lens or an eye and write it in the input's channel layout."""
+    """Defocus one EXR frame through a thin lens or an eye and write it in the input's channel layout.
+    ``deliver`` runs the write (now, or on a :class:`rays_vfx.pipeline.writer.BackgroundWriter`)."""
     clock = time.perf_counter()
     seconds: dict[str, float] = {}
 
@@ -249,7 +256,9 @@ def render_file(
         clock = now
 
     if is_deep(in_path):
-        return render_deep_file(in_path, out_path, optics, depth, planes, settings, cache, banks, color, attributes)
+        return render_deep_file(
+            in_path, out_path, optics, depth, planes, settings, cache, banks, color, attributes, deliver
+        )
     frame = read_frame(in_path, channels)
     depth_m = frame_depth_m(frame, optics, depth)
     color = color or ColorPipeline(ColorOptions(), file_colorspace=frame_colorspace(frame), output_path=out_path)
@@ -260,7 +269,8 @@ def render_file(
     aovs = defocus_aovs(frame, depth_m, bank, settings, cache) if aov_mode == "defocus" else {}
     lap("defocus")
     attributes = optics_attributes(optics, bank) | {"rays:color": color.describe()} | (attributes or {})
-    color.write(out_path, result, attributes, partial(write_like, frame, result, out_path, channels=aovs))
+    deliver(partial(color.write, out_path, result, attributes, partial(write_like, frame, result, out_path,
+                                                                       channels=aovs)))  # fmt: skip
     lap("write")
     max_blur = max(k.shape[-1] for k in bank.kernels)
     return FrameReport(len(bank.diopters), bank.step_diopters, float(max_blur), seconds)
@@ -277,6 +287,7 @@ def render_deep_file(
     banks: BankCache | None,
     color: ColorPipeline | None,
     attributes: dict[str, str | float | int] | None,
+    deliver: Deliver = run_now,
 ) -> FrameReport:
     """Defocus a deep EXR (exact occlusion from its samples) into a flat RGBA + Z EXR (Z: the nearest sample)."""
     start = time.perf_counter()
@@ -295,6 +306,6 @@ def render_deep_file(
     header = optics_attributes(optics, bank) | {"rays:color": color.describe(), "rays:deepSamples": len(deep.z)}
     header |= attributes or {}
     z = nearest.reshape(deep.height, deep.width)
-    color.write(out_path, result, header, partial(write_rgba_z, out_path, result, z))
+    deliver(partial(color.write, out_path, result, header, partial(write_rgba_z, out_path, result, z)))
     seconds = {"read": read_s, "defocus": render_s, "write": time.perf_counter() - start - read_s - render_s}
     return FrameReport(len(bank.diopters), bank.step_diopters, float(max(k.shape[-1] for k in bank.kernels)), seconds)

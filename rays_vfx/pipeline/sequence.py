@@ -32,6 +32,7 @@ from rays_vfx.pipeline.job import (
     read_frame,
     render_file,
 )
+from rays_vfx.pipeline.writer import BackgroundWriter
 from rays_vfx.render.composite import RenderSettings
 from rays_vfx.render.convolve import SpectrumCache
 
@@ -68,32 +69,34 @@ def render_sequence(job: SequenceJob) -> Iterator[tuple[int, str, FrameReport | 
 
 
 def _frames(job: SequenceJob, color: ColorPipeline) -> Iterator[tuple[int, str, FrameReport | None]]:
-    for frame in job.frames:
-        source = frame_path(job.input_pattern, frame)
-        target = frame_path(job.output_pattern, frame)
-        remove_stale_temporaries(target)
-        optics = job.optics_at(frame)
-        if not source.is_file():
-            raise MissingFileError(f"{source}: no such input frame")
-        input_hash = file_hash(source)
-        key = job_hash(job, input_hash, optics, color)
-        if not job.overwrite and recorded_attribute(target, "rays:jobHash") == key:
-            yield frame, "up to date", None
-            continue
-        attributes = {"rays:jobHash": key, "rays:inputHash": input_hash}
-        if optics is None:
-            flat = read_frame(source, job.channels)
-            attributes["rays:method"] = "none (fStop = 0: no depth of field)"
-            linear = color.linearise(flat.rgba)
-            color.write(target, linear, attributes, partial(write_like, flat, linear, target))
-            yield frame, "passed through", None
-            continue
-        report = render_file(
-            source, target, optics, depth=job.depth, channels=job.channels, planes=job.planes,
-            settings=job.settings, cache=job.spectra, banks=job.banks, color=color, attributes=attributes,
-            aov_mode=job.aov_mode,
-        )  # fmt: skip
-        yield frame, "rendered", report
+    with BackgroundWriter() as writer:  # frame N is written while frame N + 1 renders
+        for frame in job.frames:
+            source = frame_path(job.input_pattern, frame)
+            target = frame_path(job.output_pattern, frame)
+            remove_stale_temporaries(target)
+            optics = job.optics_at(frame)
+            if not source.is_file():
+                raise MissingFileError(f"{source}: no such input frame")
+            input_hash = file_hash(source)
+            key = job_hash(job, input_hash, optics, color)
+            if not job.overwrite and recorded_attribute(target, "rays:jobHash") == key:
+                yield frame, "up to date", None
+                continue
+            attributes = {"rays:jobHash": key, "rays:inputHash": input_hash}
+            if optics is None:
+                flat = read_frame(source, job.channels)
+                attributes["rays:method"] = "none (fStop = 0: no depth of field)"
+                linear = color.linearise(flat.rgba)
+                writer.submit(partial(color.write, target, linear, attributes, partial(write_like, flat, linear,
+                                                                                         target)))  # fmt: skip
+                yield frame, "passed through", None
+                continue
+            report = render_file(
+                source, target, optics, depth=job.depth, channels=job.channels, planes=job.planes,
+                settings=job.settings, cache=job.spectra, banks=job.banks, color=color, attributes=attributes,
+                aov_mode=job.aov_mode, deliver=writer.submit,
+            )  # fmt: skip
+            yield frame, "rendered", report
 
 
 def file_hash(path: Path) -> str:

@@ -34,6 +34,7 @@ from rays_vfx.render.convolve import (
     convolve_fft,
     reduced_kernel,
     rgba_kernel,
+    scale_pixels,
 )
 from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
 
@@ -85,38 +86,28 @@ def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarr
     pyramid = [(values, known)]
     while max(pyramid[-1][1].shape) > 1:
         v, w = pyramid[-1]
-        w_sum = _sum_2x2(w)
-        scale = np.maximum(w_sum, 1)
-        pyramid.append(([_per_pixel(_sum_2x2(x), 1 / scale) for x in v], w_sum / scale))
+        w_mean = _mean_2x2(w)
+        gain = np.float32(4) / np.maximum(np.float32(4) * w_mean, 1)  # block sum renormalised to confidence ≤ 1
+        pyramid.append(([scale_pixels(_mean_2x2(x), gain) for x in v], w_mean * gain))
     v_top, w_top = pyramid[-1]
     inverse = np.where(w_top > _EPS, 1 / np.maximum(w_top, _EPS), 0).astype(np.float32)
-    estimate = [_per_pixel(x, inverse) for x in v_top]
+    estimate = [scale_pixels(x, inverse) for x in v_top]
     for v, w in reversed(pyramid[:-1]):
         unknown = 1 - w
         estimate = [
-            _per_pixel(_enlarge_2x(e)[: w.shape[0], : w.shape[1]], unknown) + x
+            cv2.add(scale_pixels(_enlarge(e, 2, w.shape), unknown), x).reshape(x.shape)
             for e, x in zip(estimate, v, strict=True)
         ]
     return estimate
 
 
-def _per_pixel(image: np.ndarray, factor: np.ndarray) -> np.ndarray:
-    """``image`` (H, W[, C]) times a per-pixel ``factor`` (H, W)."""
-    return image * (factor if image.ndim == 2 else factor[..., None])
-
-
-def _sum_2x2(image: np.ndarray) -> np.ndarray:
-    """Sums of 2×2 blocks of an (H, W[, ≤4]) image (an odd last row/column is padded with zeros)."""
+def _mean_2x2(image: np.ndarray) -> np.ndarray:
+    """Means of 2×2 blocks of an (H, W[, ≤4]) image (an odd last row/column is padded with zeros)."""
     bottom, right = image.shape[0] % 2, image.shape[1] % 2
     if bottom or right:
         image = cv2.copyMakeBorder(image, 0, bottom, 0, right, cv2.BORDER_CONSTANT, value=0)
     size = (image.shape[1] // 2, image.shape[0] // 2)
-    return cv2.resize(image, size, interpolation=cv2.INTER_AREA) * np.float32(4)
-
-
-def _enlarge_2x(image: np.ndarray) -> np.ndarray:
-    """Bilinear 2× enlargement (pixel centres aligned) of an (H, W[, ≤4]) image."""
-    return cv2.resize(image, (2 * image.shape[1], 2 * image.shape[0]), interpolation=cv2.INTER_LINEAR)
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
 def _over_in_place(front: np.ndarray, back: np.ndarray) -> None:
@@ -142,10 +133,16 @@ def _reduce(image: np.ndarray, factor: int, edge_sides: tuple[bool, bool, bool, 
     return cv2.resize(np.ascontiguousarray(image), size, interpolation=cv2.INTER_AREA)
 
 
-def _enlarge(image: np.ndarray, factor: int) -> np.ndarray:
-    """Bilinear enlargement by ``factor`` with pixel centres aligned to :func:`_reduce`'s blocks."""
-    image = np.ascontiguousarray(image)
-    return cv2.resize(image, (image.shape[1] * factor, image.shape[0] * factor), interpolation=cv2.INTER_LINEAR)
+def _enlarge(image: np.ndarray, factor: int, shape: tuple[int, ...]) -> np.ndarray:
+    """Bilinear enlargement of (h, w[, C ≤ 4]) by ``factor`` onto the first (H, W) of ``shape``, pixel centres
+    aligned to :func:`_reduce`'s blocks (source x = (X + ½)/factor − ½, edges clamped). An affine warp writes just
+    the pixels kept, with no enlarged intermediate to crop."""
+    offset = 0.5 / factor - 0.5
+    matrix = np.array([[1 / factor, 0, offset], [0, 1 / factor, offset]], dtype=np.float64)
+    size = (shape[1], shape[0])
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    enlarged = cv2.warpAffine(np.ascontiguousarray(image), matrix, size, flags=flags, borderMode=cv2.BORDER_REPLICATE)
+    return enlarged.reshape(shape[0], shape[1], *image.shape[2:])
 
 
 def _windows(index: np.ndarray, count: int, margins: list[int], crop: bool) -> list[tuple[slice, slice] | None]:
@@ -246,7 +243,7 @@ def blur_interval(
     if known is not None and (known < 1).any():
         layer, near_share = pull_push_fill([layer, near_share], known)
     t = near_share / np.maximum(layer[..., 3], _EPS)
-    far_part = layer * (1 - t)[..., None]
+    far_part = scale_pixels(layer, 1 - t)
     kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
     layers, keys = [far_part, layer - far_part], [(bank.key, lo, factor), (bank.key, hi, factor)]
     if lo == hi:
@@ -256,5 +253,5 @@ def blur_interval(
     else:
         blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad_to if factor == 1 else None)
     if factor > 1:
-        blurred = _enlarge(blurred, factor)[:height, :width]
+        blurred = _enlarge(blurred, factor, (height, width))
     return blurred

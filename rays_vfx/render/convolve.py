@@ -116,7 +116,7 @@ def convolve_fft(
     pad_to: tuple[int, int] | None = None,
 ) -> np.ndarray:
     """Σ_k layers[k] ⊛ kernels[k] for layers (H, W, C) of one window, by real FFTs of 7-smooth size (or
-    ``pad_to``): one forward transform per term, one inverse for the sum. Returns a (H, W, C) view."""
+    ``pad_to``): one forward transform per term, one inverse for the sum. Returns a new (H, W, C) array."""
     radius = max(k.shape[-1] // 2 for k in kernels)
     height, width, channels = layers[0].shape
     shape = pad_to or (next_smooth_size(height + 2 * radius), next_smooth_size(width + 2 * radius))
@@ -126,14 +126,36 @@ def convolve_fft(
         buffer.fill(0)
         spectrum = scipy.fft.rfft2(pad_into(buffer, layer, radius, edge_sides), workers=FFT_WORKERS)
         spectrum *= cache.spectrum(key, kernel, shape)
-        total = spectrum if total is None else total + spectrum
+        total = spectrum if total is None else np.add(total, spectrum, out=total)
     result = scipy.fft.irfft2(total, s=shape, workers=FFT_WORKERS)
-    return result[:, radius : radius + height, radius : radius + width].transpose(1, 2, 0)
+    window = result[:, radius : radius + height, radius : radius + width]
+    return cv2.merge(list(window)).reshape(height, width, channels)
+
+
+def scale_pixels(image: np.ndarray, factor: np.ndarray) -> np.ndarray:
+    """``image`` (H, W[, C ≤ 4]) times a per-pixel ``factor`` (H, W), as float32. OpenCV's per-element multiply
+    of the factor merged to C channels is 2-4× quicker than numpy's broadcast over a short last axis."""
+    factor = np.ascontiguousarray(factor, dtype=np.float32)
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    if image.ndim == 2:
+        return cv2.multiply(image, factor)
+    return cv2.multiply(image, cv2.merge([factor] * image.shape[2])).reshape(image.shape)
+
+
+def pad_edges(layer: np.ndarray, radius: int, edge_sides: Edges) -> np.ndarray:
+    """``layer`` (H, W, C) grown by ``radius`` on the (top, bottom, left, right) sides flagged, replicating its
+    edge there (the frame border continues); unflagged sides are not grown."""
+    top, bottom, left, right = (radius if side else 0 for side in edge_sides)
+    if not (top or bottom or left or right):
+        return np.ascontiguousarray(layer)
+    padded = cv2.copyMakeBorder(np.ascontiguousarray(layer), top, bottom, left, right, cv2.BORDER_REPLICATE)
+    return padded.reshape(padded.shape[0], padded.shape[1], layer.shape[2])
 
 
 def convolve_direct(layers: Sequence[np.ndarray], kernels: Sequence[np.ndarray], edge_sides: Edges) -> np.ndarray:
-    """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D) of (H, W, C) layers;
-    a kernel is (k, k) for every channel or (C, k, k) per channel."""
+    """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D) of (H, W, C ≤ 4) layers
+    in their interleaved layout; a kernel is (k, k) for every channel or (C, k, k) per channel. Outside the layer
+    is zero, except across the frame border, where the edge is replicated."""
     height, width, channels = layers[0].shape
     out = np.zeros_like(layers[0])
     for layer, kernel in zip(layers, kernels, strict=True):
@@ -141,16 +163,15 @@ def convolve_direct(layers: Sequence[np.ndarray], kernels: Sequence[np.ndarray],
         if radius == 0:
             out += layer * kernel.reshape(-1)[-channels:] if kernel.ndim == 3 else layer * kernel.reshape(())
             continue
-        buffer = np.zeros((channels, height + 2 * radius, width + 2 * radius), dtype=np.float32)
-        padded = pad_into(buffer, layer, radius, edge_sides)
+        top, left = (radius if edge_sides[0] else 0), (radius if edge_sides[2] else 0)
+        padded = pad_edges(layer, radius, edge_sides)
         flipped = np.ascontiguousarray(kernel[..., ::-1, ::-1])  # filter2D correlates
         if flipped.ndim == 2:
-            image = np.ascontiguousarray(padded.transpose(1, 2, 0))
-            filtered = cv2.filter2D(image, -1, flipped, borderType=cv2.BORDER_CONSTANT).reshape(image.shape)
+            filtered = cv2.filter2D(padded, -1, flipped, borderType=cv2.BORDER_CONSTANT)
         else:
-            filtered = np.stack(
-                [cv2.filter2D(padded[c], -1, flipped[c], borderType=cv2.BORDER_CONSTANT) for c in range(channels)],
-                axis=-1,
+            planes = cv2.split(padded)
+            filtered = cv2.merge(
+                [cv2.filter2D(planes[c], -1, flipped[c], borderType=cv2.BORDER_CONSTANT) for c in range(channels)]
             )
-        out += filtered[radius : radius + height, radius : radius + width]
+        out += filtered.reshape(padded.shape)[top : top + height, left : left + width]
     return out

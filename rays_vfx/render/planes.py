@@ -13,6 +13,10 @@ import numpy as np
 from rays_vfx.errors import InputError
 
 
+#: Snapping distance to a plane, in plane steps (1e-3 of a 1.5 px blur step is 0.0015 px of blur).
+SNAP_STEPS = 1e-3
+
+
 def inverse_depth(depth_m: np.ndarray) -> np.ndarray:
     """1/z in diopters (0 for infinitely far), float32."""
     with np.errstate(divide="ignore"):
@@ -35,13 +39,17 @@ def interval_count(plane_diopters: np.ndarray) -> int:
 def assign_intervals(diopters: np.ndarray, plane_diopters: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Interval index (int32) and the fraction t ∈ [0, 1] toward its nearer plane, per pixel.
 
-    Depths beyond the first or last plane are clamped onto it.
+    Depths beyond the first or last plane are clamped onto it. A depth within :data:`SNAP_STEPS` of a plane step
+    of a plane is put exactly on it, so a surface lying on a plane (the focus plane, say) stays in one interval
+    whatever rounding its depth went through (planar Z against a converted ray distance, half against float).
     """
     planes = np.asarray(plane_diopters, dtype=np.float64)
     if len(planes) == 1:
         return np.zeros(diopters.shape, np.int32), np.zeros(diopters.shape, np.float32)
     step = np.float32(planes[1] - planes[0])
     position = (np.asarray(diopters, dtype=np.float32) - np.float32(planes[0])) / step
+    nearest = np.rint(position)
+    np.copyto(position, nearest, where=np.abs(position - nearest) < SNAP_STEPS)
     np.clip(position, 0, len(planes) - 1, out=position)
     index = np.minimum(position.astype(np.int32), len(planes) - 2)  # floor: position ≥ 0
     position -= index

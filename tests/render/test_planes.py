@@ -28,3 +28,13 @@ def test_inverse_depth_and_visible_range():
     assert np.allclose(diopters, [[0.5, 0.0], [2.0, 0.25]])
     alpha = np.array([[1, 1], [0, 1]], np.float32)
     assert visible_range_diopters(diopters, alpha) == (0.0, 0.5)
+
+
+def test_a_surface_on_a_plane_stays_in_one_interval_through_rounding():
+    planes = np.array([0.0, 1 / 6, 1 / 3, 0.5])
+    on_plane = np.float32(1 / 3)  # 3 m, the focus plane
+    rounded = np.array([on_plane, np.nextafter(on_plane, 0), np.nextafter(on_plane, 1), on_plane * (1 - 3e-7)])
+    index, t = assign_intervals(rounded.astype(np.float32), planes)
+    assert np.all(index == 2) and np.all(t == 0)
+    index, t = assign_intervals(np.array([1 / 3 - 0.01], np.float32), planes)  # 6 % of a step away: not snapped
+    assert index[0] == 1 and 0.9 < t[0] < 1
