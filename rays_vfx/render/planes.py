@@ -12,7 +12,6 @@ import numpy as np
 
 from rays_vfx.errors import InputError
 
-
 #: Snapping distance to a plane, in plane steps (1e-3 of a 1.5 px blur step is 0.0015 px of blur).
 SNAP_STEPS = 1e-3
 
