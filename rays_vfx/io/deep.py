@@ -17,7 +17,7 @@ import OpenEXR
 import OpenImageIO as oiio
 
 from rays_vfx.errors import InputError, MissingFileError
-from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, library_error
+from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, find_color_channels, find_depth_channel, library_error
 
 #: Most samples a deep frame may hold ($RAYS_MAX_DEEP_SAMPLES): about 40 bytes each while rendering.
 MAX_DEEP_SAMPLES = int(os.environ.get("RAYS_MAX_DEEP_SAMPLES", "60000000"))
@@ -52,8 +52,42 @@ def is_deep(path: Path | str) -> bool:
         inp.close()
 
 
-def read_deep(path: Path | str, *, depth_unit_m: float = 1.0) -> DeepFrame:
-    """Read a deep EXR's R G B A Z (ZBack optional) samples; depth in metres, far samples dropped."""
+@dataclass(frozen=True)
+class DeepChannels:
+    """Names of a deep image's colour, alpha, front-depth and (optional) back-depth channels."""
+
+    rgba: tuple[str, str, str, str]
+    z: str
+    zback: str | None
+
+
+def detect_deep_channels(
+    names: list[str], path: Path, *, rgba_layer: str | None = None, depth_channel: str | None = None
+) -> DeepChannels:
+    """The deep image's channels, found as for flat input (bare R G B A, '<layer>.R', Blender and Nuke layer
+    names; ``rgba_layer`` and ``depth_channel`` override). ZBack is the depth channel's sibling
+    ('Z' → 'ZBack', 'depth.Z' → 'depth.ZBack'); without it every sample is a point sample."""
+    found = find_color_channels(names, rgba_layer)
+    if found is None:
+        layer = f" layer '{rgba_layer}'" if rgba_layer is not None else ""
+        raise InputError(f"{path}: deep image has no RGB colour channels{layer}; channels: {names}")
+    rgb, alpha = found
+    if alpha is None:
+        raise InputError(f"{path}: deep image lacks an alpha channel beside {names[rgb[0]]}; channels: {names}")
+    color_name = names[rgb[0]]
+    prefix = color_name.rsplit(".", 1)[0] if "." in color_name else ""
+    depth = find_depth_channel(names, depth_channel, prefix)
+    if depth is None:
+        wanted = f"'{depth_channel}'" if depth_channel else "a depth channel (Z, depth.Z, <layer>.Z)"
+        raise InputError(f"{path}: deep image lacks {wanted}; channels: {names}")
+    z = names[depth]
+    zback = f"{z}Back" if f"{z}Back" in names else None
+    r, g, b = (names[i] for i in rgb)
+    return DeepChannels((r, g, b, names[alpha]), z, zback)
+
+
+def deep_channel_names(path: Path | str) -> list[str]:
+    """Channel names of a deep EXR's first part, validated by OpenImageIO."""
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(f"{path}: no such file")
@@ -64,33 +98,41 @@ def read_deep(path: Path | str, *, depth_unit_m: float = 1.0) -> DeepFrame:
     inp.close()
     if not spec.deep:
         raise InputError(f"{path}: is not a deep image")
-    names = list(spec.channelnames)
-    for needed in ("R", "G", "B", "A", "Z"):
-        if needed not in names:
-            raise InputError(f"{path}: deep image lacks channel {needed}; channels: {names}")
+    return list(spec.channelnames)
+
+
+def read_deep(
+    path: Path | str,
+    *,
+    depth_unit_m: float = 1.0,
+    rgba_layer: str | None = None,
+    depth_channel: str | None = None,
+) -> DeepFrame:
+    """Read a deep EXR's (scanline or tiled) colour, alpha, Z and optional ZBack samples; depth in metres, far
+    samples dropped. Other channels are ignored (the output is flat RGBA + Z)."""
+    path = Path(path)
+    channels = detect_deep_channels(deep_channel_names(path), path, rgba_layer=rgba_layer,
+                                    depth_channel=depth_channel)  # fmt: skip
     try:
-        part = OpenEXR.File(str(path)).parts[0]
-        channels = part.channels
-        rgba_cells = channels["RGBA"].pixels if "RGBA" in channels else None
-        z_cells = channels["Z"].pixels
-        zback_cells = channels["ZBack"].pixels if "ZBack" in channels else z_cells
+        cells = OpenEXR.File(str(path), separate_channels=True).parts[0].channels
+        rgba_cells = [cells[name].pixels for name in channels.rgba]
+        z_cells = cells[channels.z].pixels
+        zback_cells = cells[channels.zback].pixels if channels.zback else z_cells
     except Exception as error:  # the binding raises plain exceptions for damaged files
         raise InputError(f"{path}: damaged or truncated deep image: {error}") from None
     height, width = z_cells.shape
-    counts = np.fromiter((len(c) for c in z_cells.ravel()), dtype=np.int64, count=height * width)
+    counts = np.fromiter((0 if c is None else len(c) for c in z_cells.ravel()), np.int64, count=height * width)
     total = int(counts.sum())
     if total > MAX_DEEP_SAMPLES:
         raise InputError(
             f"{path}: {total} deep samples, more than the {MAX_DEEP_SAMPLES} allowed (RAYS_MAX_DEEP_SAMPLES)"
         )
-    if rgba_cells is None:
-        raise InputError(f"{path}: deep colour channels must be R G B A")
-    pixel = np.repeat(np.arange(height * width), counts)
     if total == 0:
         raise InputError(f"{path}: deep image has no samples")
-    rgba = np.concatenate([np.asarray(c, np.float32).reshape(-1, 4) for c in rgba_cells.ravel()])
-    z = np.concatenate([np.asarray(c, np.float32) for c in z_cells.ravel()])
-    zback = np.concatenate([np.asarray(c, np.float32) for c in zback_cells.ravel()])
+    pixel = np.repeat(np.arange(height * width), counts)
+    rgba = np.stack([_samples(c, total, path) for c in rgba_cells], axis=-1)
+    z = _samples(z_cells, total, path)
+    zback = _samples(zback_cells, total, path) if channels.zback else z
     bad = ~np.isfinite(z) | (z <= 0) | ~np.isfinite(rgba).all(axis=1)
     if bad.any():
         raise InputError(f"{path}: {int(bad.sum())} deep sample(s) have NaN, infinite colour or non-positive depth")
@@ -100,15 +142,36 @@ def read_deep(path: Path | str, *, depth_unit_m: float = 1.0) -> DeepFrame:
                      np.minimum(zback[keep], FAR_DEPTH_THRESHOLD) * np.float32(depth_unit_m))  # fmt: skip
 
 
-def write_deep(path: Path | str, height: int, width: int, samples: list[list[tuple[float, ...]]]) -> Path:
-    """Write a deep EXR from per-pixel sample tuples (R, G, B, A, Z, ZBack), row-major (for tests and tools)."""
-    rgba = np.empty((height, width), dtype=object)
-    z = np.empty((height, width), dtype=object)
-    zback = np.empty((height, width), dtype=object)
+def _samples(cells: np.ndarray, total: int, path: Path) -> np.ndarray:
+    """One channel's samples, all pixels in row-major order, as float32 (N,)."""
+    values = np.concatenate([np.asarray(c, np.float32) for c in cells.ravel() if c is not None])  # None: no samples
+    if len(values) != total:
+        raise InputError(f"{path}: deep channels disagree on sample counts ({len(values)} against {total})")
+    return values
+
+
+def write_deep(
+    path: Path | str,
+    height: int,
+    width: int,
+    samples: list[list[tuple[float, ...]]],
+    *,
+    layer: str = "",
+    tile_px: int | None = None,
+) -> Path:
+    """Write a deep EXR from per-pixel sample tuples (R, G, B, A, Z, ZBack), row-major, as scanlines or square
+    tiles, with channels '<layer>.R' … '<layer>.ZBack' (bare names for no layer); for tests and tools."""
+    cells = {name: np.empty((height, width), dtype=object) for name in ("R", "G", "B", "A", "Z", "ZBack")}
     for index, pixel_samples in enumerate(samples):
         data = np.asarray(pixel_samples, dtype=np.float32).reshape(-1, 6)
         y, x = divmod(index, width)
-        rgba[y, x], z[y, x], zback[y, x] = data[:, :4].copy(), data[:, 4].copy(), data[:, 5].copy()
-    header = {"compression": OpenEXR.ZIPS_COMPRESSION, "type": OpenEXR.deepscanline}
-    OpenEXR.File(header, {"RGBA": rgba, "Z": z, "ZBack": zback}).write(str(path))
+        for column, cell in enumerate(cells.values()):
+            cell[y, x] = data[:, column].copy()
+    header: dict = {"compression": OpenEXR.ZIPS_COMPRESSION, "type": OpenEXR.deepscanline}
+    if tile_px:
+        tiles = OpenEXR.TileDescription()
+        tiles.xSize = tiles.ySize = tile_px
+        header.update(type=OpenEXR.deeptile, tiles=tiles)
+    dot = f"{layer}." if layer else ""
+    OpenEXR.File(header, {f"{dot}{name}": cell for name, cell in cells.items()}).write(str(path))
     return Path(path)

@@ -180,7 +180,7 @@ def _part_index(parts: Sequence[ExrPart], name: str | None, path: Path, what: st
     return hits
 
 
-def _find_color(names: Sequence[str], layer: str | None) -> tuple[list[int], int | None] | None:
+def find_color_channels(names: Sequence[str], layer: str | None) -> tuple[list[int], int | None] | None:
     """Indices of R, G, B (and A or None) for a layer prefix ('' = bare), or the first layer found."""
     prefixes = [layer] if layer is not None else _color_prefix_candidates(names)
     for prefix in prefixes:
@@ -214,7 +214,7 @@ def _color_prefix_candidates(names: Sequence[str]) -> list[str]:
     return sorted(prefixes, key=rank)
 
 
-def _find_depth(names: Sequence[str], channel: str | None, color_prefix: str) -> int | None:
+def find_depth_channel(names: Sequence[str], channel: str | None, color_prefix: str) -> int | None:
     if channel is not None:
         return names.index(channel) if channel in names else None
     view_layer = color_prefix.rsplit(".", 1)[0] if color_prefix.endswith("Combined") else None
@@ -241,7 +241,7 @@ def detect_layout(
     prefix = ""
     for index in _part_index(parts, rgba_part, path, "colour"):
         names = parts[index].channel_names
-        found = _find_color(names, rgba_layer)
+        found = find_color_channels(names, rgba_layer)
         if found:
             rgb, alpha = found
             prefix = names[rgb[0]].rsplit(".", 1)[0] if "." in names[rgb[0]] else ""
@@ -257,7 +257,7 @@ def detect_layout(
         depth_order = [color_part] + [i for i in depth_order if i != color_part]
     depth = None
     for index in depth_order:
-        found_depth = _find_depth(parts[index].channel_names, depth_channel, prefix)
+        found_depth = find_depth_channel(parts[index].channel_names, depth_channel, prefix)
         if found_depth is not None:
             depth = ChannelRef(index, found_depth, parts[index].channel_names[found_depth])
             break

@@ -257,7 +257,7 @@ def render_file(
 
     if is_deep(in_path):
         return render_deep_file(
-            in_path, out_path, optics, depth, planes, settings, cache, banks, color, attributes, deliver
+            in_path, out_path, optics, depth, channels, planes, settings, cache, banks, color, attributes, deliver
         )
     frame = read_frame(in_path, channels)
     depth_m = frame_depth_m(frame, optics, depth)
@@ -281,6 +281,7 @@ def render_deep_file(
     out_path: Path | str,
     optics: FrameOptics,
     depth: DepthOptions,
+    channels: ChannelOptions,
     planes: PlaneOptions,
     settings: RenderSettings,
     cache: SpectrumCache | None,
@@ -293,7 +294,10 @@ def render_deep_file(
     start = time.perf_counter()
     if depth.kind != "planar":
         raise InputError(f"{in_path}: deep input needs planar depth (Z/ZBack), not --depth-kind {depth.kind}")
-    deep = read_deep(in_path, depth_unit_m=depth.unit_m)
+    if channels.rgba_part or channels.depth_part:
+        raise InputError(f"{in_path}: deep input is read from its first part; --rgba-part/--depth-part do not apply")
+    deep = read_deep(in_path, depth_unit_m=depth.unit_m, rgba_layer=channels.rgba_layer,
+                     depth_channel=channels.depth_channel)  # fmt: skip
     color = color or ColorPipeline(ColorOptions(), file_colorspace=None, output_path=out_path)
     deep.rgba = color.linearise(deep.rgba[None])[0]
     read_s = time.perf_counter() - start

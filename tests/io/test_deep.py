@@ -1,0 +1,75 @@
+"""Deep EXR reading: channel detection and overrides as for flat input, scanline and tiled files, clear errors."""
+
+import numpy as np
+import OpenEXR
+import pytest
+
+from rays_vfx.cli import main
+from rays_vfx.errors import InputError
+from rays_vfx.io.deep import read_deep, write_deep
+
+SAMPLES = [
+    [(0.5, 0.25, 0.125, 0.5, 1.5, 1.5), (0.1, 0.2, 0.3, 1.0, 4.0, 6.0)],
+    [],
+    [(0.2, 0.2, 0.2, 1.0, 2.0, 2.0)],
+    [(0.0, 0.1, 0.0, 0.25, 1.0, 1.0), (0.3, 0.3, 0.0, 0.5, 2.5, 2.5), (0.4, 0.0, 0.4, 1.0, 9.0, 9.0)],
+]
+
+
+def _same(a, b):
+    assert (a.height, a.width) == (b.height, b.width)
+    for name in ("pixel", "rgba", "z", "zback"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_layered_and_tiled_files_read_like_bare_scanlines(tmp_path):
+    bare = read_deep(write_deep(tmp_path / "bare.exr", 2, 2, SAMPLES))
+    assert len(bare.z) == 6 and bare.pixel.tolist() == [0, 0, 2, 3, 3, 3]
+    np.testing.assert_array_equal(bare.zback[:2], [1.5, 6.0])
+    _same(read_deep(write_deep(tmp_path / "layer.exr", 2, 2, SAMPLES, layer="beauty")), bare)
+    _same(read_deep(write_deep(tmp_path / "tiled.exr", 2, 2, SAMPLES, tile_px=1)), bare)
+
+
+def test_layer_and_depth_overrides_pick_among_several(tmp_path):
+    cells = {}
+    for layer, scale in (("beauty", 1.0), ("spec", 2.0)):
+        for c, name in enumerate(("R", "G", "B", "A")):
+            cell = np.empty((1, 1), dtype=object)
+            cell[0, 0] = np.array([0.25 * scale * (c + 1) if name != "A" else 1.0], np.float32)
+            cells[f"{layer}.{name}"] = cell
+    for name, value in (("depth.Z", 2.0), ("depth.ZBack", 3.0), ("Z", 5.0)):
+        cell = np.empty((1, 1), dtype=object)
+        cell[0, 0] = np.array([value], np.float32)
+        cells[name] = cell
+    path = tmp_path / "two.exr"
+    OpenEXR.File({"compression": OpenEXR.ZIPS_COMPRESSION, "type": OpenEXR.deepscanline}, cells).write(str(path))
+    auto = read_deep(path)
+    assert auto.rgba[0, 0] == 0.25 and auto.z[0] == 5.0  # bare Z is preferred, as for flat input
+    chosen = read_deep(path, rgba_layer="spec", depth_channel="depth.Z")
+    assert chosen.rgba[0, 0] == 0.5 and chosen.z[0] == 2.0 and chosen.zback[0] == 3.0
+    with pytest.raises(InputError, match="two.exr.*layer 'diffuse'"):
+        read_deep(path, rgba_layer="diffuse")
+    with pytest.raises(InputError, match="two.exr.*'depth.W'"):
+        read_deep(path, depth_channel="depth.W")
+
+
+def test_deep_without_alpha_is_refused_by_name(tmp_path):
+    cells = {}
+    for name in ("R", "G", "B", "Z"):
+        cell = np.empty((1, 1), dtype=object)
+        cell[0, 0] = np.array([1.0], np.float32)
+        cells[name] = cell
+    path = tmp_path / "noalpha.exr"
+    OpenEXR.File({"compression": OpenEXR.ZIPS_COMPRESSION, "type": OpenEXR.deepscanline}, cells).write(str(path))
+    with pytest.raises(InputError, match="noalpha.exr: deep image lacks an alpha channel"):
+        read_deep(path)
+
+
+def test_info_reports_samples_and_detected_channels(tmp_path, capsys):
+    path = write_deep(tmp_path / "layer.exr", 2, 2, SAMPLES, layer="beauty", tile_px=2)
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "6 samples, 1.50 per pixel (max 3), 1 volumetric" in out
+    assert (
+        "detected: colour beauty.R, beauty.G, beauty.B; alpha beauty.A; depth beauty.Z; back depth beauty.ZBack" in out
+    )
