@@ -77,8 +77,9 @@ def main() -> None:
     parser.add_argument("raw", type=Path, help="blender_deep.py's output folder")
     args = parser.parse_args()
     meta = json.loads((args.raw / "deep_scene.json").read_text())
-    lens = ["--focal-length-mm", str(meta["focal_length_mm"]), "--fstop", str(meta["f_number"]),
-            "--focus-distance-m", str(meta["focus_distance_m"]), "--sensor-width-mm", str(meta["sensor_width_mm"])]  # fmt: skip
+    flags = {"--focal-length-mm": "focal_length_mm", "--fstop": "f_number", "--focus-distance-m": "focus_distance_m",
+             "--sensor-width-mm": "sensor_width_mm"}  # fmt: skip
+    lens = [item for flag, key in flags.items() for item in (flag, str(meta[key]))]
     composite = write_deep_scene(args.raw, len(meta["objects"]), args.raw / "scene.deep.exr")
     pinhole = _pixels(args.raw / "pinhole.exr")[..., :4]
     depth = _pixels(args.raw / "depth.exr")[..., 0]
