@@ -42,6 +42,8 @@ _EPS = 1e-6
 #: Smallest kernel radius kept when a wide kernel is applied at reduced resolution (perf_limits.md §2b: 8 px keeps
 #: the reduced path within about 1e-3 relative RMS of full resolution).
 REDUCED_MIN_RADIUS_PX = 4
+#: Windows start and end on this grid: 2 pull-push levels at the largest reduction (8).
+WINDOW_ALIGN_PX = 32
 
 
 @dataclass(frozen=True)
@@ -145,26 +147,30 @@ def _enlarge(image: np.ndarray, factor: int, shape: tuple[int, ...]) -> np.ndarr
     return enlarged.reshape(shape[0], shape[1], *image.shape[2:])
 
 
+def window(box: tuple[slice, slice], margin: int, height: int, width: int) -> tuple[slice, slice]:
+    """``box`` grown by ``margin`` and then out to multiples of :data:`WINDOW_ALIGN_PX` (clipped to the frame).
+
+    Aligning every window to one grid makes the pull-push pyramid's 2×2 blocks and the reduced-resolution blocks
+    fall where they would over the whole frame, so a window's fill does not depend on where its bounding box
+    happens to start (unaligned windows left one-pixel lines at interval boundaries: −1.2 dB against Cycles on
+    the deep check scene, tests/truth/deep_check.py)."""
+    rows, cols = box
+    grid = WINDOW_ALIGN_PX
+    return (
+        slice(max((rows.start - margin) // grid * grid, 0), min(-(-(rows.stop + margin) // grid) * grid, height)),
+        slice(max((cols.start - margin) // grid * grid, 0), min(-(-(cols.stop + margin) // grid) * grid, width)),
+    )
+
+
 def _windows(index: np.ndarray, count: int, margins: list[int], crop: bool) -> list[tuple[slice, slice] | None]:
-    """Per interval: its bounding box grown by its margin (clipped to the frame), the whole frame if not
-    ``crop``, or None if the interval is empty."""
+    """Per interval: its :func:`window`, the whole frame if not ``crop``, or None if the interval is empty."""
     height, width = index.shape
     boxes = ndimage.find_objects(index + 1, max_label=count)
-    windows: list[tuple[slice, slice] | None] = []
-    for box, margin in zip(boxes, margins, strict=True):
-        if box is None:
-            windows.append(None)
-        elif not crop:
-            windows.append((slice(0, height), slice(0, width)))
-        else:
-            rows, cols = box
-            windows.append(
-                (
-                    slice(max(rows.start - margin, 0), min(rows.stop + margin, height)),
-                    slice(max(cols.start - margin, 0), min(cols.stop + margin, width)),
-                )
-            )
-    return windows
+    whole = (slice(0, height), slice(0, width))
+    return [
+        None if box is None else window(box, margin, height, width) if crop else whole
+        for box, margin in zip(boxes, margins, strict=True)
+    ]
 
 
 def defocus(

@@ -15,7 +15,7 @@ import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.io.deep import DeepFrame
-from rays_vfx.render.composite import RenderSettings, blur_interval, normalise_coverage
+from rays_vfx.render.composite import RenderSettings, blur_interval, normalise_coverage, window
 from rays_vfx.render.convolve import SpectrumCache
 from rays_vfx.render.planes import assign_intervals, interval_count
 
@@ -50,6 +50,14 @@ def slice_volumes(deep: DeepFrame, step_diopters: float) -> tuple[np.ndarray, np
     )
 
 
+def _window(pixel: np.ndarray, height: int, width: int, margin: int) -> tuple[slice, slice]:
+    """Window of the (row-major) ``pixel`` indices: their bounding box grown by ``margin`` (see
+    :func:`rays_vfx.render.composite.window`)."""
+    rows, cols = pixel // width, pixel % width
+    box = (slice(int(rows.min()), int(rows.max()) + 1), slice(int(cols.min()), int(cols.max()) + 1))
+    return window(box, margin, height, width)
+
+
 def defocus_deep(
     deep: DeepFrame,
     bank: DpsfBank,
@@ -71,10 +79,9 @@ def defocus_deep(
     before = np.where(group_start > 0, total[np.maximum(group_start - 1, 0)], 0.0)
     contribution = rgba * np.exp(total - log_t - before).astype(np.float32)[:, None]
     count = interval_count(bank.diopters)
-    edges = (True, True, True, True)
     bounds = np.searchsorted(index, np.arange(count + 1))
-    size = height * width
-    nearer_transmittance = np.ones(size, dtype=np.float32)  # unblurred, of the intervals already done
+    radii = [max(bank.radius_px(i), bank.radius_px(min(i + 1, len(bank.diopters) - 1))) for i in range(count)]
+    nearer_transmittance = np.ones((height, width), dtype=np.float32)  # unblurred, of the intervals already done
     out = np.zeros((height, width, 4), dtype=np.float32)
     transmittance = np.ones((height, width, 1), dtype=np.float32)  # blurred, for front-to-back compositing
     for i in range(count - 1, -1, -1):  # near to far
@@ -82,17 +89,23 @@ def defocus_deep(
         if first == last:
             continue
         where, values, t = pixel[first:last], contribution[first:last], fraction[first:last]
-        layer = np.stack([np.bincount(where, values[:, c], size) for c in range(4)], axis=-1).astype(np.float32)
-        near_share = np.bincount(where, values[:, 3] * t, size).astype(np.float32)
-        present = np.bincount(where, minlength=size) > 0
-        known = np.where(present, 1, nearer_transmittance).reshape(height, width) if settings.fill_occluded else None
+        margin = 2 * radii[i] + (max(radii[i + 1 :], default=0) if settings.fill_occluded else 0)
+        rows, cols = _window(where, height, width, margin if settings.crop else max(height, width))
+        local = (where // width - rows.start) * (cols.stop - cols.start) + (where % width - cols.start)
+        shape = (rows.stop - rows.start, cols.stop - cols.start)
+        size = shape[0] * shape[1]
+        layer = np.stack([np.bincount(local, values[:, c], size) for c in range(4)], axis=-1).astype(np.float32)
+        near_share = np.bincount(local, values[:, 3] * t, size).astype(np.float32).reshape(shape)
+        present = (np.bincount(local, minlength=size) > 0).reshape(shape)
+        known = np.where(present, 1, nearer_transmittance[rows, cols]) if settings.fill_occluded else None
+        layer = layer.reshape(*shape, 4)
+        edges = (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)
         lo, hi = i, min(i + 1, len(bank.diopters) - 1)
-        blurred = blur_interval(layer.reshape(height, width, 4), near_share.reshape(height, width), known, bank, lo,
-                                hi, settings, cache, edges, None)  # fmt: skip
-        out += transmittance * blurred
-        transmittance *= 1 - blurred[..., 3:]
-        nearer_transmittance *= 1 - layer[:, 3]
-    flat_alpha = 1 - np.exp(np.bincount(pixel, log_t, size))  # the in-focus composite's coverage
+        blurred = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, None)
+        out[rows, cols] += transmittance[rows, cols] * blurred
+        transmittance[rows, cols] *= 1 - blurred[..., 3:]
+        nearer_transmittance[rows, cols] *= 1 - layer[..., 3]
+    flat_alpha = 1 - np.exp(np.bincount(pixel, log_t, height * width))  # the in-focus composite's coverage
     if flat_alpha.min() >= 1 - 1e-5:
         normalise_coverage(out)
     return out
