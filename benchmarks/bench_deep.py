@@ -40,7 +40,9 @@ def deep_samples(rgba: np.ndarray, depth: np.ndarray) -> DeepFrame:
 
 def main() -> None:
     from rays_vfx.io.deep import write_deep
+    from rays_vfx.memory import retain_freed_memory
 
+    retain_freed_memory()  # as the CLI does
     rgba, depth = card_scene(1920, 1080)
     start = time.perf_counter()
     deep = deep_samples(rgba, depth)

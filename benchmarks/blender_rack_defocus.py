@@ -2,7 +2,8 @@
 occluder scene's pinhole colour and depth at WIDTH×HEIGHT, then time Blender's compositor Defocus node on that
 same frame while the camera's focus distance is pulled, frame by frame.
 
-    python blender_rack_defocus.py OUTDIR --width 960 --height 540 --frames 12 --near-m 1.6 --far-m 3.0
+    python blender_rack_defocus.py OUTDIR --width 960 --height 540 --frames 12 --near-m 1.6 --far-m 3.0 \
+        [--focal-length-mm 50]
 
 Writes OUTDIR/pinhole.exr, OUTDIR/depth.exr and OUTDIR/blender_timing.json (seconds per frame). Scene objects
 are hidden from rendering while timing, so each frame's cost is the compositor's, not a Cycles render's.
@@ -29,9 +30,10 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=12)
     parser.add_argument("--near-m", type=float, default=1.6)
     parser.add_argument("--far-m", type=float, default=3.0)
+    parser.add_argument("--focal-length-mm", type=float, default=50.0)
     args = parser.parse_args()
     args.outdir.mkdir(parents=True, exist_ok=True)
-    spec = bs.SCENES["occluder"]
+    spec = {**bs.SCENES["occluder"], "focal_length_mm": args.focal_length_mm}
     scene = bs.build_scene(spec, args.width, args.height)
     bs.render(scene, args.outdir / "pinhole.exr", samples=32, dof=False)
     scene.view_layers[0].material_override = bs._depth_material()

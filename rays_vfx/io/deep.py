@@ -130,9 +130,10 @@ def read_deep(
     if total == 0:
         raise InputError(f"{path}: deep image has no samples")
     pixel = np.repeat(np.arange(height * width), counts)
-    rgba = np.stack([_samples(c, total, path) for c in rgba_cells], axis=-1)
-    z = _samples(z_cells, total, path)
-    zback = _samples(zback_cells, total, path) if channels.zback else z
+    filled = counts > 0
+    rgba = np.stack([_samples(c, filled, total, path) for c in rgba_cells], axis=-1)
+    z = _samples(z_cells, filled, total, path)
+    zback = _samples(zback_cells, filled, total, path) if channels.zback else z
     bad = ~np.isfinite(z) | (z <= 0) | ~np.isfinite(rgba).all(axis=1)
     if bad.any():
         raise InputError(f"{path}: {int(bad.sum())} deep sample(s) have NaN, infinite colour or non-positive depth")
@@ -142,9 +143,13 @@ def read_deep(
                      np.minimum(zback[keep], FAR_DEPTH_THRESHOLD) * np.float32(depth_unit_m))  # fmt: skip
 
 
-def _samples(cells: np.ndarray, total: int, path: Path) -> np.ndarray:
-    """One channel's samples, all pixels in row-major order, as float32 (N,)."""
-    values = np.concatenate([np.asarray(c, np.float32) for c in cells.ravel() if c is not None])  # None: no samples
+def _samples(cells: np.ndarray, filled: np.ndarray, total: int, path: Path) -> np.ndarray:
+    """One channel's samples, all pixels in row-major order, as float32 (N,); ``filled`` marks the pixels that
+    have samples (the binding gives None for the others)."""
+    try:
+        values = np.concatenate(cells.ravel()[filled]).astype(np.float32, copy=False)
+    except (TypeError, ValueError):  # a channel with a different sample count somewhere
+        raise InputError(f"{path}: deep channels disagree on sample counts") from None
     if len(values) != total:
         raise InputError(f"{path}: deep channels disagree on sample counts ({len(values)} against {total})")
     return values
