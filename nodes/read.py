@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from rays_vfx.io.deep import DeepFrame, is_deep, read_deep
 from rays_vfx.io.exr import FlatFrame, read_flat
 from rays_vfx.io.sequence import frame_path, is_sequence
 from rays_vfx.pipeline.job import DepthOptions
@@ -13,14 +14,16 @@ from rays_vfx.pipeline.node import Node, Plug
 
 @dataclass(frozen=True)
 class Plate:
-    """A read frame and how to read its depth pass."""
+    """A read frame (flat, or deep with ``frame`` None) and how to read its depth."""
 
-    frame: FlatFrame
+    frame: FlatFrame | None
     depth: DepthOptions
+    deep: DeepFrame | None = None
 
 
 class Read(Node):
-    """Read a sharp scene-linear EXR with depth; the path may be a frame pattern (####, %04d, $F4) or a still."""
+    """Read a sharp scene-linear EXR with depth, flat or deep; the path may be a frame pattern (####, %04d, $F4)
+    or a still."""
 
     plugs = {
         "path": Plug(str, "", "EXR file or frame pattern"),
@@ -40,6 +43,9 @@ class Read(Node):
         return f"{base}:{stamp.st_size}:{stamp.st_mtime_ns}" if stamp else base
 
     def compute(self, inputs: dict[str, Any], frame: int) -> Plate:
-        flat = read_flat(frame_path(self.params["path"], frame), rgba_layer=self.params["rgba_layer"],
-                         depth_channel=self.params["depth_channel"])  # fmt: skip
-        return Plate(flat, DepthOptions(kind=self.params["depth_kind"], unit_m=self.params["depth_unit_m"]))
+        path = frame_path(self.params["path"], frame)
+        depth = DepthOptions(kind=self.params["depth_kind"], unit_m=self.params["depth_unit_m"])
+        channels = {"rgba_layer": self.params["rgba_layer"], "depth_channel": self.params["depth_channel"]}
+        if is_deep(path):
+            return Plate(None, depth, read_deep(path, depth_unit_m=depth.unit_m, **channels))
+        return Plate(read_flat(path, **channels), depth)

@@ -8,12 +8,14 @@ from typing import Any
 import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
+from rays_vfx.errors import InputError
 from rays_vfx.io.color import ColorOptions, ColorPipeline
-from rays_vfx.io.exr import write_like
+from rays_vfx.io.exr import write_like, write_rgba_z
 from rays_vfx.io.sequence import frame_path
-from rays_vfx.pipeline.job import PlaneOptions, frame_bank, frame_depth_m, optics_attributes
+from rays_vfx.pipeline.job import PlaneOptions, deep_bank, frame_bank, frame_depth_m, nearest_depth, optics_attributes
 from rays_vfx.pipeline.node import Node, Plug
 from rays_vfx.render.composite import RenderSettings, defocus
+from rays_vfx.render.deep import defocus_deep
 
 
 class DPSFBank(Node):
@@ -31,8 +33,10 @@ class DPSFBank(Node):
         optics, plate = inputs["optics"], inputs["plate"]
         if optics is None:
             return None
-        depth = frame_depth_m(plate.frame, optics, plate.depth)
         planes = PlaneOptions(self.params["coc_step_px"], self.params["max_planes"])
+        if plate.deep is not None:
+            return deep_bank(optics, plate.deep, planes)
+        depth = frame_depth_m(plate.frame, optics, plate.depth)
         return frame_bank(optics, depth, plate.frame.rgba[..., 3], planes)
 
 
@@ -45,10 +49,15 @@ class Defocus(Node):
 
     def compute(self, inputs: dict[str, Any], frame: int) -> np.ndarray:
         plate, bank, optics = inputs["plate"], inputs["bank"], inputs["optics"]
+        settings = RenderSettings(fill_occluded=self.params["fill_occluded"])
+        if plate.deep is not None:
+            if bank is None:
+                raise InputError(f"{plate.deep.path}: a deep plate needs optics to be flattened (no fStop = 0)")
+            return defocus_deep(plate.deep, bank, settings)
         if bank is None:
             return plate.frame.rgba
         depth = frame_depth_m(plate.frame, optics, plate.depth)
-        return defocus(plate.frame.rgba, depth, bank, RenderSettings(fill_occluded=self.params["fill_occluded"]))
+        return defocus(plate.frame.rgba, depth, bank, settings)
 
 
 class ColorTransform(Node):
@@ -76,5 +85,9 @@ class Write(Node):
         target = frame_path(self.params["path"], frame)
         optics, bank = inputs["optics"], inputs["bank"]
         attributes = optics_attributes(optics, bank) if bank is not None else {"rays:method": "none"}
-        write_like(inputs["plate"].frame, inputs["image"], target, attributes=attributes)
+        plate = inputs["plate"]
+        if plate.deep is not None:
+            write_rgba_z(target, inputs["image"], nearest_depth(plate.deep), attributes)
+        else:
+            write_like(plate.frame, inputs["image"], target, attributes=attributes)
         return target

@@ -18,7 +18,7 @@ from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
 from rays_vfx.errors import InputError
 from rays_vfx.io.color import ColorOptions, ColorPipeline
-from rays_vfx.io.deep import is_deep, read_deep
+from rays_vfx.io.deep import DeepFrame, is_deep, read_deep
 from rays_vfx.io.exr import (
     ChannelRef,
     FlatFrame,
@@ -276,6 +276,19 @@ def render_file(
     return FrameReport(len(bank.diopters), bank.step_diopters, float(max_blur), seconds)
 
 
+def deep_bank(optics: FrameOptics, deep: DeepFrame, planes: PlaneOptions, banks: BankCache | None = None) -> DpsfBank:
+    """The DPSF bank over a deep frame's sample depths."""
+    sample_depths = deep.z[None, :]
+    return frame_bank(optics, sample_depths, np.ones_like(sample_depths), planes, banks, width=deep.width)
+
+
+def nearest_depth(deep: DeepFrame) -> np.ndarray:
+    """Per pixel, the depth of the nearest sample (H, W; inf where there is none): the flat output's Z."""
+    nearest = np.full(deep.height * deep.width, np.inf, dtype=np.float32)
+    np.minimum.at(nearest, deep.pixel, deep.z)
+    return nearest.reshape(deep.height, deep.width)
+
+
 def render_deep_file(
     in_path: Path | str,
     out_path: Path | str,
@@ -301,15 +314,12 @@ def render_deep_file(
     color = color or ColorPipeline(ColorOptions(), file_colorspace=None, output_path=out_path)
     deep.rgba = color.linearise(deep.rgba[None])[0]
     read_s = time.perf_counter() - start
-    sample_depths = deep.z[None, :]
-    bank = frame_bank(optics, sample_depths, np.ones_like(sample_depths), planes, banks, width=deep.width)
+    bank = deep_bank(optics, deep, planes, banks)
     result = defocus_deep(deep, bank, settings, cache)
     render_s = time.perf_counter() - start - read_s
-    nearest = np.full(deep.height * deep.width, np.inf, dtype=np.float32)
-    np.minimum.at(nearest, deep.pixel, deep.z)
     header = optics_attributes(optics, bank) | {"rays:color": color.describe(), "rays:deepSamples": len(deep.z)}
     header |= attributes or {}
-    z = nearest.reshape(deep.height, deep.width)
+    z = nearest_depth(deep)
     deliver(partial(color.write, out_path, result, header, partial(write_rgba_z, out_path, result, z)))
     seconds = {"read": read_s, "defocus": render_s, "write": time.perf_counter() - start - read_s - render_s}
     return FrameReport(len(bank.diopters), bank.step_diopters, float(max(k.shape[-1] for k in bank.kernels)), seconds)

@@ -84,6 +84,36 @@ def test_a_graph_renders_like_the_command_line(write_exr, tmp_path, capsys):
     assert np.array_equal(ours.pixels, cli.pixels)
 
 
+def test_a_graph_flattens_a_deep_frame_like_the_command_line(tmp_path):
+    from rays_vfx.io.deep import write_deep
+
+    rgba, depth = card_scene(48, 27)
+    samples = [[(0.3, 0.28, 0.25, 1.0, 12.0, 12.0)] for _ in range(48 * 27)]  # the wall, recorded everywhere
+    for index, (colour, z) in enumerate(zip(rgba.reshape(-1, 4), depth.ravel(), strict=True)):
+        if z < 12:
+            samples[index].insert(0, (*colour, z, z))
+    write_deep(tmp_path / "deep.exr", 27, 48, samples)
+    graph = {
+        "schema": "rays_vfx.Graph.1",
+        "nodes": {
+            "read": {"type": "Read", "params": {"path": str(tmp_path / "deep.exr")}},
+            "lens": {"type": "Camera", "params": {"focal_length_mm": 50, "f_number": 1.4, "focus_distance_m": 3}},
+            "bank": {"type": "DPSFBank", "inputs": {"optics": "lens", "plate": "read"}},
+            "defocus": {"type": "Defocus", "inputs": {"plate": "read", "bank": "bank", "optics": "lens"}},
+            "write": {"type": "Write", "params": {"path": str(tmp_path / "graph.exr")},
+                      "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"}},
+        },
+        "outputs": ["write"],
+    }  # fmt: skip
+    (tmp_path / "graph.json").write_text(json.dumps(graph))
+    assert main(["run", str(tmp_path / "graph.json")]) == 0
+    flags = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3"]
+    assert main(["render", str(tmp_path / "deep.exr"), "-o", str(tmp_path / "cli.exr"), *flags]) == 0
+    ours, cli = read_parts(tmp_path / "graph.exr")[0], read_parts(tmp_path / "cli.exr")[0]
+    assert ours.channel_names == ("R", "G", "B", "A", "Z")
+    assert np.array_equal(ours.pixels, cli.pixels)
+
+
 def test_bad_graphs_name_the_problem(tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"schema": "rays_vfx.Graph.1", "nodes": {"x": {"type": "Nope"}}}))
