@@ -25,7 +25,7 @@ from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.bank_file import write_bank
 from rays_vfx.errors import InputError, RaysError
 from rays_vfx.io.color import ColorOptions
-from rays_vfx.io.deep import deep_channel_names, detect_deep_channels, is_deep, read_deep
+from rays_vfx.io.deep import is_deep, read_deep
 from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_flat, read_parts
 from rays_vfx.io.sequence import frame_path, parse_frames
 from rays_vfx.io.wavefront_files import load_wavefront, preset_names
@@ -157,13 +157,12 @@ def _channels(args: argparse.Namespace) -> ChannelOptions:
 
 def _info(args: argparse.Namespace) -> None:
     if is_deep(args.file):
-        names = deep_channel_names(args.file)
-        found = detect_deep_channels(names, args.file, rgba_layer=args.rgba_layer, depth_channel=args.depth_channel)
         deep = read_deep(args.file, rgba_layer=args.rgba_layer, depth_channel=args.depth_channel)
+        found = deep.channels
         counts = np.bincount(deep.pixel, minlength=deep.height * deep.width)
         print(f"deep image {deep.width}x{deep.height}: {len(deep.z)} samples, {deep.samples_per_pixel:.2f} per pixel "
               f"(max {counts.max()}), {int(np.count_nonzero(deep.zback > deep.z))} volumetric")  # fmt: skip
-        print(f"channels: {', '.join(names)}")
+        print(f"channels: {', '.join(deep.channel_names)}")
         print(f"detected: colour {', '.join(found.rgba[:3])}; alpha {found.rgba[3]}; depth {found.z}"
               f"{'; back depth ' + found.zback if found.zback else ' (point samples, no ZBack)'}")  # fmt: skip
         print(f"depth range: {deep.z.min():.6g} .. {deep.zback.max():.6g}")

@@ -23,6 +23,15 @@ from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, find_color_channels, find_depth
 MAX_DEEP_SAMPLES = int(os.environ.get("RAYS_MAX_DEEP_SAMPLES", "60000000"))
 
 
+@dataclass(frozen=True)
+class DeepChannels:
+    """Names of a deep image's colour, alpha, front-depth and (optional) back-depth channels."""
+
+    rgba: tuple[str, str, str, str]
+    z: str
+    zback: str | None
+
+
 @dataclass(eq=False)
 class DeepFrame:
     """Samples of a deep frame: pixel index (row-major), premultiplied RGBA (N, 4), front and back depth (N,)."""
@@ -34,6 +43,9 @@ class DeepFrame:
     rgba: np.ndarray
     z: np.ndarray
     zback: np.ndarray
+    #: The channels the samples were read from, and all of the file's channel names.
+    channels: DeepChannels | None = None
+    channel_names: tuple[str, ...] = ()
 
     @property
     def samples_per_pixel(self) -> float:
@@ -50,15 +62,6 @@ def is_deep(path: Path | str) -> bool:
         return bool(inp.spec().deep)
     finally:
         inp.close()
-
-
-@dataclass(frozen=True)
-class DeepChannels:
-    """Names of a deep image's colour, alpha, front-depth and (optional) back-depth channels."""
-
-    rgba: tuple[str, str, str, str]
-    z: str
-    zback: str | None
 
 
 def detect_deep_channels(
@@ -111,8 +114,8 @@ def read_deep(
     """Read a deep EXR's (scanline or tiled) colour, alpha, Z and optional ZBack samples; depth in metres, far
     samples dropped. Other channels are ignored (the output is flat RGBA + Z)."""
     path = Path(path)
-    channels = detect_deep_channels(deep_channel_names(path), path, rgba_layer=rgba_layer,
-                                    depth_channel=depth_channel)  # fmt: skip
+    names = deep_channel_names(path)
+    channels = detect_deep_channels(names, path, rgba_layer=rgba_layer, depth_channel=depth_channel)
     try:
         cells = OpenEXR.File(str(path), separate_channels=True).parts[0].channels
         rgba_cells = [cells[name].pixels for name in channels.rgba]
@@ -140,7 +143,8 @@ def read_deep(
     keep = z < FAR_DEPTH_THRESHOLD
     zback = np.maximum(zback, z)
     return DeepFrame(path, height, width, pixel[keep], rgba[keep], z[keep] * np.float32(depth_unit_m),
-                     np.minimum(zback[keep], FAR_DEPTH_THRESHOLD) * np.float32(depth_unit_m))  # fmt: skip
+                     np.minimum(zback[keep], FAR_DEPTH_THRESHOLD) * np.float32(depth_unit_m), channels,
+                     tuple(names))  # fmt: skip
 
 
 def _samples(cells: np.ndarray, filled: np.ndarray, total: int, path: Path) -> np.ndarray:

@@ -8,7 +8,8 @@ through the foreground's soft edge, and a surface split between two planes occlu
 What this renderer does (in the spirit of Kraus & Strengert 2007, "Depth-of-Field Rendering by Pyramidal Image
 Processing"):
 
-1. Plane i's layer is the premultiplied RGBA times its hat weight (see :mod:`rays_vfx.render.planes`).
+1. Each depth interval's layer is the premultiplied RGBA of its pixels, split linearly between its two planes
+   (see :mod:`rays_vfx.render.planes`).
 2. The part of each pixel claimed by *nearer* planes is unknown for plane i. A pull-push pyramid (normalised
    convolution at every scale) fills it from the pixels where plane i is known to be present or absent, so the
    plane's colour *and coverage* continue under the occluder as far as its neighbourhood suggests.
@@ -162,6 +163,26 @@ def window(box: tuple[slice, slice], margin: int, height: int, width: int) -> tu
     )
 
 
+def interval_planes(bank: DpsfBank) -> list[tuple[int, int]]:
+    """(far plane, near plane) of each depth interval (one interval on itself for a single plane)."""
+    last = len(bank.diopters) - 1
+    return [(i, min(i + 1, last)) for i in range(interval_count(bank.diopters))]
+
+
+def interval_margins(bank: DpsfBank, fill_occluded: bool) -> list[int]:
+    """How far each interval's window reaches past its own pixels (px): twice its blur radius (its blurred
+    light and the fill that light comes from) plus, when filling, the widest blur of any nearer interval (how
+    far a nearer edge turns see-through)."""
+    radii = [max(bank.radius_px(lo), bank.radius_px(hi)) for lo, hi in interval_planes(bank)]
+    return [2 * r + (max(radii[i + 1 :], default=0) if fill_occluded else 0) for i, r in enumerate(radii)]
+
+
+def frame_edges(region: tuple[slice, slice], height: int, width: int) -> tuple[bool, bool, bool, bool]:
+    """Which of the (top, bottom, left, right) sides of ``region`` lie on the frame border."""
+    rows, cols = region
+    return (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)
+
+
 def _windows(index: np.ndarray, count: int, margins: list[int], crop: bool) -> list[tuple[slice, slice] | None]:
     """Per interval: its :func:`window`, the whole frame if not ``crop``, or None if the interval is empty."""
     height, width = index.shape
@@ -188,11 +209,10 @@ def defocus(
     planes = bank.diopters
     index, fraction = assign_intervals(diopters, planes)
     count = interval_count(planes)
-    bounds = [(i, min(i + 1, len(planes) - 1)) for i in range(count)]  # (far plane, near plane)
-    radii = [max(bank.radius_px(lo), bank.radius_px(hi)) for lo, hi in bounds]
-    nearer_max = [max(radii[i + 1 :], default=0) for i in range(count)]
-    shared_shape = (next_smooth_size(height + 2 * max(radii)), next_smooth_size(width + 2 * max(radii)))
-    margins = [2 * radii[i] + (nearer_max[i] if settings.fill_occluded else 0) for i in range(count)]
+    bounds = interval_planes(bank)
+    reach = bank.max_radius_px
+    shared_shape = (next_smooth_size(height + 2 * reach), next_smooth_size(width + 2 * reach))
+    margins = interval_margins(bank, settings.fill_occluded)
     out = np.zeros((height, width, 4), dtype=np.float32)
     empty = True
     for i, window in enumerate(_windows(index, count, margins, settings.crop)):
@@ -200,7 +220,7 @@ def defocus(
             continue
         rows, cols = window
         lo, hi = bounds[i]
-        edges = (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)
+        edges = frame_edges(window, height, width)
         local_index = index[rows, cols]
         layer = cv2.copyTo(np.ascontiguousarray(rgba[rows, cols]), (local_index == i).view(np.uint8))
         near_share = fraction[rows, cols] * layer[..., 3]  # coverage going to the near plane (t·A)

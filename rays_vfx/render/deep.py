@@ -15,7 +15,15 @@ import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.io.deep import DeepFrame
-from rays_vfx.render.composite import RenderSettings, blur_interval, normalise_coverage, window
+from rays_vfx.render.composite import (
+    RenderSettings,
+    blur_interval,
+    frame_edges,
+    interval_margins,
+    interval_planes,
+    normalise_coverage,
+    window,
+)
 from rays_vfx.render.convolve import SpectrumCache
 from rays_vfx.render.planes import assign_intervals, interval_count
 
@@ -80,7 +88,8 @@ def defocus_deep(
     contribution = rgba * np.exp(total - log_t - before).astype(np.float32)[:, None]
     count = interval_count(bank.diopters)
     bounds = np.searchsorted(index, np.arange(count + 1))
-    radii = [max(bank.radius_px(i), bank.radius_px(min(i + 1, len(bank.diopters) - 1))) for i in range(count)]
+    planes, margins = interval_planes(bank), interval_margins(bank, settings.fill_occluded)
+    whole = (slice(0, height), slice(0, width))
     nearer_transmittance = np.ones((height, width), dtype=np.float32)  # unblurred, of the intervals already done
     out = np.zeros((height, width, 4), dtype=np.float32)
     transmittance = np.ones((height, width, 1), dtype=np.float32)  # blurred, for front-to-back compositing
@@ -89,8 +98,7 @@ def defocus_deep(
         if first == last:
             continue
         where, values, t = pixel[first:last], contribution[first:last], fraction[first:last]
-        margin = 2 * radii[i] + (max(radii[i + 1 :], default=0) if settings.fill_occluded else 0)
-        rows, cols = _window(where, height, width, margin if settings.crop else max(height, width))
+        rows, cols = _window(where, height, width, margins[i]) if settings.crop else whole
         local = (where // width - rows.start) * (cols.stop - cols.start) + (where % width - cols.start)
         shape = (rows.stop - rows.start, cols.stop - cols.start)
         size = shape[0] * shape[1]
@@ -99,9 +107,8 @@ def defocus_deep(
         present = (np.bincount(local, minlength=size) > 0).reshape(shape)
         known = np.where(present, 1, nearer_transmittance[rows, cols]) if settings.fill_occluded else None
         layer = layer.reshape(*shape, 4)
-        edges = (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)
-        lo, hi = i, min(i + 1, len(bank.diopters) - 1)
-        blurred = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, None)
+        edges = frame_edges((rows, cols), height, width)
+        blurred = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None)
         out[rows, cols] += transmittance[rows, cols] * blurred
         transmittance[rows, cols] *= 1 - blurred[..., 3:]
         nearer_transmittance[rows, cols] *= 1 - layer[..., 3]
