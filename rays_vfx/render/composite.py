@@ -20,10 +20,6 @@ Processing"):
 
 from __future__ import annotations
 
-from collections import deque
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import cv2
@@ -31,7 +27,7 @@ import numpy as np
 from scipy import ndimage
 
 from rays_vfx.dpsf.bank import DpsfBank
-from rays_vfx.fft import FFT_WORKERS, next_smooth_size
+from rays_vfx.fft import next_smooth_size
 from rays_vfx.render.convolve import (
     DIRECT_MAX_RADIUS_PX,
     SpectrumCache,
@@ -62,14 +58,6 @@ class RenderSettings:
     reduced_min_radius_px: int = REDUCED_MIN_RADIUS_PX
     #: Largest reduction (area-averaging moves a point by up to (factor − 1)/2 pixels).
     max_reduction: int = 8
-    #: Intervals blurred at once, each on one thread with single-threaded FFTs and OpenCV calls (1: one at a
-    #: time, each using every core). Two at a time on two cores: 1080p f/1.4 frame 0.245 → 0.19 s median.
-    interval_threads: int = FFT_WORKERS
-
-    @property
-    def fft_workers(self) -> int:
-        """FFT threads per interval."""
-        return 1 if self.interval_threads > 1 else FFT_WORKERS
 
     @classmethod
     def naive(cls, *, fill_occluded: bool = True) -> RenderSettings:
@@ -225,55 +213,28 @@ def defocus(
     reach = bank.max_radius_px
     shared_shape = (next_smooth_size(height + 2 * reach), next_smooth_size(width + 2 * reach))
     margins = interval_margins(bank, settings.fill_occluded)
-    pad_to = None if settings.crop else shared_shape
-
-    def blur(i: int, window: tuple[slice, slice]) -> np.ndarray:
+    out = np.zeros((height, width, 4), dtype=np.float32)
+    empty = True
+    for i, window in enumerate(_windows(index, count, margins, settings.crop)):
+        if window is None:
+            continue
         rows, cols = window
+        lo, hi = bounds[i]
+        edges = frame_edges(window, height, width)
         local_index = index[rows, cols]
         layer = cv2.copyTo(np.ascontiguousarray(rgba[rows, cols]), (local_index == i).view(np.uint8))
         near_share = fraction[rows, cols] * layer[..., 3]  # coverage going to the near plane (t·A)
         known = 1 - alpha[rows, cols] * (local_index > i) if settings.fill_occluded else None
-        edges = frame_edges(window, height, width)
-        return blur_interval(layer, near_share, known, bank, *bounds[i], settings, cache, edges, pad_to)
-
-    jobs = [(i, window) for i, window in enumerate(_windows(index, count, margins, settings.crop)) if window]
-    out = np.zeros((height, width, 4), dtype=np.float32)
-    results = in_order(blur, jobs, settings.interval_threads)
-    for k, ((rows, cols), blurred) in enumerate(zip((w for _, w in jobs), results, strict=True)):
-        if k == 0:  # nothing behind yet: the first layer is the result so far
+        pad_to = None if settings.crop else shared_shape
+        blurred = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to)
+        if empty:  # nothing behind yet: the first layer is the result so far
             out[rows, cols] = blurred
-        else:  # far to near: each interval over the result so far, in order, as its blur arrives
-            _over_in_place(blurred, out[rows, cols])
+            empty = False
+        else:
+            _over_in_place(np.ascontiguousarray(blurred), out[rows, cols])
     if alpha.min() >= 1 - _EPS:
         normalise_coverage(out)
     return out
-
-
-def in_order(work: Callable[..., np.ndarray], jobs: Iterable[tuple], threads: int) -> Iterator[np.ndarray]:
-    """``work(*job)`` for every job, in order, computed up to ``threads`` at a time (at most ``threads`` + 1
-    results held), with OpenCV single-threaded meanwhile so the threads do not oversubscribe the cores."""
-    if threads <= 1:
-        yield from (work(*job) for job in jobs)
-        return
-    with _opencv_threads(1), ThreadPoolExecutor(threads, thread_name_prefix="rays-interval") as pool:
-        pending: deque = deque()
-        for job in jobs:
-            pending.append(pool.submit(work, *job))
-            if len(pending) > threads:
-                yield pending.popleft().result()
-        while pending:
-            yield pending.popleft().result()
-
-
-@contextmanager
-def _opencv_threads(count: int) -> Iterator[None]:
-    """OpenCV's (process-wide) thread count set to ``count`` for the duration."""
-    previous = cv2.getNumThreads()
-    cv2.setNumThreads(count)
-    try:
-        yield
-    finally:
-        cv2.setNumThreads(previous)
 
 
 def normalise_coverage(out: np.ndarray) -> None:
@@ -316,8 +277,7 @@ def blur_interval(
     if radius // factor <= settings.direct_max_radius_px:
         blurred = convolve_direct(layers, kernels, edges)
     else:
-        pad = pad_to if factor == 1 else None
-        blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad, workers=settings.fft_workers)
+        blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad_to if factor == 1 else None)
     if factor > 1:
         blurred = _enlarge(blurred, factor, (height, width))
     return blurred

@@ -8,7 +8,6 @@ border, zeros elsewhere), convolved, and cropped back to its own window.
 from __future__ import annotations
 
 import math
-import threading
 from collections import OrderedDict
 from collections.abc import Hashable, Sequence
 
@@ -30,36 +29,28 @@ class SpectrumCache:
         self._entries: OrderedDict[Hashable, np.ndarray] = OrderedDict()
         self.max_entries = max_entries
         self.misses = 0
-        self._lock = threading.Lock()
 
-    def __reduce__(self) -> tuple:  # a cache travels (to a Dask worker) empty: spectra are rebuilt where used
-        return (SpectrumCache, (self.max_entries,))
-
-    def spectrum(
-        self, key: Hashable, kernel: np.ndarray, shape: tuple[int, int], workers: int = FFT_WORKERS
-    ) -> np.ndarray:
+    def spectrum(self, key: Hashable, kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
         full_key = (key, shape)
-        with self._lock:  # intervals blur on several threads
-            cached = self._entries.get(full_key)
-            if cached is not None:
-                self._entries.move_to_end(full_key)
-                return cached
-        spectrum = kernel_spectrum(kernel, shape, workers)
-        with self._lock:
-            self.misses += 1
-            self._entries[full_key] = spectrum
-            if len(self._entries) > self.max_entries:
-                self._entries.popitem(last=False)
+        cached = self._entries.get(full_key)
+        if cached is not None:
+            self._entries.move_to_end(full_key)
+            return cached
+        self.misses += 1
+        spectrum = kernel_spectrum(kernel, shape)
+        self._entries[full_key] = spectrum
+        if len(self._entries) > self.max_entries:
+            self._entries.popitem(last=False)
         return spectrum
 
 
-def kernel_spectrum(kernel: np.ndarray, shape: tuple[int, int], workers: int = FFT_WORKERS) -> np.ndarray:
+def kernel_spectrum(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """rfft2 of ``kernel`` ((k, k), or (C, k, k) per channel) centred on the origin (wrapped) of ``shape``."""
     half = kernel.shape[-1] // 2
     placed = np.zeros((*kernel.shape[:-2], *shape), dtype=np.float32)
     placed[..., : kernel.shape[-2], : kernel.shape[-1]] = kernel
     placed = np.roll(placed, (-half, -half), axis=(-2, -1))
-    return scipy.fft.rfft2(placed, workers=workers).astype(np.complex64)
+    return scipy.fft.rfft2(placed, workers=FFT_WORKERS).astype(np.complex64)
 
 
 def reduced_kernel(kernel: np.ndarray, factor: int) -> np.ndarray:
@@ -123,11 +114,9 @@ def convolve_fft(
     cache: SpectrumCache,
     *,
     pad_to: tuple[int, int] | None = None,
-    workers: int = FFT_WORKERS,
 ) -> np.ndarray:
     """Σ_k layers[k] ⊛ kernels[k] for layers (H, W, C) of one window, by real FFTs of 7-smooth size (or
-    ``pad_to``) on ``workers`` threads: one forward transform per term, one inverse for the sum. Returns a new
-    (H, W, C) array."""
+    ``pad_to``): one forward transform per term, one inverse for the sum. Returns a new (H, W, C) array."""
     radius = max(k.shape[-1] // 2 for k in kernels)
     height, width, channels = layers[0].shape
     shape = pad_to or (next_smooth_size(height + 2 * radius), next_smooth_size(width + 2 * radius))
@@ -135,10 +124,10 @@ def convolve_fft(
     total = None
     for layer, kernel, key in zip(layers, kernels, kernel_keys, strict=True):
         buffer.fill(0)
-        spectrum = scipy.fft.rfft2(pad_into(buffer, layer, radius, edge_sides), workers=workers)
-        spectrum *= cache.spectrum(key, kernel, shape, workers)
+        spectrum = scipy.fft.rfft2(pad_into(buffer, layer, radius, edge_sides), workers=FFT_WORKERS)
+        spectrum *= cache.spectrum(key, kernel, shape)
         total = spectrum if total is None else np.add(total, spectrum, out=total)
-    result = scipy.fft.irfft2(total, s=shape, workers=workers)
+    result = scipy.fft.irfft2(total, s=shape, workers=FFT_WORKERS)
     window = result[:, radius : radius + height, radius : radius + width]
     return cv2.merge(list(window)).reshape(height, width, channels)
 

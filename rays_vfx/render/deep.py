@@ -11,8 +11,6 @@ renders like the equivalent flat image.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
@@ -76,7 +74,6 @@ def defocus_deep(
 ) -> np.ndarray:
     """Defocus a deep frame through ``bank``: premultiplied RGBA (H, W, 4)."""
     cache = cache if cache is not None else SpectrumCache()
-    settings = replace(settings, interval_threads=1)  # intervals in turn: each needs the nearer ones' coverage
     height, width = deep.height, deep.width
     pixel, rgba, depth = slice_volumes(deep, bank.step_diopters)
     index, fraction = assign_intervals(1.0 / depth, bank.diopters)

@@ -213,19 +213,3 @@ def test_reduced_resolution_stays_within_its_bound_of_full_resolution():
     reduced = defocus(rgba, depth, bank)
     relative_rms = np.sqrt(((reduced - full) ** 2).mean() / (full**2).mean())
     assert relative_rms < REDUCED_RMS_TOL
-
-
-def test_intervals_on_several_threads_give_the_one_thread_result():
-    import pickle
-    from dataclasses import replace
-
-    from rays_vfx.render.convolve import SpectrumCache
-    from rays_vfx.synthetic import card_scene
-
-    rgba, depth = card_scene(320, 180)
-    bank = bank_for(depth, ThinLens(50.0, 1.4, 3.0, 36.0), width=320)
-    serial = defocus(rgba, depth, bank, replace(RenderSettings(), interval_threads=1))
-    cache = SpectrumCache()
-    threaded = defocus(rgba, depth, bank, replace(RenderSettings(), interval_threads=3), cache)
-    np.testing.assert_allclose(threaded, serial, rtol=0, atol=1e-6)
-    assert cache.misses > 0 and pickle.loads(pickle.dumps(cache)).misses == 0  # caches travel empty
