@@ -13,8 +13,10 @@ is normalised to unit energy.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 import scipy.fft
@@ -72,18 +74,28 @@ def monochromatic_psf(eye: Eye, plane: float, pitch_rad: float, wavelength_nm: f
 
 def _pupil_phase(eye: Eye, plane: float, wavelength_nm: float, side_mm: float, n: int):
     """Pupil amplitude √η and phase 2π·W_eff/λ on an n×n grid of side ``side_mm`` (axis 0 = +y, axis 1 = +x)."""
+    inside, amplitude, r2, opd_um = _pupil_grid(replace(eye, focus_distance_m=math.inf), wavelength_nm, side_mm, n)
+    w_um = np.zeros((n, n))
+    w_um[inside] = 0.5 * eye.defocus_diopters(plane, wavelength_nm) * r2 - opd_um
+    phase = (2 * math.pi / (wavelength_nm * 1e-3)) * w_um
+    return amplitude, phase.astype(np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _pupil_grid(eye: Eye, wavelength_nm: float, side_mm: float, n: int):
+    """What the pupil grid holds whatever the plane and accommodation: the pupil mask, amplitude √η, and r² and
+    the wavefront's OPD (µm) inside the pupil. Cached: a bank evaluates it once per wavelength and grid, not once
+    per plane, and an accommodating eye's banks share it."""
     coords = (np.arange(n) - n // 2) * (side_mm / n)
     x, y = np.meshgrid(coords, coords)
     r2 = x * x + y * y
     inside = r2 <= (0.5 * eye.pupil_diameter_mm) ** 2
     amplitude = np.zeros((n, n), dtype=np.float32)
     amplitude[inside] = np.sqrt(eye.intensity_apodisation(x[inside], y[inside], wavelength_nm))
-    w_um = np.zeros((n, n))
-    w_um[inside] = 0.5 * eye.defocus_diopters(plane, wavelength_nm) * r2[inside] - eye.simulated_wavefront.opd_um(
-        x[inside], y[inside]
-    )
-    phase = (2 * math.pi / (wavelength_nm * 1e-3)) * w_um
-    return amplitude, phase.astype(np.float32)
+    grid = (inside, amplitude, r2[inside], eye.simulated_wavefront.opd_um(x[inside], y[inside]))
+    for array in grid:
+        array.flags.writeable = False  # shared by every caller of the cache
+    return grid
 
 
 def wave_kernels(

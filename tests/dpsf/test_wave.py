@@ -99,3 +99,21 @@ def test_matches_hcipy(coefficients, pixels_per_airy):
     reference = np.asarray(image.power.shaped).reshape(2 * half + 1, sub, 2 * half + 1, sub).sum(axis=(1, 3))[::-1]
     reference /= reference.sum()
     assert np.abs(ours - reference).sum() < HCIPY_L1_TOL
+
+
+def test_an_accommodating_eye_reuses_its_pupil_grid_and_gets_the_same_kernels():
+    from dataclasses import replace
+
+    from rays_vfx.dpsf import wave
+
+    eye = Eye(ABERRATED, 4.0, 2.0)
+    pitch = math.radians(20) / 160
+    wave._pupil_grid.cache_clear()
+    first = wave_kernels(eye, [0.5, 1.0], pitch, [550.0])
+    misses = wave._pupil_grid.cache_info().misses
+    wave_kernels(replace(eye, focus_distance_m=1.0), [1.0, 1.5], pitch, [550.0])  # accommodated 0.5 D more
+    assert wave._pupil_grid.cache_info().misses == misses  # the same grids, evaluated once
+    wave._pupil_grid.cache_clear()
+    again = wave_kernels(eye, [0.5, 1.0], pitch, [550.0])
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a, b)
