@@ -87,6 +87,7 @@ class Write(Node):
         attributes = optics_attributes(optics, bank) if bank is not None else {"rays:method": "none"}
         plate = inputs["plate"]
         if plate.deep is not None:
+            attributes["rays:deepSamples"] = len(plate.deep.z)
             write_rgba_z(target, inputs["image"], nearest_depth(plate.deep), attributes)
         else:
             write_like(plate.frame, inputs["image"], target, attributes=attributes)

@@ -73,3 +73,17 @@ def test_info_reports_samples_and_detected_channels(tmp_path, capsys):
     assert (
         "detected: colour beauty.R, beauty.G, beauty.B; alpha beauty.A; depth beauty.Z; back depth beauty.ZBack" in out
     )
+
+
+def test_render_reads_a_tiled_layered_deep_file_with_overrides(tmp_path):
+    bare = write_deep(tmp_path / "bare.exr", 2, 2, SAMPLES)
+    layered = write_deep(tmp_path / "layered.exr", 2, 2, SAMPLES, layer="beauty", tile_px=1)
+    flags = ["--focal-length-mm", "50", "--fstop", "2", "--focus-distance-m", "2", "--sensor-width-mm", "0.1"]
+    assert main(["render", str(bare), "-o", str(tmp_path / "a.exr"), *flags]) == 0
+    assert main(["render", str(layered), "-o", str(tmp_path / "b.exr"), "--rgba-layer", "beauty",
+                 "--depth-channel", "beauty.Z", *flags]) == 0  # fmt: skip
+    from rays_vfx.io.exr import read_parts
+
+    (a,), (b,) = read_parts(tmp_path / "a.exr"), read_parts(tmp_path / "b.exr")
+    np.testing.assert_array_equal(a.pixels, b.pixels)
+    assert main(["render", str(layered), "-o", str(tmp_path / "c.exr"), "--rgba-part", "x", *flags]) == 2

@@ -111,6 +111,7 @@ def test_a_graph_flattens_a_deep_frame_like_the_command_line(tmp_path):
     assert main(["render", str(tmp_path / "deep.exr"), "-o", str(tmp_path / "cli.exr"), *flags]) == 0
     ours, cli = read_parts(tmp_path / "graph.exr")[0], read_parts(tmp_path / "cli.exr")[0]
     assert ours.channel_names == ("R", "G", "B", "A", "Z")
+    assert ours.spec.getattribute("rays:deepSamples") == cli.spec.getattribute("rays:deepSamples") > 48 * 27
     assert np.array_equal(ours.pixels, cli.pixels)
 
 
