@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.fft import next_smooth_size
@@ -35,11 +34,19 @@ from rays_vfx.render.convolve import (
     convolve_fft,
     reduced_kernel,
     rgba_kernel,
-    scale_pixels,
+)
+from rays_vfx.render.fused import (
+    EPS,
+    extract_interval,
+    interval_boxes,
+    normalise_coverage,
+    over_in_place,
+    pull_level,
+    push_level,
+    split_layer,
 )
 from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
 
-_EPS = 1e-6
 #: Smallest kernel radius kept when a wide kernel is applied at reduced resolution (perf_limits.md §2b: 8 px keeps
 #: the reduced path within about 1e-3 relative RMS of full resolution).
 REDUCED_MIN_RADIUS_PX = 4
@@ -86,42 +93,17 @@ def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarr
     level down, each level's estimate is its own values plus (1 − confidence) × the bilinearly enlarged coarser
     estimate. Known pixels (confidence 1) are unchanged.
     """
-    pyramid = [(values, known)]
+    shapes = [x.shape for x in values]
+    level = ([x.reshape(*x.shape[:2], -1) for x in values], np.ascontiguousarray(known, dtype=np.float32))
+    pyramid = [level]
     while max(pyramid[-1][1].shape) > 1:
-        v, w = pyramid[-1]
-        w_mean = _mean_2x2(w)
-        gain = np.float32(4) / np.maximum(np.float32(4) * w_mean, 1)  # block sum renormalised to confidence ≤ 1
-        pyramid.append(([scale_pixels(_mean_2x2(x), gain) for x in v], w_mean * gain))
+        pyramid.append(pull_level(*pyramid[-1]))
     v_top, w_top = pyramid[-1]
-    inverse = np.where(w_top > _EPS, 1 / np.maximum(w_top, _EPS), 0).astype(np.float32)
-    estimate = [scale_pixels(x, inverse) for x in v_top]
+    inverse = np.where(w_top > EPS, 1 / np.maximum(w_top, EPS), 0).astype(np.float32)
+    estimate = [x * inverse[..., None] for x in v_top]
     for v, w in reversed(pyramid[:-1]):
-        unknown = 1 - w
-        estimate = [
-            cv2.add(scale_pixels(_enlarge(e, 2, w.shape), unknown), x).reshape(x.shape)
-            for e, x in zip(estimate, v, strict=True)
-        ]
-    return estimate
-
-
-def _mean_2x2(image: np.ndarray) -> np.ndarray:
-    """Means of 2×2 blocks of an (H, W[, ≤4]) image (an odd last row/column is padded with zeros)."""
-    bottom, right = image.shape[0] % 2, image.shape[1] % 2
-    if bottom or right:
-        image = cv2.copyMakeBorder(image, 0, bottom, 0, right, cv2.BORDER_CONSTANT, value=0)
-    size = (image.shape[1] // 2, image.shape[0] // 2)
-    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
-
-
-def _over_in_place(front: np.ndarray, back: np.ndarray) -> None:
-    """back ← front + (1 − front.a)·back for premultiplied (H, W, 4) layers; ``back`` may be a strided view."""
-    transmit = 1 - front[..., 3:4]
-    if back.flags.c_contiguous:  # OpenCV avoids numpy's strided broadcast passes
-        cv2.multiply(back, cv2.merge([transmit, transmit, transmit, transmit]), dst=back)
-        cv2.add(back, front, dst=back)
-    else:
-        back *= transmit
-        back += front
+        estimate = push_level([_enlarge(e, 2, x.shape) for e, x in zip(estimate, v, strict=True)], v, w)
+    return [e.reshape(shape) for e, shape in zip(estimate, shapes, strict=True)]
 
 
 def _reduce(image: np.ndarray, factor: int, edge_sides: tuple[bool, bool, bool, bool]) -> np.ndarray:
@@ -186,7 +168,7 @@ def frame_edges(region: tuple[slice, slice], height: int, width: int) -> tuple[b
 def _windows(index: np.ndarray, count: int, margins: list[int], crop: bool) -> list[tuple[slice, slice] | None]:
     """Per interval: its :func:`window`, the whole frame if not ``crop``, or None if the interval is empty."""
     height, width = index.shape
-    boxes = ndimage.find_objects(index + 1, max_label=count)
+    boxes = interval_boxes(index, count)
     whole = (slice(0, height), slice(0, width))
     return [
         None if box is None else window(box, margin, height, width) if crop else whole
@@ -205,7 +187,6 @@ def defocus(
     cache = cache if cache is not None else SpectrumCache()
     height, width = depth_m.shape
     diopters = inverse_depth(depth_m)
-    alpha = rgba[..., 3]
     planes = bank.diopters
     index, fraction = assign_intervals(diopters, planes)
     count = interval_count(planes)
@@ -221,27 +202,17 @@ def defocus(
         rows, cols = window
         lo, hi = bounds[i]
         edges = frame_edges(window, height, width)
-        local_index = index[rows, cols]
-        layer = cv2.copyTo(np.ascontiguousarray(rgba[rows, cols]), (local_index == i).view(np.uint8))
-        near_share = fraction[rows, cols] * layer[..., 3]  # coverage going to the near plane (t·A)
-        known = 1 - alpha[rows, cols] * (local_index > i) if settings.fill_occluded else None
+        layer, near_share, known = extract_interval(rgba, index, fraction, i, window, settings.fill_occluded)
         pad_to = None if settings.crop else shared_shape
         blurred = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to)
         if empty:  # nothing behind yet: the first layer is the result so far
             out[rows, cols] = blurred
             empty = False
         else:
-            _over_in_place(np.ascontiguousarray(blurred), out[rows, cols])
-    if alpha.min() >= 1 - _EPS:
+            over_in_place(blurred, out[rows, cols])
+    if rgba[..., 3].min() >= 1 - EPS:
         normalise_coverage(out)
     return out
-
-
-def normalise_coverage(out: np.ndarray) -> None:
-    """For an opaque input: divide by the accumulated coverage, which becomes exactly 1."""
-    inverse = cv2.divide(1.0, np.maximum(out[..., 3], _EPS))
-    cv2.multiply(out, cv2.merge([inverse, inverse, inverse, inverse]), dst=out)
-    out[..., 3] = 1  # exactly, not a·(1/a)
 
 
 def blur_interval(
@@ -268,10 +239,9 @@ def blur_interval(
         known = None if known is None else _reduce(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
     if known is not None and (known < 1).any():
         layer, near_share = pull_push_fill([layer, near_share], known)
-    t = near_share / np.maximum(layer[..., 3], _EPS)
-    far_part = scale_pixels(layer, 1 - t)
+    far_part, near_part = split_layer(layer, near_share)
     kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
-    layers, keys = [far_part, layer - far_part], [(bank.key, lo, factor), (bank.key, hi, factor)]
+    layers, keys = [far_part, near_part], [(bank.key, lo, factor), (bank.key, hi, factor)]
     if lo == hi:
         layers, kernels, keys = [layer], kernels[:1], keys[:1]
     if radius // factor <= settings.direct_max_radius_px:

@@ -16,10 +16,12 @@ import numpy as np
 import scipy.fft
 
 from rays_vfx.fft import FFT_WORKERS, next_smooth_size
+from rays_vfx.render.fused import multiply_add, pad_planar
 
-#: Kernels up to this radius are applied directly (cv2.filter2D), larger ones by FFT
-#: (crossover measured in ../shared/design/research/perf_limits.md §2d).
-DIRECT_MAX_RADIUS_PX = 4
+#: Kernels up to this radius are applied directly (cv2.filter2D), larger ones by FFT. Two-term windows measured
+#: here (2026-12-14), direct against FFT at r = 5: 259 against 667 ms at 1856×4096, 26 against 33 ms at 464×960,
+#: 16 against 22 ms at 152×1920; from r = 6 OpenCV switches to a DFT itself and the two are even.
+DIRECT_MAX_RADIUS_PX = 5
 
 
 class SpectrumCache:
@@ -46,11 +48,14 @@ class SpectrumCache:
 
 def kernel_spectrum(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """rfft2 of ``kernel`` ((k, k), or (C, k, k) per channel) centred on the origin (wrapped) of ``shape``."""
-    half = kernel.shape[-1] // 2
+    size = kernel.shape[-1]
+    half = size // 2
     placed = np.zeros((*kernel.shape[:-2], *shape), dtype=np.float32)
-    placed[..., : kernel.shape[-2], : kernel.shape[-1]] = kernel
-    placed = np.roll(placed, (-half, -half), axis=(-2, -1))
-    return scipy.fft.rfft2(placed, workers=FFT_WORKERS).astype(np.complex64)
+    # kernel row/column j lands at (j − half) mod shape: the upper-left quadrant of the kernel wraps to the end
+    rows = np.r_[shape[0] - half : shape[0], 0 : size - half]
+    cols = np.r_[shape[1] - half : shape[1], 0 : size - half]
+    placed[..., rows[:, None], cols] = kernel
+    return scipy.fft.rfft2(placed, workers=FFT_WORKERS, overwrite_x=True)
 
 
 def reduced_kernel(kernel: np.ndarray, factor: int) -> np.ndarray:
@@ -86,26 +91,6 @@ def rgba_kernel(kernel: np.ndarray) -> np.ndarray:
 Edges = tuple[bool, bool, bool, bool]
 
 
-def pad_into(buffer: np.ndarray, layer: np.ndarray, radius: int, edge_sides: Edges) -> np.ndarray:
-    """Write ``layer`` (H, W, C) into the zeroed planar ``buffer`` (C, ≥H+2r, ≥W+2r) at offset ``radius``, and
-    replicate its edge into the margin on the (top, bottom, left, right) sides flagged. Returns ``buffer``."""
-    height, width = layer.shape[:2]
-    r = radius
-    core = buffer[:, r : r + height, r : r + width]
-    core[...] = layer.transpose(2, 0, 1)
-    top, bottom, left, right = edge_sides
-    x0, x1 = (0 if left else r), (r + width + r if right else r + width)
-    if left:
-        buffer[:, r : r + height, :r] = core[:, :, :1]
-    if right:
-        buffer[:, r : r + height, r + width : r + width + r] = core[:, :, -1:]
-    if top:
-        buffer[:, :r, x0:x1] = buffer[:, r : r + 1, x0:x1]
-    if bottom:
-        buffer[:, r + height : r + height + r, x0:x1] = buffer[:, r + height - 1 : r + height, x0:x1]
-    return buffer
-
-
 def convolve_fft(
     layers: Sequence[np.ndarray],
     kernels: Sequence[np.ndarray],
@@ -120,26 +105,19 @@ def convolve_fft(
     radius = max(k.shape[-1] // 2 for k in kernels)
     height, width, channels = layers[0].shape
     shape = pad_to or (next_smooth_size(height + 2 * radius), next_smooth_size(width + 2 * radius))
-    buffer = np.empty((channels, *shape), dtype=np.float32)
     total = None
     for layer, kernel, key in zip(layers, kernels, kernel_keys, strict=True):
-        buffer.fill(0)
-        spectrum = scipy.fft.rfft2(pad_into(buffer, layer, radius, edge_sides), workers=FFT_WORKERS)
-        spectrum *= cache.spectrum(key, kernel, shape)
-        total = spectrum if total is None else np.add(total, spectrum, out=total)
-    result = scipy.fft.irfft2(total, s=shape, workers=FFT_WORKERS)
+        padded = pad_planar(layer, radius, edge_sides, shape)
+        spectrum = scipy.fft.rfft2(padded, workers=FFT_WORKERS, overwrite_x=True)
+        kernel_spectrum = cache.spectrum(key, kernel, shape)
+        if total is None:
+            spectrum *= kernel_spectrum
+            total = spectrum
+        else:
+            multiply_add(total, spectrum, kernel_spectrum)
+    result = scipy.fft.irfft2(total, s=shape, workers=FFT_WORKERS, overwrite_x=True)
     window = result[:, radius : radius + height, radius : radius + width]
     return cv2.merge(list(window)).reshape(height, width, channels)
-
-
-def scale_pixels(image: np.ndarray, factor: np.ndarray) -> np.ndarray:
-    """``image`` (H, W[, C ≤ 4]) times a per-pixel ``factor`` (H, W), as float32. OpenCV's per-element multiply
-    of the factor merged to C channels is 2-4× quicker than numpy's broadcast over a short last axis."""
-    factor = np.ascontiguousarray(factor, dtype=np.float32)
-    image = np.ascontiguousarray(image, dtype=np.float32)
-    if image.ndim == 2:
-        return cv2.multiply(image, factor)
-    return cv2.multiply(image, cv2.merge([factor] * image.shape[2])).reshape(image.shape)
 
 
 def pad_edges(layer: np.ndarray, radius: int, edge_sides: Edges) -> np.ndarray:
@@ -152,26 +130,35 @@ def pad_edges(layer: np.ndarray, radius: int, edge_sides: Edges) -> np.ndarray:
     return padded.reshape(padded.shape[0], padded.shape[1], layer.shape[2])
 
 
+def _filter(padded: np.ndarray, kernel: np.ndarray, border: int) -> np.ndarray:
+    """cv2.filter2D of (H, W, C) ``padded`` with a (k, k) kernel for every channel or (C, k, k) per channel."""
+    flipped = np.ascontiguousarray(kernel[..., ::-1, ::-1])  # filter2D correlates
+    if flipped.ndim == 2:
+        return cv2.filter2D(padded, -1, flipped, borderType=border).reshape(padded.shape)
+    planes = cv2.split(padded)
+    return cv2.merge([cv2.filter2D(p, -1, k, borderType=border) for p, k in zip(planes, flipped, strict=True)])
+
+
 def convolve_direct(layers: Sequence[np.ndarray], kernels: Sequence[np.ndarray], edge_sides: Edges) -> np.ndarray:
     """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D) of (H, W, C ≤ 4) layers
     in their interleaved layout; a kernel is (k, k) for every channel or (C, k, k) per channel. Outside the layer
-    is zero, except across the frame border, where the edge is replicated."""
+    is zero, except across the frame border, where the edge is replicated (by OpenCV's own border handling when
+    the window is all frame or all interior, by padding the border sides otherwise)."""
     height, width, channels = layers[0].shape
-    out = np.zeros_like(layers[0])
+    terms = []
     for layer, kernel in zip(layers, kernels, strict=True):
         radius = kernel.shape[-1] // 2
         if radius == 0:
-            out += layer * kernel.reshape(-1)[-channels:] if kernel.ndim == 3 else layer * kernel.reshape(())
-            continue
-        top, left = (radius if edge_sides[0] else 0), (radius if edge_sides[2] else 0)
-        padded = pad_edges(layer, radius, edge_sides)
-        flipped = np.ascontiguousarray(kernel[..., ::-1, ::-1])  # filter2D correlates
-        if flipped.ndim == 2:
-            filtered = cv2.filter2D(padded, -1, flipped, borderType=cv2.BORDER_CONSTANT)
+            weight = kernel.reshape(-1)[-channels:] if kernel.ndim == 3 else kernel.reshape(())
+            terms.append((layer * weight).astype(np.float32))
+        elif all(edge_sides) or not any(edge_sides):
+            border = cv2.BORDER_REPLICATE if all(edge_sides) else cv2.BORDER_CONSTANT
+            terms.append(_filter(np.ascontiguousarray(layer), kernel, border))
         else:
-            planes = cv2.split(padded)
-            filtered = cv2.merge(
-                [cv2.filter2D(planes[c], -1, flipped[c], borderType=cv2.BORDER_CONSTANT) for c in range(channels)]
-            )
-        out += filtered.reshape(padded.shape)[top : top + height, left : left + width]
-    return out
+            top, left = (radius if edge_sides[0] else 0), (radius if edge_sides[2] else 0)
+            filtered = _filter(pad_edges(layer, radius, edge_sides), kernel, cv2.BORDER_CONSTANT)
+            terms.append(filtered[top : top + height, left : left + width])
+    total = terms[0] if len(terms) == 1 else cv2.add(terms[0], terms[1])
+    for term in terms[2:]:
+        total = cv2.add(total, term)
+    return np.ascontiguousarray(total).reshape(height, width, channels)

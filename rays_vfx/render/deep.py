@@ -21,10 +21,10 @@ from rays_vfx.render.composite import (
     frame_edges,
     interval_margins,
     interval_planes,
-    normalise_coverage,
     window,
 )
 from rays_vfx.render.convolve import SpectrumCache
+from rays_vfx.render.fused import normalise_coverage
 from rays_vfx.render.planes import assign_intervals, interval_count
 
 #: Most slices a volumetric sample is cut into.

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from rays_vfx.errors import InputError
+from rays_vfx.render.fused import assign_positions
 
 #: Snapping distance to a plane, in plane steps (1e-3 of a 1.5 px blur step is 0.0015 px of blur).
 SNAP_STEPS = 1e-3
@@ -45,11 +46,4 @@ def assign_intervals(diopters: np.ndarray, plane_diopters: np.ndarray) -> tuple[
     planes = np.asarray(plane_diopters, dtype=np.float64)
     if len(planes) == 1:
         return np.zeros(diopters.shape, np.int32), np.zeros(diopters.shape, np.float32)
-    step = np.float32(planes[1] - planes[0])
-    position = (np.asarray(diopters, dtype=np.float32) - np.float32(planes[0])) / step
-    nearest = np.rint(position)
-    np.copyto(position, nearest, where=np.abs(position - nearest) < SNAP_STEPS)
-    np.clip(position, 0, len(planes) - 1, out=position)
-    index = np.minimum(position.astype(np.int32), len(planes) - 2)  # floor: position ≥ 0
-    position -= index
-    return index, position
+    return assign_positions(diopters, planes[0], planes[1] - planes[0], len(planes), SNAP_STEPS)

@@ -1,0 +1,139 @@
+"""The fused per-pixel passes against the plain numpy expressions they stand for."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from rays_vfx.render import fused
+
+RNG = np.random.default_rng(7)
+
+
+def rgba_frame(height: int, width: int) -> np.ndarray:
+    return RNG.random((height, width, 4), dtype=np.float32)
+
+
+def test_assign_positions_matches_the_numpy_formula_with_snapping_and_clamping():
+    planes = np.array([0.1, 0.35, 0.6, 0.85])
+    step = planes[1] - planes[0]
+    diopters = np.concatenate(
+        [RNG.uniform(-0.5, 1.5, 1000), planes + 1e-5, planes - 4e-4 * step, [0.0, np.inf]]
+    ).astype(np.float32)
+    index, fraction = fused.assign_positions(diopters, planes[0], step, len(planes), 1e-3)
+    position = (diopters - np.float32(planes[0])) / np.float32(step)
+    nearest = np.rint(position)
+    with np.errstate(invalid="ignore"):  # inf − inf
+        position = np.where(np.abs(position - nearest) < 1e-3, nearest, position).clip(0, len(planes) - 1)
+    expected_index = np.minimum(position.astype(np.int32), len(planes) - 2)
+    assert np.array_equal(index, expected_index)
+    assert np.array_equal(fraction, (position - expected_index).astype(np.float32))
+    assert np.all(fraction[1000:1004] == [0, 0, 0, 1])  # snapped onto the planes (the last one from below)
+
+
+def test_interval_boxes_match_find_objects():
+    index = np.full((37, 53), 5, np.int32)
+    index[3:9, 4:50] = 0
+    index[20, 7] = 2
+    index[30:, :10] = 1
+    index[0, 52] = 2
+    boxes = fused.interval_boxes(index, 4)
+    assert boxes == ndimage.find_objects(index + 1, max_label=4)
+    assert boxes[3] is None
+
+
+@pytest.mark.parametrize("fill", [True, False])
+def test_extract_interval_matches_masking(fill):
+    rgba = rgba_frame(40, 50)
+    index = RNG.integers(0, 4, (40, 50)).astype(np.int32)
+    fraction = RNG.random((40, 50), dtype=np.float32)
+    region = (slice(5, 33), slice(12, 50))
+    layer, near_share, known = fused.extract_interval(rgba, index, fraction, 2, region, fill)
+    inside = (index == 2)[region]
+    expected = np.where(inside[..., None], rgba[region], 0)
+    assert np.array_equal(layer, expected)
+    assert np.array_equal(near_share, fraction[region] * expected[..., 3])
+    if fill:
+        assert np.array_equal(known, 1 - rgba[region][..., 3] * (index[region] > 2))
+    else:
+        assert known is None
+    _, _, nothing_hidden = fused.extract_interval(rgba, index, fraction, 3, region, True)
+    assert nothing_hidden is None  # no nearer interval: nothing to fill
+
+
+def test_split_layer_parts_sum_to_the_layer():
+    layer = rgba_frame(17, 23)
+    layer[0, 0] = 0  # empty pixel: no division by zero
+    near_share = layer[..., 3] * RNG.random((17, 23), dtype=np.float32)
+    far, near = fused.split_layer(layer, near_share)
+    t = near_share / np.maximum(layer[..., 3], fused.EPS)
+    assert np.array_equal(far, layer * (1 - t)[..., None])
+    assert np.array_equal(near, layer - far)
+    assert np.all(np.isfinite(far)) and np.all(far[0, 0] == 0)
+
+
+def test_over_in_place_on_a_strided_view():
+    front = rgba_frame(10, 12)
+    frame = rgba_frame(30, 30)
+    expected = frame.copy()
+    expected[5:15, 8:20] = frame[5:15, 8:20] * (1 - front[..., 3:]) + front
+    fused.over_in_place(front, frame[5:15, 8:20])
+    np.testing.assert_allclose(frame, expected, rtol=1e-6, atol=1e-7)
+    assert np.array_equal(frame[:5], expected[:5])
+
+
+def test_normalise_coverage_divides_by_alpha_and_sets_it_to_one():
+    image = rgba_frame(9, 11)
+    image[0, 0] = (0.1, 0.2, 0.3, 0.0)
+    expected = image[..., :3] / np.maximum(image[..., 3:], fused.EPS)
+    fused.normalise_coverage(image)
+    np.testing.assert_allclose(image[..., :3], expected, rtol=1e-6)
+    assert np.all(image[..., 3] == 1)
+
+
+@pytest.mark.parametrize("shape", [(16, 20), (15, 21), (1, 7)])
+def test_pull_level_is_a_renormalised_block_mean(shape):
+    values = RNG.random((*shape, 3), dtype=np.float32)
+    known = RNG.random(shape, dtype=np.float32) * (RNG.random(shape) > 0.3)
+    (coarse,), coarse_known = fused.pull_level([values], known)
+    padded = np.zeros((-(-shape[0] // 2) * 2, -(-shape[1] // 2) * 2, 4), np.float32)
+    padded[: shape[0], : shape[1], :3] = values
+    padded[: shape[0], : shape[1], 3] = known
+    mean = padded.reshape(padded.shape[0] // 2, 2, padded.shape[1] // 2, 2, 4).mean(axis=(1, 3))
+    gain = 4 / np.maximum(4 * mean[..., 3], 1)
+    np.testing.assert_allclose(coarse, mean[..., :3] * gain[..., None], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(coarse_known, mean[..., 3] * gain, rtol=1e-6)
+    assert coarse_known.max() <= 1 + 1e-6
+
+
+def test_push_level_blends_by_the_unknown_share():
+    enlarged = RNG.random((12, 14, 4), dtype=np.float32)
+    values = RNG.random((12, 14, 4), dtype=np.float32)
+    known = RNG.random((12, 14), dtype=np.float32)
+    expected = enlarged * (1 - known[..., None]) + values
+    (out,) = fused.push_level([enlarged], [values], known)
+    np.testing.assert_allclose(out, expected, rtol=1e-6)
+
+
+@pytest.mark.parametrize("edges", [(True, True, True, True), (False, False, False, False), (True, False, False, True)])
+def test_pad_planar_matches_numpy_padding(edges):
+    layer = rgba_frame(13, 19)
+    radius, shape = 3, (21, 28)
+    out = fused.pad_planar(layer, radius, edges, shape)
+    top, bottom, left, right = (radius if side else 0 for side in edges)
+    grown = np.pad(layer, ((top, bottom), (left, right), (0, 0)), mode="edge")
+    expected = np.zeros((4, *shape), np.float32)
+    y0, x0 = radius - top, radius - left
+    expected[:, y0 : y0 + grown.shape[0], x0 : x0 + grown.shape[1]] = grown.transpose(2, 0, 1)
+    assert np.array_equal(out, expected)
+
+
+@pytest.mark.parametrize("kernel_channels", [1, 4])
+def test_multiply_add_accumulates_spectra(kernel_channels):
+    shape = (4, 6, 9)
+    total = (RNG.random(shape) + 1j * RNG.random(shape)).astype(np.complex64)
+    spectrum = (RNG.random(shape) + 1j * RNG.random(shape)).astype(np.complex64)
+    kernel = (RNG.random((kernel_channels, 6, 9)) + 1j * RNG.random((kernel_channels, 6, 9))).astype(np.complex64)
+    kernel = kernel[0] if kernel_channels == 1 else kernel
+    expected = total + spectrum * kernel
+    fused.multiply_add(total, spectrum, kernel)
+    np.testing.assert_allclose(total, expected, rtol=1e-6)
