@@ -16,6 +16,7 @@ CPU from the FFT, OpenCV and the frame writer running between passes. A 12-frame
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # read when numba first starts its OpenMP threads
 
@@ -29,6 +30,7 @@ _ZERO = np.float32(0)
 _QUARTER = np.float32(0.25)
 
 _jit = numba.njit(parallel=True, cache=True, nogil=True)
+_jit_serial = numba.njit(cache=True, nogil=True)
 
 
 @_jit
@@ -188,10 +190,14 @@ def normalise_coverage(image: np.ndarray) -> None:
     _normalise(image)
 
 
-@_jit
-def _pull_known(known, coarse, gain):  # pragma: no cover - compiled
+#: Pyramid levels smaller than this (pixels) run on one thread: starting the threads costs more there.
+PARALLEL_MIN_PIXELS = 1 << 16
+
+
+@_jit_serial
+def _pull_known_rows(known, coarse, gain, first, stop):  # pragma: no cover - compiled
     height, width = known.shape
-    for y in numba.prange(coarse.shape[0]):
+    for y in range(first, stop):
         y0, y1 = 2 * y, min(2 * y + 1, height - 1)
         row_weight = _ONE if 2 * y + 1 < height else _ZERO  # an odd last row is averaged with zeros
         for x in range(coarse.shape[1]):
@@ -206,9 +212,16 @@ def _pull_known(known, coarse, gain):  # pragma: no cover - compiled
 
 
 @_jit
-def _pull_values(values, gain, coarse):  # pragma: no cover - compiled
+def _pull_known_parallel(known, coarse, gain, chunks):  # pragma: no cover - compiled
+    rows = coarse.shape[0]
+    for k in numba.prange(chunks):
+        _pull_known_rows(known, coarse, gain, k * rows // chunks, (k + 1) * rows // chunks)
+
+
+@_jit_serial
+def _pull_values_rows(values, gain, coarse, first, stop):  # pragma: no cover - compiled
     height, width, channels = values.shape
-    for y in numba.prange(coarse.shape[0]):
+    for y in range(first, stop):
         y0, y1 = 2 * y, min(2 * y + 1, height - 1)
         row_weight = _ONE if 2 * y + 1 < height else _ZERO
         for x in range(coarse.shape[1]):
@@ -221,6 +234,38 @@ def _pull_values(values, gain, coarse):  # pragma: no cover - compiled
                 coarse[y, x, c] = (top + bottom * row_weight) * scale
 
 
+@_jit
+def _pull_values_parallel(values, gain, coarse, chunks):  # pragma: no cover - compiled
+    rows = coarse.shape[0]
+    for k in numba.prange(chunks):
+        _pull_values_rows(values, gain, coarse, k * rows // chunks, (k + 1) * rows // chunks)
+
+
+@_jit_serial
+def _push_rows(enlarged, values, known, first, stop):  # pragma: no cover - compiled
+    width, channels = values.shape[1:]
+    for y in range(first, stop):
+        for x in range(width):
+            unknown = _ONE - known[y, x]
+            for c in range(channels):
+                enlarged[y, x, c] = enlarged[y, x, c] * unknown + values[y, x, c]
+
+
+@_jit
+def _push_parallel(enlarged, values, known, chunks):  # pragma: no cover - compiled
+    rows = values.shape[0]
+    for k in numba.prange(chunks):
+        _push_rows(enlarged, values, known, k * rows // chunks, (k + 1) * rows // chunks)
+
+
+def _by_rows(serial: Callable, parallel: Callable, rows: int, pixels: int, *arrays: np.ndarray) -> None:
+    """Run a row-range kernel over ``rows``: on one thread for small images, else in chunks on every core."""
+    if pixels < PARALLEL_MIN_PIXELS:
+        serial(*arrays, 0, rows)
+    else:
+        parallel(*arrays, min(rows, 4 * numba.get_num_threads()))
+
+
 def pull_level(values: list[np.ndarray], known: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     """One pull step of the pull-push fill: 2×2 block means of ``values`` ((h, w, C) arrays) and ``known``
     (h, w) (an odd last row or column averaged with zeros), every block renormalised by
@@ -228,28 +273,18 @@ def pull_level(values: list[np.ndarray], known: np.ndarray) -> tuple[list[np.nda
     shape = (-(-known.shape[0] // 2), -(-known.shape[1] // 2))
     coarse_known = np.empty(shape, np.float32)
     gain = np.empty(shape, np.float32)
-    _pull_known(known, coarse_known, gain)
+    _by_rows(_pull_known_rows, _pull_known_parallel, shape[0], known.size, known, coarse_known, gain)
     coarse = [np.empty((*shape, v.shape[2]), np.float32) for v in values]
     for v, c in zip(values, coarse, strict=True):
-        _pull_values(v, gain, c)
+        _by_rows(_pull_values_rows, _pull_values_parallel, shape[0], known.size, v, gain, c)
     return coarse, coarse_known
-
-
-@_jit
-def _push(enlarged, values, known):  # pragma: no cover - compiled
-    height, width, channels = values.shape
-    for y in numba.prange(height):
-        for x in range(width):
-            unknown = _ONE - known[y, x]
-            for c in range(channels):
-                enlarged[y, x, c] = enlarged[y, x, c] * unknown + values[y, x, c]
 
 
 def push_level(enlarged: list[np.ndarray], values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:
     """One push step of the pull-push fill, in place: enlarged ← enlarged·(1 − known) + values, for the
     coarser estimates already enlarged to the (h, w, C) shape of ``values``."""
     for e, v in zip(enlarged, values, strict=True):
-        _push(e, v, known)
+        _by_rows(_push_rows, _push_parallel, known.shape[0], known.size, e, v, known)
     return enlarged
 
 
