@@ -9,7 +9,8 @@ times its Defocus node while the focus pulls
 from 1.6 to 3.0 m (blender_rack_defocus.py). The same pixels become one RGBA+Z EXR and a USD camera with the same
 focus keyed per frame; ``rays-vfx render --usd`` renders the sequence once with one frame and once with all of
 them, and the marginal cost is the difference over the extra frames (start-up, imports and the first bank
-excluded, as for Blender, whose start-up and scene build are outside its timed loop).
+excluded, as for Blender, whose start-up and scene build are outside its timed loop); the pair runs ``--repeats``
+times and the median is kept, this shared machine being noisy.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=960)
     parser.add_argument("--height", type=int, default=540)
     parser.add_argument("--focal-length-mm", type=float, default=50.0, help="85 mm triples the blur of 50 mm")
+    parser.add_argument("--repeats", type=int, default=3, help="rays_vfx runs (one frame, then all), median kept")
     args = parser.parse_args()
     near_m, far_m = 1.6, 3.0
     with tempfile.TemporaryDirectory() as tmp:
@@ -65,16 +67,20 @@ def main() -> None:
                       focus_distance_m=focus)  # fmt: skip
         stage.GetRootLayer().Save()
         common = ["render", str(work / "still.exr"), "--usd", str(work / "rack.usda"), "--overwrite"]
-        one = _cli(*common, "-o", str(work / "one.####.exr"), "--frames", "1")
-        many = _cli(*common, "-o", str(work / "many.####.exr"), "--frames", f"1-{args.frames}")
-    ours = (many - one) / (args.frames - 1)
+        marginals = []
+        for _ in range(args.repeats):
+            one = _cli(*common, "-o", str(work / "one.####.exr"), "--frames", "1")
+            many = _cli(*common, "-o", str(work / "many.####.exr"), "--frames", f"1-{args.frames}")
+            marginals.append((many - one) / (args.frames - 1))
+    ours = statistics.median(marginals)
     theirs = statistics.median(blender[1:])
     print(
         f"{args.width}x{args.height}, {args.frames} frames, focus {near_m}-{far_m} m, {args.focal_length_mm:g} mm f/1.4"
     )
     print(f"Blender 5.0.1 Defocus node: {theirs:.3f} s/frame (median of frames 2-{args.frames}; "
           f"range {min(blender):.2f}-{max(blender):.2f})")  # fmt: skip
-    print(f"rays_vfx render --usd:      {ours:.3f} s/frame marginal ({one:.2f} s for 1 frame, {many:.2f} s for "
+    print(f"rays_vfx render --usd:      {ours:.3f} s/frame marginal (median of {args.repeats} runs, range "
+          f"{min(marginals):.3f}-{max(marginals):.3f}; last run {one:.2f} s for 1 frame, {many:.2f} s for "
           f"{args.frames})")  # fmt: skip
     print(f"ratio: {theirs / ours:.1f}x")
 

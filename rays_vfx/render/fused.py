@@ -29,8 +29,22 @@ _ONE = np.float32(1)
 _ZERO = np.float32(0)
 _QUARTER = np.float32(0.25)
 
-_jit = numba.njit(parallel=True, cache=True, nogil=True)
-_jit_serial = numba.njit(cache=True, nogil=True)
+
+def _compiler(parallel: bool) -> Callable[[Callable], Callable]:
+    """numba.njit with the compiled code cached on disk, or, where numba finds nowhere writable to cache it (a
+    read-only install and home), compiled afresh in each process."""
+
+    def compile_function(function: Callable) -> Callable:
+        try:
+            return numba.njit(parallel=parallel, cache=True, nogil=True)(function)
+        except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+            return numba.njit(parallel=parallel, nogil=True)(function)
+
+    return compile_function
+
+
+_jit = _compiler(parallel=True)
+_jit_serial = _compiler(parallel=False)
 
 
 @_jit

@@ -137,3 +137,15 @@ def test_multiply_add_accumulates_spectra(kernel_channels):
     expected = total + spectrum * kernel
     fused.multiply_add(total, spectrum, kernel)
     np.testing.assert_allclose(total, expected, rtol=1e-6)
+
+
+def test_compiles_without_a_writable_cache(monkeypatch):
+    from numba.core import caching
+
+    monkeypatch.setattr(caching.CacheImpl, "_locator_classes", [])  # numba finds nowhere to cache
+
+    def add_one(x):
+        return x + 1
+
+    compiled = fused._compiler(parallel=False)(add_one)
+    assert compiled(np.float32(1)) == 2 and compiled._cache.__class__.__name__ == "NullCache"
