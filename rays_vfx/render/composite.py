@@ -32,6 +32,7 @@ from rays_vfx.render.convolve import (
     SpectrumCache,
     convolve_direct,
     convolve_fft,
+    pad_edges,
     reduced_kernel,
     rgba_kernel,
 )
@@ -239,13 +240,17 @@ def blur_interval(
         known = None if known is None else _reduce(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
     if known is not None and (known < 1).any():
         layer, near_share = pull_push_fill([layer, near_share], known)
-    far_part, near_part = split_layer(layer, near_share)
     kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
-    layers, keys = [far_part, near_part], [(bank.key, lo, factor), (bank.key, hi, factor)]
+    keys = [(bank.key, lo, factor), (bank.key, hi, factor)]
+    direct = radius // factor <= settings.direct_max_radius_px
+    # direct filtering needs the frame border's edge repeated around the layer: the split writes it there
+    margin = max(k.shape[-1] // 2 for k in kernels) if direct else 0
     if lo == hi:
-        layers, kernels, keys = [layer], kernels[:1], keys[:1]
-    if radius // factor <= settings.direct_max_radius_px:
-        blurred = convolve_direct(layers, kernels, edges)
+        layers, kernels, keys = [pad_edges(layer, margin, edges)], kernels[:1], keys[:1]
+    else:
+        layers = list(split_layer(layer, near_share, tuple(margin if side else 0 for side in edges)))
+    if direct:
+        blurred = convolve_direct(layers, kernels, edges, margin=margin)
     else:
         blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad_to if factor == 1 else None)
     if factor > 1:

@@ -139,25 +139,28 @@ def _filter(padded: np.ndarray, kernel: np.ndarray, border: int) -> np.ndarray:
     return cv2.merge([cv2.filter2D(p, -1, k, borderType=border) for p, k in zip(planes, flipped, strict=True)])
 
 
-def convolve_direct(layers: Sequence[np.ndarray], kernels: Sequence[np.ndarray], edge_sides: Edges) -> np.ndarray:
+def convolve_direct(
+    layers: Sequence[np.ndarray], kernels: Sequence[np.ndarray], edge_sides: Edges, *, margin: int = 0
+) -> np.ndarray:
     """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D) of (H, W, C ≤ 4) layers
     in their interleaved layout; a kernel is (k, k) for every channel or (C, k, k) per channel. Outside the layer
-    is zero, except across the frame border, where the edge is replicated (by OpenCV's own border handling when
-    the window is all frame or all interior, by padding the border sides otherwise)."""
-    height, width, channels = layers[0].shape
+    is zero, except across the frame border, where the edge is replicated. Layers may arrive already grown by
+    ``margin`` ≥ every kernel radius on the frame-border sides (see :func:`pad_edges`); the result is the
+    ungrown (H, W, C) window."""
+    top, bottom, left, right = (margin if side else 0 for side in edge_sides)
+    height, width, channels = layers[0].shape[0] - top - bottom, layers[0].shape[1] - left - right, layers[0].shape[2]
     terms = []
     for layer, kernel in zip(layers, kernels, strict=True):
         radius = kernel.shape[-1] // 2
+        grow = max(radius - margin, 0)
+        grown = pad_edges(layer, grow, edge_sides) if grow else layer
+        y0, x0 = (margin + grow if edge_sides[0] else 0), (margin + grow if edge_sides[2] else 0)
         if radius == 0:
             weight = kernel.reshape(-1)[-channels:] if kernel.ndim == 3 else kernel.reshape(())
-            terms.append((layer * weight).astype(np.float32))
-        elif all(edge_sides) or not any(edge_sides):
-            border = cv2.BORDER_REPLICATE if all(edge_sides) else cv2.BORDER_CONSTANT
-            terms.append(_filter(np.ascontiguousarray(layer), kernel, border))
+            filtered = (grown * weight).astype(np.float32)
         else:
-            top, left = (radius if edge_sides[0] else 0), (radius if edge_sides[2] else 0)
-            filtered = _filter(pad_edges(layer, radius, edge_sides), kernel, cv2.BORDER_CONSTANT)
-            terms.append(filtered[top : top + height, left : left + width])
+            filtered = _filter(np.ascontiguousarray(grown), kernel, cv2.BORDER_CONSTANT)
+        terms.append(filtered[y0 : y0 + height, x0 : x0 + width])
     total = terms[0] if len(terms) == 1 else cv2.add(terms[0], terms[1])
     for term in terms[2:]:
         total = cv2.add(total, term)

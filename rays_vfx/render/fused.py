@@ -152,24 +152,31 @@ def extract_interval(
 
 
 @_jit
-def _split(layer, near_share, far, near):  # pragma: no cover - compiled
+def _split(layer, near_share, top, left, far, near):  # pragma: no cover - compiled
     height, width = near_share.shape
-    for y in numba.prange(height):
-        for x in range(width):
+    for out_y in numba.prange(far.shape[0]):
+        y = min(max(out_y - top, 0), height - 1)  # margins repeat the edge
+        for out_x in range(far.shape[1]):
+            x = min(max(out_x - left, 0), width - 1)
             keep = _ONE - near_share[y, x] / max(layer[y, x, 3], EPS)
             for c in range(4):
                 value = layer[y, x, c]
                 part = value * keep
-                far[y, x, c] = part
-                near[y, x, c] = value - part
+                far[out_y, out_x, c] = part
+                near[out_y, out_x, c] = value - part
 
 
-def split_layer(layer: np.ndarray, near_share: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def split_layer(
+    layer: np.ndarray, near_share: np.ndarray, margins: tuple[int, int, int, int] = (0, 0, 0, 0)
+) -> tuple[np.ndarray, np.ndarray]:
     """(far, near) parts of a layer (h, w, 4): t = near_share / max(a, EPS), far = layer·(1 − t),
-    near = layer − far (so far + near is the layer exactly)."""
-    far = np.empty(layer.shape, np.float32)
-    near = np.empty(layer.shape, np.float32)
-    _split(layer, near_share, far, near)
+    near = layer − far (so far + near is the layer exactly), grown by (top, bottom, left, right) ``margins``
+    that repeat the edge pixels (the padding direct filtering needs across the frame border)."""
+    top, bottom, left, right = margins
+    shape = (layer.shape[0] + top + bottom, layer.shape[1] + left + right, 4)
+    far = np.empty(shape, np.float32)
+    near = np.empty(shape, np.float32)
+    _split(layer, near_share, top, left, far, near)
     return far, near
 
 

@@ -4,7 +4,7 @@ from scipy import ndimage
 
 from rays_vfx.dpsf.thin_lens import aperture_kernel
 from rays_vfx.fft import next_smooth_size
-from rays_vfx.render.convolve import SpectrumCache, convolve_direct, convolve_fft
+from rays_vfx.render.convolve import SpectrumCache, convolve_direct, convolve_fft, pad_edges
 
 ALL_EDGES = (True, True, True, True)
 
@@ -33,6 +33,18 @@ def test_interior_sides_pad_with_zeros():
     out = convolve_fft([layer], [kernel], ["k"], (False, True, True, True), SpectrumCache())
     assert out[0, 10, 0] < 0.8 and np.isclose(out[19, 10, 0], 1.0, atol=1e-5)
     assert np.allclose(convolve_direct([layer], [kernel], (False, True, True, True)), out, atol=1e-5)
+
+
+@pytest.mark.parametrize("edges", [ALL_EDGES, (False, True, True, False), (False, False, False, False)])
+def test_direct_filtering_of_layers_that_arrive_grown(edges):
+    rng = np.random.default_rng(8)
+    layers = [rng.random((23, 31, 4)).astype(np.float32) for _ in range(2)]
+    kernels = [aperture_kernel(7.0), aperture_kernel(3.0)]  # radius 3 and 1: one margin serves both
+    expected = convolve_direct(layers, kernels, edges)
+    grown = [pad_edges(layer, 3, edges) for layer in layers]
+    assert np.allclose(convolve_direct(grown, kernels, edges, margin=3), expected, atol=1e-6)
+    short = [pad_edges(layer, 2, edges) for layer in layers]  # a margin short of the widest kernel
+    assert np.allclose(convolve_direct(short, kernels, edges, margin=2), expected, atol=1e-6)
 
 
 def test_smooth_sizes_and_spectrum_cache():

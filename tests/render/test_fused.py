@@ -71,6 +71,15 @@ def test_split_layer_parts_sum_to_the_layer():
     assert np.all(np.isfinite(far)) and np.all(far[0, 0] == 0)
 
 
+def test_split_layer_margins_repeat_the_edge():
+    layer = rgba_frame(9, 13)
+    near_share = layer[..., 3] * 0.3
+    far, near = fused.split_layer(layer, near_share)
+    grown_far, grown_near = fused.split_layer(layer, near_share, (2, 0, 3, 1))
+    assert np.array_equal(grown_far, np.pad(far, ((2, 0), (3, 1), (0, 0)), mode="edge"))
+    assert np.array_equal(grown_near, np.pad(near, ((2, 0), (3, 1), (0, 0)), mode="edge"))
+
+
 def test_over_in_place_on_a_strided_view():
     front = rgba_frame(10, 12)
     frame = rgba_frame(30, 30)
