@@ -216,6 +216,11 @@ PARALLEL_MIN_PIXELS = 1 << 16
 
 
 @_jit_serial
+def _chunk(k, chunks, rows):  # pragma: no cover - compiled
+    return k * rows // chunks, (k + 1) * rows // chunks
+
+
+@_jit_serial
 def _pull_known_rows(known, coarse, gain, first, stop):  # pragma: no cover - compiled
     height, width = known.shape
     for y in range(first, stop):
@@ -234,9 +239,8 @@ def _pull_known_rows(known, coarse, gain, first, stop):  # pragma: no cover - co
 
 @_jit
 def _pull_known_parallel(known, coarse, gain, chunks):  # pragma: no cover - compiled
-    rows = coarse.shape[0]
     for k in numba.prange(chunks):
-        _pull_known_rows(known, coarse, gain, k * rows // chunks, (k + 1) * rows // chunks)
+        _pull_known_rows(known, coarse, gain, *_chunk(k, chunks, coarse.shape[0]))
 
 
 @_jit_serial
@@ -257,9 +261,8 @@ def _pull_values_rows(values, gain, coarse, first, stop):  # pragma: no cover - 
 
 @_jit
 def _pull_values_parallel(values, gain, coarse, chunks):  # pragma: no cover - compiled
-    rows = coarse.shape[0]
     for k in numba.prange(chunks):
-        _pull_values_rows(values, gain, coarse, k * rows // chunks, (k + 1) * rows // chunks)
+        _pull_values_rows(values, gain, coarse, *_chunk(k, chunks, coarse.shape[0]))
 
 
 @_jit_serial
@@ -274,9 +277,8 @@ def _push_rows(enlarged, values, known, first, stop):  # pragma: no cover - comp
 
 @_jit
 def _push_parallel(enlarged, values, known, chunks):  # pragma: no cover - compiled
-    rows = values.shape[0]
     for k in numba.prange(chunks):
-        _push_rows(enlarged, values, known, k * rows // chunks, (k + 1) * rows // chunks)
+        _push_rows(enlarged, values, known, *_chunk(k, chunks, values.shape[0]))
 
 
 def _by_rows(serial: Callable, parallel: Callable, rows: int, pixels: int, *arrays: np.ndarray) -> None:
