@@ -130,13 +130,15 @@ def pad_edges(layer: np.ndarray, radius: int, edge_sides: Edges) -> np.ndarray:
     return padded.reshape(padded.shape[0], padded.shape[1], layer.shape[2])
 
 
-def _filter(padded: np.ndarray, kernel: np.ndarray, border: int) -> np.ndarray:
-    """cv2.filter2D of (H, W, C) ``padded`` with a (k, k) kernel for every channel or (C, k, k) per channel."""
+def _filter(padded: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """cv2.filter2D of (H, W, C) ``padded`` (zero beyond it) with a (k, k) kernel for every channel or a
+    (C, k, k) one per channel."""
     flipped = np.ascontiguousarray(kernel[..., ::-1, ::-1])  # filter2D correlates
+    zero = cv2.BORDER_CONSTANT
     if flipped.ndim == 2:
-        return cv2.filter2D(padded, -1, flipped, borderType=border).reshape(padded.shape)
+        return cv2.filter2D(padded, -1, flipped, borderType=zero).reshape(padded.shape)
     planes = cv2.split(padded)
-    return cv2.merge([cv2.filter2D(p, -1, k, borderType=border) for p, k in zip(planes, flipped, strict=True)])
+    return cv2.merge([cv2.filter2D(p, -1, k, borderType=zero) for p, k in zip(planes, flipped, strict=True)])
 
 
 def convolve_direct(
@@ -145,8 +147,8 @@ def convolve_direct(
     """Σ_k layers[k] ⊛ kernels[k] for small kernels, by direct filtering (cv2.filter2D) of (H, W, C ≤ 4) layers
     in their interleaved layout; a kernel is (k, k) for every channel or (C, k, k) per channel. Outside the layer
     is zero, except across the frame border, where the edge is replicated. Layers may arrive already grown by
-    ``margin`` ≥ every kernel radius on the frame-border sides (see :func:`pad_edges`); the result is the
-    ungrown (H, W, C) window."""
+    ``margin`` px on the frame-border sides (as :func:`pad_edges` grows them); a kernel wider than that grows
+    them the rest of the way here. The result is the ungrown (H, W, C) window."""
     top, bottom, left, right = (margin if side else 0 for side in edge_sides)
     height, width, channels = layers[0].shape[0] - top - bottom, layers[0].shape[1] - left - right, layers[0].shape[2]
     terms = []
@@ -159,7 +161,7 @@ def convolve_direct(
             weight = kernel.reshape(-1)[-channels:] if kernel.ndim == 3 else kernel.reshape(())
             filtered = (grown * weight).astype(np.float32)
         else:
-            filtered = _filter(np.ascontiguousarray(grown), kernel, cv2.BORDER_CONSTANT)
+            filtered = _filter(np.ascontiguousarray(grown), kernel)
         terms.append(filtered[y0 : y0 + height, x0 : x0 + width])
     total = terms[0] if len(terms) == 1 else cv2.add(terms[0], terms[1])
     for term in terms[2:]:
