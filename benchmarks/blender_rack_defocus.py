@@ -36,9 +36,7 @@ def main() -> None:
     spec = {**bs.SCENES["occluder"], "focal_length_mm": args.focal_length_mm}
     scene = bs.build_scene(spec, args.width, args.height)
     bs.render(scene, args.outdir / "pinhole.exr", samples=32, dof=False)
-    scene.view_layers[0].material_override = bs._depth_material()
-    bs.render(scene, args.outdir / "depth.exr", samples=4, dof=False, filter_px=0.01)
-    scene.view_layers[0].material_override = None
+    bs.render_depth(scene, args.outdir / "depth.exr", samples=4)
     for obj in scene.objects:
         if obj.type != "CAMERA":
             obj.hide_render = True

@@ -37,20 +37,15 @@ def main() -> None:
     spec = bs.SCENES[args.scene]
     scene = bs.build_scene(spec, args.width, args.height)
     objects = [obj for obj in scene.objects if obj.type == "MESH"]
-    depth_material = bs._depth_material()
     bs.render(scene, args.outdir / "pinhole.exr", samples=args.pinhole_samples, dof=False)
-    scene.view_layers[0].material_override = depth_material
-    bs.render(scene, args.outdir / "depth.exr", samples=4, dof=False, filter_px=0.01)
-    scene.view_layers[0].material_override = None
+    bs.render_depth(scene, args.outdir / "depth.exr", samples=4)
     bs.render(scene, args.outdir / "truth.exr", samples=args.samples, dof=True)
     scene.render.film_transparent = True
     for k, obj in enumerate(objects):
         for other in objects:
             other.hide_render = other is not obj
         bs.render(scene, args.outdir / f"object.{k}.color.exr", samples=args.pinhole_samples, dof=False)
-        scene.view_layers[0].material_override = depth_material
-        bs.render(scene, args.outdir / f"object.{k}.depth.exr", samples=4, dof=False, filter_px=0.01)
-        scene.view_layers[0].material_override = None
+        bs.render_depth(scene, args.outdir / f"object.{k}.depth.exr", samples=4)
     meta = {k: spec[k] for k in ("focal_length_mm", "f_number", "focus_distance_m")}
     meta.update(sensor_width_mm=bs.SENSOR_WIDTH_MM, width=args.width, height=args.height, samples=args.samples,
                 objects=[obj.name for obj in objects])  # fmt: skip

@@ -180,6 +180,15 @@ def render(scene: bpy.types.Scene, path: Path, *, samples: int, dof: bool, filte
     bpy.ops.render.render(write_still=True)
 
 
+def render_depth(scene: bpy.types.Scene, path: Path, *, samples: int, filter_px: float = 0.01) -> None:
+    """Render the planar view depth (metres) of the visible surfaces: every material overridden by one that
+    emits its View Z Depth, pinhole, a near-box pixel filter; the override is removed afterwards."""
+    layer = scene.view_layers[0]
+    layer.material_override = bpy.data.materials.get("view_z_depth") or _depth_material()
+    render(scene, path, samples=samples, dof=False, filter_px=filter_px)
+    layer.material_override = None
+
+
 def max_blur_radius_px(spec: dict, width: int) -> float:
     """Largest thin-lens blur radius in the scene (nearest card or highlight, or the farthest at infinity)."""
     f_m = spec["focal_length_mm"] * 1e-3
@@ -237,9 +246,7 @@ def rack_focus(outdir: Path, width: int, height: int, samples: int) -> dict:
     )  # fmt: skip
     scene.frame_set(1)
     render(scene, outdir / "rack.pinhole.exr", samples=64, dof=False)
-    scene.view_layers[0].material_override = _depth_material()
-    render(scene, outdir / "rack.depth.exr", samples=16, dof=False, filter_px=0.01)
-    scene.view_layers[0].material_override = None
+    render_depth(scene, outdir / "rack.depth.exr", samples=16)
     for frame in RACK_FRAMES:
         scene.frame_set(frame)
         render(scene, outdir / f"rack.truth.{frame:04d}.exr", samples=samples, dof=True)
@@ -263,9 +270,7 @@ def main() -> None:
         scene = build_scene(spec, args.width, args.height)
         stem = args.outdir / name
         render(scene, stem.with_suffix(".pinhole.exr"), samples=64, dof=False)
-        scene.view_layers[0].material_override = _depth_material()
-        render(scene, stem.with_suffix(".depth.exr"), samples=16, dof=False, filter_px=args.depth_filter_px)
-        scene.view_layers[0].material_override = None
+        render_depth(scene, stem.with_suffix(".depth.exr"), samples=16, filter_px=args.depth_filter_px)
         render(scene, stem.with_suffix(".truth.exr"), samples=args.samples, dof=True)
         blender_defocus(
             scene,
