@@ -8,8 +8,8 @@ from typing import Any
 from rays_vfx.io.usd import camera_sample, eye_at, find_camera, open_stage
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.eye import Eye as EyeModel
+from rays_vfx.optics.eye import EyeView
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.job import EyeView
 from rays_vfx.pipeline.node import Node, Plug
 
 

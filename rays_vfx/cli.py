@@ -1,50 +1,78 @@
-"""Command line: argument parsing only; the work is done in :mod:`rays_vfx.pipeline`.
-
-Exit codes: 0 success; 1 other rays_vfx error; 2 bad input; 3 missing file; 4 output failed; 70 internal error
-(a bug: please report it with the traceback printed by ``RAYS_DEBUG=1``); 130 interrupted (Ctrl-C or SIGTERM;
-no partial output is left).
+"""Command line: flags (derived from :mod:`rays_vfx.params`), logging and exit codes; the work is done in
+:mod:`rays_vfx.pipeline`. Heavy modules are imported only once a command runs, so ``--help`` is instant and an
+interrupt at any moment, start-up included, exits 130 cleanly.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import logging
 import os
 import signal
 import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-import numpy as np
-from tqdm import tqdm
+from rays_vfx import __version__, params
+from rays_vfx.errors import RaysError
 
-from rays_vfx import __version__
-from rays_vfx.dpsf import METHODS, eye_bank
-from rays_vfx.dpsf.bank import uniform_planes
-from rays_vfx.dpsf.bank_file import write_bank
-from rays_vfx.errors import InputError, RaysError
-from rays_vfx.io.color import ColorOptions
-from rays_vfx.io.deep import is_deep, read_deep
-from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_flat, read_parts
-from rays_vfx.io.sequence import frame_path, parse_frames
-from rays_vfx.io.wavefront_files import load_wavefront, preset_names
-from rays_vfx.memory import retain_freed_memory
-from rays_vfx.optics.eye import Eye, pixel_pitch_rad
-from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.distributed import render_on_cluster
-from rays_vfx.pipeline.graph import load_graph
-from rays_vfx.pipeline.job import ChannelOptions, DepthOptions, EyeView, PlaneOptions
-from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
-from rays_vfx.pipeline.shot import usd_sequence_job
-from rays_vfx.render.composite import RenderSettings
-from rays_vfx.reports import contact_sheet, frames_contact_sheet, ray_versus_wave, wavefront_and_mtf
-
+EXIT_USAGE = 2
 EXIT_INTERNAL = 70
 EXIT_INTERRUPTED = 130
+LOG = logging.getLogger("rays_vfx")
+
+EPILOG = """\
+exit codes:
+  0    done
+  2    bad input or flag (do not retry)
+  3    a missing input file
+  4    an output could not be written (disk, permissions: retry elsewhere)
+  70   internal error: a bug (RAYS_DEBUG=1 prints the traceback)
+  75   a Dask scheduler or worker did not answer in time (retry later)
+  130  interrupted (Ctrl-C or SIGTERM); no partial output is left
+
+environment:
+  OCIO                      OpenColorIO config when --ocio is not given
+  RAYS_MEMORY_BUDGET_MB     memory a job may plan to use, MiB (default 8192)
+  RAYS_MAX_DEEP_SAMPLES     most samples in one deep frame (default 60000000)
+  RAYS_USD_ALLOWED_ROOTS    extra folders USD layers may come from (os.pathsep-separated)
+  RAYS_NODE_MANIFESTS       JSON node manifests (os.pathsep-separated)
+  RAYS_DEBUG                set to 1 for tracebacks of internal errors
+"""
+
+RENDER_EXAMPLES = """\
+examples:
+  rays-vfx render shot.0001.exr -o dof.0001.exr --focal-length-mm 50 --fstop 1.4 --focus-distance-m 3
+  rays-vfx render in.####.exr -o out.####.exr --frames 1001-1096 --usd shot.usda --camera /World/Cam
+  rays-vfx render shot.usda                      # everything from the shot prim (RaysShotAPI)
+  rays-vfx render plate.exr -o seen.exr --eye keratoconus --pupil-mm 5 --fov-deg 46 --focus-distance-m 2
+  rays-vfx render plate.exr -o dof.png --focal-length-mm 50 --fstop 2 --focus-distance-m 3  # display-referred
+
+frame patterns: #### (one # per digit, as Nuke; @ likewise), %04d, $F4. Ranges: 1001-1096, 1001-1096x2,
+1,5,10-12. A path without a pattern is a still that serves every frame.
+"""
 
 
-def _add_channel_flags(parser: argparse.ArgumentParser) -> None:
+class _UsageError(Exception):
+    """argparse's complaint, reported in one line (exit 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise _UsageError(f"{self.prog.removeprefix('rays-vfx ')}: {message}")
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "%(default)" in text:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def _channel_flags(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("channels (auto-detected unless given)")
     group.add_argument("--rgba-layer", help="colour layer prefix: '' for bare R G B A, 'ViewLayer.Combined', 'rgba'")
     group.add_argument("--depth-channel", help="full name of the depth channel, e.g. 'ViewLayer.Depth.Z'")
@@ -52,60 +80,61 @@ def _add_channel_flags(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--depth-part", help="name of the part holding the depth (multi-part EXR)")
 
 
-def _add_eye_flags(parser: argparse.ArgumentParser, *, required: bool) -> None:
+def _eye_flags(parser: argparse.ArgumentParser, *, required: bool, defaults: bool) -> None:
     group = parser.add_argument_group("eye (a viewer)")
+    from rays_vfx.io.presets import preset_names  # JSON only: cheap
+
     group.add_argument("--eye", required=required, help=f"preset ({', '.join(preset_names())}) or wavefront file")
-    group.add_argument("--pupil-mm", type=float, help="simulation pupil (default: the measured one)")
-    group.add_argument("--method", choices=sorted(METHODS), default="ray", help="DPSF method (default ray)")
-    group.add_argument("--wavelengths-nm", default="450,550,610", help="one gives a monochromatic bank")
-    group.add_argument("--no-lca", action="store_true", help="no longitudinal chromatic aberration")
-    group.add_argument("--no-sce", action="store_true", help="no Stiles-Crawford apodisation")
+    for declared in params.EYE:
+        if declared.name != "fov_deg":
+            declared.add_to(group, default=... if defaults else None)
+
+
+def _declared(parser: argparse._ActionsContainer, declarations: Sequence[params.Param], **kwargs: Any) -> None:
+    for declared in declarations:
+        declared.add_to(parser, **kwargs)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rays-vfx", description="Physically based defocus of EXR frames.")
+    parser = _Parser(prog="rays-vfx", description="Physically based defocus of EXR frames (RAYS: Render As You See).",
+                     epilog=EPILOG, formatter_class=_Formatter)  # fmt: skip
     parser.add_argument("--version", action="version", version=f"rays_vfx {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
+    parser.add_argument("-v", "--verbose", action="store_true", help="also debugging messages")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    info = sub.add_parser("info", help="list an EXR's parts and channels, and what is detected as colour/depth")
+    def command(name: str, text: str, examples: str = "") -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=text, description=text, epilog=examples + "\n" + EPILOG,
+                              formatter_class=_Formatter)  # fmt: skip
+
+    info = command("info", "list an EXR's parts and channels, and what is detected as colour, depth and colourspace",
+                   "example:\n  rays-vfx info shot.0001.exr\n")  # fmt: skip
     info.add_argument("file", type=Path)
-    _add_channel_flags(info)
+    _channel_flags(info)
+    info.add_argument("--ocio", help="OCIO config (default: $OCIO, else ocio://studio-config-latest)")
 
-    render = sub.add_parser("render", help="defocus EXR frames through a thin lens, an eye, or a USD shot's camera")
-    render.add_argument("input", help="sharp scene-linear EXR with depth, a frame pattern (####, %%04d, $F4), or a "
-                        "USD shot (shot.usda) holding the job's settings")  # fmt: skip
-    render.add_argument("-o", "--output", help="output EXR or frame pattern")
-    shot = render.add_argument_group("USD shot (rack focus)")
+    render = command("render", "defocus EXR frames through a thin lens, an eye, or a USD shot's camera",
+                     RENDER_EXAMPLES)  # fmt: skip
+    render.add_argument("input", help="sharp scene-linear EXR with depth, a frame pattern, or a USD shot "
+                        "(shot.usda) holding the job's settings")  # fmt: skip
+    render.add_argument("-o", "--output", help="output EXR (or PNG/JPEG/TIFF/DPX, display-referred) or pattern")
+    shot = render.add_argument_group("USD shot (rack focus); a lens or eye flag given overrides the stage's value")
     shot.add_argument("--usd", type=Path, help="USD stage whose camera (and eye) drive the frames")
     shot.add_argument("--camera", help="camera prim path (default: the shot's, or the only camera)")
     shot.add_argument("--eye-prim", help="prim with RaysEyeAPI (default: the shot's, or the camera if it has one)")
     shot.add_argument("--frames", help="frame range, e.g. 1001-1096 or 1001-1096x2")
+    shot.add_argument("--usd-allowed-roots", help="strict mode: USD layers and assets may only come from these "
+                      "folders (os.pathsep-separated), however they are named")  # fmt: skip
     farm = render.add_argument_group("scale-out (Dask distributed)")
     farm.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://10.0.0.5:8786: frames become tasks")
-    farm.add_argument("--workers", type=int, help="start a local cluster of N worker processes on loopback")
-    lens = render.add_argument_group("lens (a camera)")
-    lens.add_argument("--focal-length-mm", type=float)
-    lens.add_argument("--fstop", type=float, help="f-number N (aperture diameter = f/N)")
-    lens.add_argument("--sensor-width-mm", type=float, default=36.0, help="film-back width (default 36)")
-    lens.add_argument("--blades", type=int, default=0, help="aperture blades (0 = circular)")
-    lens.add_argument("--blade-rotation-deg", type=float, default=0.0)
-    render.add_argument(
-        "--focus-distance-m",
-        type=float,
-        help="planar distance in focus (a lens's focus, an eye's accommodation; inf allowed for eyes); "
-        "with --usd the camera's time-sampled focusDistance is used instead",
-    )
-    _add_eye_flags(render, required=False)
-    render.add_argument("--fov-deg", type=float, help="horizontal field of view of the frame (with --eye)")
-    depth = render.add_argument_group("depth")
-    depth.add_argument("--depth-kind", choices=("planar", "distance"), default="planar")
-    depth.add_argument("--depth-unit-m", type=float, default=1.0, help="metres per depth unit (default 1)")
+    farm.add_argument("--workers", type=_positive_int("--workers", 256),
+                      help="start a local cluster of N worker processes on loopback")  # fmt: skip
+    _declared(render.add_argument_group("lens (a camera)"), params.LENS, default=None)
+    _eye_flags(render, required=False, defaults=False)
+    params.param("fov_deg").add_to(render)
+    _declared(render.add_argument_group("depth"), params.DEPTH)
     planes = render.add_argument_group("planes")
-    planes.add_argument(
-        "--coc-step-px", type=float, default=PlaneOptions().coc_step_px, help="lens: max blur step between planes (px)"
-    )
-    planes.add_argument("--plane-step-d", type=float, default=0.25, help="eye: plane spacing in diopters")
-    planes.add_argument("--max-planes", type=int, default=256)
+    _declared(planes, params.PLANES, default=None)
     planes.add_argument("--no-fill", action="store_true", help="no occlusion fill (plain layered blur)")
     render.add_argument("--overwrite", action="store_true", help="render every frame (default: skip up-to-date ones)")
     render.add_argument(
@@ -114,240 +143,142 @@ def _parser() -> argparse.ArgumentParser:
         default="defocus",
         help="other channels: defocused like the beauty (IDs/cryptomatte untouched), or all untouched",
     )
-    _add_channel_flags(render)
+    _channel_flags(render)
     color = render.add_argument_group("colour (OpenColorIO)")
     color.add_argument("--ocio", help="OCIO config (default: $OCIO, else ocio://studio-config-latest)")
-    color.add_argument("--input-colorspace", help="colorspace of the input (default: the file's, else scene_linear)")
+    color.add_argument("--input-colorspace", help="colorspace of the input (default: the file's tag, its "
+                       "chromaticities, else linear Rec.709, the OpenEXR default)")  # fmt: skip
     color.add_argument("--display", help="display for PNG/JPEG/TIFF/DPX outputs (default: the config's)")
     color.add_argument("--view", help="view for display-referred outputs (default: the display's)")
 
-    dpsf = sub.add_parser("dpsf", help="build an eye's DPSF bank (multi-part EXR) with a contact sheet and MTF plot")
-    _add_eye_flags(dpsf, required=True)
-    dpsf.add_argument("--fov-deg", type=float, required=True, help="horizontal field of view of the image")
-    dpsf.add_argument("--width-px", type=int, required=True, help="image width: sets the pixel pitch")
-    dpsf.add_argument("--focus-distance-m", type=float, required=True, help="accommodation distance")
-    dpsf.add_argument("--near-d", type=float, default=4.0, help="nearest plane, diopters (default 4)")
-    dpsf.add_argument("--far-d", type=float, default=0.0, help="farthest plane, diopters (default 0 = infinity)")
-    dpsf.add_argument("--plane-step-d", type=float, default=0.25)
+    dpsf = command("dpsf", "build an eye's DPSF bank (multi-part EXR) with a contact sheet and MTF plot",
+                   "example:\n  rays-vfx dpsf --eye keratoconus --pupil-mm 5 --fov-deg 46 --width-px 1280 "
+                   "--focus-distance-m 2 -o bank.exr\n")  # fmt: skip
+    _eye_flags(dpsf, required=True, defaults=True)
+    params.param("fov_deg").add_to(dpsf, required=True)
+    params.param("width_px").add_to(dpsf, required=True)
+    params.param("focus_distance_m").add_to(dpsf, default=None, required=True)
+    _declared(dpsf, (params.param("near_d"), params.param("far_d"), params.param("plane_step_d")))
     dpsf.add_argument("-o", "--output", type=Path, required=True, help="bank EXR; PNGs are written beside it")
 
-    run = sub.add_parser("run", help="run a node graph (JSON, schema rays_vfx.Graph.1) frame by frame")
+    run = command("run", "run a node graph (JSON, schema rays_vfx.Graph.1) frame by frame",
+                  "example:\n  rays-vfx run comp.json --frames 1001-1048\n")  # fmt: skip
     run.add_argument("graph", type=Path)
     run.add_argument("--frames", default="1", help="frame range")
 
-    sheet = sub.add_parser("contact-sheet", help="a PNG of thumbnails of a frame sequence (sRGB preview)")
+    sheet = command("contact-sheet", "a PNG of thumbnails of a frame sequence (sRGB preview)",
+                    "example:\n  rays-vfx contact-sheet out.####.exr --frames 1001-1048x4 -o sheet.png\n")  # fmt: skip
     sheet.add_argument("pattern", help="EXR frame pattern (####, %%04d, $F4)")
     sheet.add_argument("--frames", required=True, help="frame range, e.g. 1001-1048")
-    sheet.add_argument("--columns", type=int, default=8)
+    params.param("columns").add_to(sheet)
     sheet.add_argument("-o", "--output", type=Path, required=True, help="PNG")
 
-    compare = sub.add_parser("compare-methods", help="plot where ray- and wave-optics DPSFs differ")
+    compare = command(
+        "compare-methods",
+        "plot where ray- and wave-optics DPSFs differ",
+        "example:\n  rays-vfx compare-methods --eye normal_mean --pupils-mm 3,5,7 -o ray_vs_wave.png\n",
+    )
     compare.add_argument("--eye", required=True, help="preset name or wavefront file")
-    compare.add_argument("--pupils-mm", default="3,5,7")
-    compare.add_argument("--defocus-d", default="0,0.25,0.5,1,1.5,2,3")
-    compare.add_argument("--fov-deg", type=float, default=46.0)
-    compare.add_argument("--width-px", type=int, default=1280)
+    compare.add_argument("--pupils-mm", default="3,5,7", help="pupil diameters, comma-separated")
+    compare.add_argument("--defocus-d", default="0,0.25,0.5,1,1.5,2,3", help="defocus values, comma-separated")
+    params.param("fov_deg").add_to(compare, default=46.0)
+    params.param("width_px").add_to(compare, default=1280)
     compare.add_argument("-o", "--output", type=Path, required=True, help="PNG")
     return parser
 
 
-def _channels(args: argparse.Namespace) -> ChannelOptions:
-    return ChannelOptions(args.rgba_layer, args.depth_channel, args.rgba_part, args.depth_part)
+def _positive_int(flag: str, most: int):
+    def convert(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not 1 <= value <= most:
+            raise argparse.ArgumentTypeError(f"must be in [1, {most}], got {value}")
+        return value
+
+    return convert
 
 
-def _info(args: argparse.Namespace) -> None:
-    if is_deep(args.file):
-        deep = read_deep(args.file, rgba_layer=args.rgba_layer, depth_channel=args.depth_channel)
-        found = deep.channels
-        counts = np.bincount(deep.pixel, minlength=deep.height * deep.width)
-        print(f"deep image {deep.width}x{deep.height}: {len(deep.z)} samples, {deep.samples_per_pixel:.2f} per pixel "
-              f"(max {counts.max()}), {int(np.count_nonzero(deep.zback > deep.z))} volumetric")  # fmt: skip
-        print(f"channels: {', '.join(deep.channel_names)}")
-        print(f"detected: colour {', '.join(found.rgba[:3])}; alpha {found.rgba[3]}; depth {found.z}"
-              f"{'; back depth ' + found.zback if found.zback else ' (point samples, no ZBack)'}")  # fmt: skip
-        print(f"depth range: {deep.z.min():.6g} .. {deep.zback.max():.6g}")
-        return
-    parts = read_parts(args.file)
-    for part in parts:
-        spec = part.spec
-        print(f"part {part.index} '{part.name}': {spec.width}x{spec.height}, channels: {', '.join(part.channel_names)}")
-    channels = _channels(args)
-    layout = detect_layout(
-        parts,
-        args.file,
-        rgba_layer=channels.rgba_layer,
-        depth_channel=channels.depth_channel,
-        rgba_part=channels.rgba_part,
-        depth_part=channels.depth_part,
-    )
-    print(f"detected: {layout.describe([p.name for p in parts])}")
-    depth = parts[layout.depth.part].pixels[:, :, layout.depth.channel]  # type: ignore[index]
-    finite = depth[np.isfinite(depth) & (depth < FAR_DEPTH_THRESHOLD)]
-    far = depth.size - finite.size
-    if finite.size:
-        print(f"depth range: {finite.min():.6g} .. {finite.max():.6g} (file units); {far} pixel(s) at infinity/NaN")
-    else:
-        print(f"depth range: every pixel at infinity or NaN ({far})")
+class _StreamHandler(logging.Handler):
+    """Messages to stdout (info, debug) or stderr (warnings, errors), whichever streams are current."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        stream = sys.stderr if record.levelno >= logging.WARNING else sys.stdout
+        try:
+            stream.write(self.format(record) + "\n")
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing to tell
+            pass
 
 
-def _wavelengths(text: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(w) for w in text.split(","))
-    except ValueError:
-        raise InputError(f"--wavelengths-nm: expected numbers separated by commas, got {text!r}") from None
+def _configure_logging(quiet: bool, verbose: bool) -> None:
+    if not any(isinstance(h, _StreamHandler) for h in LOG.handlers):
+        handler = _StreamHandler()
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        LOG.addHandler(handler)
+        LOG.propagate = False
+    LOG.setLevel(logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO)
 
 
-def _floats(text: str, flag: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",")]
-    except ValueError:
-        raise InputError(f"{flag}: expected numbers separated by commas, got {text!r}") from None
+#: The signal that stopped the run, if any: checked after imports (a library's import may swallow the interrupt).
+_STOPPED: list[int] = []
 
 
-def _eye(args: argparse.Namespace, focus_distance_m: float) -> tuple[Eye, str]:
-    wavefront, description = load_wavefront(args.eye)
-    pupil = args.pupil_mm if args.pupil_mm is not None else wavefront.pupil_diameter_mm
-    reference = wavefront.wavelength_nm or 555.0
-    eye = Eye(wavefront, pupil, focus_distance_m, reference, not args.no_lca, not args.no_sce)
-    return eye, description
-
-
-def _optics(args: argparse.Namespace) -> ThinLens | EyeView:
-    if args.eye is not None:
-        if args.fov_deg is None:
-            raise InputError("--eye needs --fov-deg (the frame's horizontal field of view)")
-        eye, description = _eye(args, args.focus_distance_m)
-        return EyeView(
-            eye, args.fov_deg, args.method, _wavelengths(args.wavelengths_nm), args.plane_step_d, description
-        )
-    if args.focal_length_mm is None or args.fstop is None:
-        raise InputError("render needs a lens (--focal-length-mm and --fstop) or an eye (--eye)")
-    return ThinLens(
-        focal_length_mm=args.focal_length_mm,
-        f_number=args.fstop,
-        focus_distance_m=args.focus_distance_m,
-        sensor_width_mm=args.sensor_width_mm,
-        blades=args.blades,
-        blade_rotation_deg=args.blade_rotation_deg,
-    )
-
-
-def _render(args: argparse.Namespace) -> None:
-    options = {
-        "depth": DepthOptions(kind=args.depth_kind, unit_m=args.depth_unit_m),
-        "channels": _channels(args),
-        "planes": PlaneOptions(coc_step_px=args.coc_step_px, max_planes=args.max_planes),
-        "settings": RenderSettings(fill_occluded=not args.no_fill),
-        "color": ColorOptions(args.ocio, args.input_colorspace, args.display, args.view),
-        "overwrite": args.overwrite,
-        "aov_mode": args.aovs,
-    }
-    usd = args.usd or (Path(args.input) if Path(args.input).suffix in (".usd", ".usda", ".usdc") else None)
-    if usd is None:
-        if args.output is None:
-            raise InputError("render needs -o/--output")
-        if args.focus_distance_m is None:
-            raise InputError("render needs --focus-distance-m (or a USD camera with --usd)")
-        optics = _optics(args)
-        frames = parse_frames(args.frames) if args.frames else [0]
-        job = SequenceJob(args.input, args.output, frames, lambda _frame: optics, **options)
-    else:
-        base = SequenceJob("" if args.usd is None else args.input, args.output or "", [], lambda _f: None, **options)
-        job = usd_sequence_job(usd, base, camera=args.camera, eye=args.eye_prim, frames=args.frames,
-                               plane_step_diopters=args.plane_step_d)  # fmt: skip
-    if args.scheduler or args.workers:
-        done = render_on_cluster(job, scheduler=args.scheduler, workers=args.workers or 0)
-        for frame, status in tqdm(done, total=len(job.frames), unit="frame", leave=False):
-            print(f"{frame_path(job.output_pattern, frame)}: {status}")
-        return
-    frames = tqdm(render_sequence(job), total=len(job.frames), unit="frame", disable=len(job.frames) < 2, leave=False)
-    for frame, status, report in frames:
-        target = frame_path(job.output_pattern, frame)
-        if report is None:
-            reason = "fStop = 0, no depth of field: passed through" if status == "passed through" else "up to date"
-            frames.write(f"{target}: {reason}")
-            continue
-        timing = ", ".join(f"{k} {v:.2f}s" for k, v in report.seconds.items())
-        frames.write(
-            f"{target}: {report.planes} planes, {report.step_diopters:.4f} D apart, "
-            f"largest kernel {report.largest_kernel_px:.0f} px ({timing})"
-        )
-    if job.banks.builds:
-        print(f"{len(job.frames)} frame(s), {job.banks.builds} DPSF bank(s) built")
-
-
-def _dpsf(args: argparse.Namespace) -> None:
-    eye, description = _eye(args, args.focus_distance_m)
-    pitch = pixel_pitch_rad(args.fov_deg, args.width_px)
-    planes = uniform_planes(args.far_d, args.near_d, args.plane_step_d, anchor_diopters=eye.accommodation_diopters,
-                            max_planes=512)  # fmt: skip
-    bank = eye_bank(eye, planes, pitch, _wavelengths(args.wavelengths_nm), method=args.method)
-    write_bank(bank, args.output)
-    stem = args.output.with_suffix("")
-    contact_sheet(bank, stem.with_name(stem.name + "_contact.png"), title=str(args.eye))
-    wavefront_and_mtf(eye, stem.with_name(stem.name + "_wavefront_mtf.png"), title=str(args.eye))
-    print(f"{args.output}: {len(planes)} planes {planes[0]:.2f}..{planes[-1]:.2f} D, {args.method} method, "
-          f"{pitch * 180 * 60 / 3.141592653589793:.3f} arcmin/px; {description}")  # fmt: skip
-
-
-def _run(args: argparse.Namespace) -> None:
-    graph = load_graph(args.graph)
-    for frame, outputs in graph.run(parse_frames(args.frames)):
-        print(f"frame {frame}: " + ", ".join(f"{name} → {value}" for name, value in outputs.items()))
-
-
-def _contact_sheet(args: argparse.Namespace) -> None:
-    images = []
-    for frame in parse_frames(args.frames):
-        flat = read_flat(frame_path(args.pattern, frame))
-        images.append((str(frame), flat.rgba))
-    frames_contact_sheet(images, args.output, columns=args.columns)
-    print(f"{args.output}: {len(images)} frames")
-
-
-def _compare(args: argparse.Namespace) -> None:
-    eye, _ = _eye(argparse.Namespace(eye=args.eye, pupil_mm=None, no_lca=True, no_sce=False), math.inf)
-    pupils = [min(p, eye.wavefront.pupil_diameter_mm) for p in _floats(args.pupils_mm, "--pupils-mm")]
-    results = ray_versus_wave(
-        eye, args.output, pupils_mm=pupils, defocus_diopters=_floats(args.defocus_d, "--defocus-d"),
-        pixel_pitch_rad=pixel_pitch_rad(args.fov_deg, args.width_px),
-    )  # fmt: skip
-    for pupil, values in results.items():
-        print(f"{pupil:g} mm: " + ", ".join(f"{v:.3f}" for v in values))
-
-
-def _terminate(signum: int, _frame) -> None:
-    """SIGTERM (a farm stopping the job) unwinds like Ctrl-C: temporary files are removed on the way out."""
+def _stop(signum: int, _frame) -> None:
+    """SIGINT or SIGTERM (a farm stopping the job) unwinds like Ctrl-C: temporary files are removed on the way
+    out."""
+    _STOPPED.append(signum)
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def check_stopped() -> None:
+    """Raise KeyboardInterrupt if a stop signal arrived and something swallowed it."""
+    if _STOPPED:
+        raise KeyboardInterrupt(f"signal {_STOPPED[0]}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    retain_freed_memory()
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminate)
+        _STOPPED.clear()
+        signal.signal(signal.SIGTERM, _stop)
+        signal.signal(signal.SIGINT, _stop)
     try:
-        {
-            "info": _info,
-            "render": _render,
-            "dpsf": _dpsf,
-            "compare-methods": _compare,
-            "contact-sheet": _contact_sheet,
-            "run": _run,
-        }[args.command](args)
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("rays-vfx: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+    except _UsageError as error:
+        print(f"rays-vfx: error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    except SystemExit as done:  # --help, --version
+        return int(done.code or 0)
+    _configure_logging(args.quiet, args.verbose)
+    try:
+        from rays_vfx import commands
+        from rays_vfx.io.limits import apply_process_limits, check_environment
+
+        check_stopped()
+        check_environment()
+        apply_process_limits()
+        commands.run(args.command, args)
+        check_stopped()
     except RaysError as error:
         print(f"rays-vfx: error: {error}", file=sys.stderr)
         return error.exit_code
     except KeyboardInterrupt:
-        print("rays-vfx: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        raise
     except Exception as error:  # a bug, not bad input: say so in one line unless debugging
         if os.environ.get("RAYS_DEBUG"):
             raise
-        print(
-            f"rays-vfx: internal error: {type(error).__name__}: {error} (set RAYS_DEBUG=1 for a traceback)",
-            file=sys.stderr,
-        )
+        message = " ".join(str(error).split())
+        print(f"rays-vfx: internal error: {type(error).__name__}: {message} (set RAYS_DEBUG=1 for a traceback)",
+              file=sys.stderr)  # fmt: skip
         return EXIT_INTERNAL
     return 0
 

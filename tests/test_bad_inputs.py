@@ -159,13 +159,27 @@ def test_usd_layers_outside_the_allowed_folders_are_refused(good_exr, tmp_path, 
     (outside / "cam.usda").write_text("#usda 1.0\n")
     shot_dir = tmp_path / "shot"
     shot_dir.mkdir()
-    shot = shot_dir / "shot.usda"
-    shot.write_text("#usda 1.0\n(\n    subLayers = [@../elsewhere/cam.usda@]\n)\n")
-    args = ["render", "--usd", str(shot), str(good_exr), "--frames", "1"]
+    absolute = shot_dir / "absolute.usda"
+    absolute.write_text(f"#usda 1.0\n(\n    subLayers = [@{outside / 'cam.usda'}@]\n)\n")
+    args = ["render", "--usd", str(absolute), str(good_exr), "--frames", "1"]
     check_refused(capsys, tmp_path, args, "outside the allowed folders")
     monkeypatch.setenv("RAYS_USD_ALLOWED_ROOTS", str(outside))
     check_refused(capsys, tmp_path, args, "no UsdGeom.Camera")  # allowed now: fails later, for its own reason
-    (shot_dir / "ref.usda").write_text('#usda 1.0\ndef "X" ( references = @/etc/passwd@ ) {}\n')
     monkeypatch.delenv("RAYS_USD_ALLOWED_ROOTS")
+    relative = shot_dir / "relative.usda"  # how shots reach ../../assets: an explicit relative path is allowed
+    relative.write_text("#usda 1.0\n(\n    subLayers = [@../elsewhere/cam.usda@]\n)\n")
+    check_refused(capsys, tmp_path, ["render", "--usd", str(relative), str(good_exr), "--frames", "1"],
+                  "no UsdGeom.Camera")  # fmt: skip
+    strict = ["render", "--usd", str(relative), str(good_exr), "--frames", "1", "--usd-allowed-roots", str(shot_dir)]
+    check_refused(capsys, tmp_path, strict, "outside the allowed folders")
+    variable = shot_dir / "variable.usda"  # an expression variable is resolved before the check, not after
+    variable.write_text(f'#usda 1.0\n(\n    expressionVariables = {{ string WHERE = "{outside}" }}\n'
+                        '    subLayers = [@`"${WHERE}/cam.usda"`@]\n)\n')  # fmt: skip
+    check_refused(capsys, tmp_path, ["render", "--usd", str(variable), str(good_exr), "--frames", "1"],
+                  "outside the allowed folders")  # fmt: skip
+    (shot_dir / "ref.usda").write_text('#usda 1.0\ndef "X" ( references = @/etc/passwd@ ) {}\n')
     check_refused(capsys, tmp_path, ["render", "--usd", str(shot_dir / "ref.usda"), str(good_exr), "--frames", "1"],
                   "'/etc/passwd'")  # fmt: skip
+    (shot_dir / "url.usda").write_text('#usda 1.0\ndef "X" ( references = @https://example.com/a.usda@ ) {}\n')
+    check_refused(capsys, tmp_path, ["render", "--usd", str(shot_dir / "url.usda"), str(good_exr), "--frames", "1"],
+                  "URLs and schemes are not read")  # fmt: skip

@@ -50,10 +50,11 @@ def test_bad_depth_is_one_clear_line_and_no_output(write_exr, tmp_path, capsys):
 
 def test_missing_input_and_bad_lens_exit_codes(tmp_path, scene_exr, capsys):
     assert main(["render", str(tmp_path / "none.exr"), "-o", str(tmp_path / "o.exr"), *LENS_FLAGS]) == 3
+    capsys.readouterr()
     flags = [*LENS_FLAGS]
     flags[flags.index("--fstop") + 1] = "-2"
     assert main(["render", str(scene_exr), "-o", str(tmp_path / "o.exr"), *flags]) == 2
-    assert "f_number must be a positive" in capsys.readouterr().err
+    assert capsys.readouterr().err.strip().endswith("argument --fstop: must be in [0.5, 1e+06], got -2.0")
     assert not (tmp_path / "o.exr").exists()
 
 

@@ -13,6 +13,28 @@ from dataclasses import dataclass
 import numpy as np
 
 from rays_vfx.errors import InputError
+from rays_vfx.io.limits import memory_budget_mb
+
+#: Bytes per kernel pixel while a kernel is rasterised (4×4 float64 subsamples and about four temporaries).
+_RASTER_BYTES_PER_PX = 16 * 8 * 4
+#: Widest kernel diameter ever built, px, whatever the budget.
+MAX_KERNEL_DIAMETER_PX = 4096
+
+
+def max_kernel_diameter_px() -> int:
+    """The widest kernel (diameter, px) the memory budget allows, at most :data:`MAX_KERNEL_DIAMETER_PX`
+    (4096 at the default 8 GiB budget)."""
+    return int(min(MAX_KERNEL_DIAMETER_PX, math.sqrt(memory_budget_mb() * 2**20 / _RASTER_BYTES_PER_PX)))
+
+
+def check_kernel_diameter(diameter_px: float, culprit: str) -> None:
+    """Refuse, before anything is allocated, a kernel wider than :func:`max_kernel_diameter_px`, naming what to
+    change."""
+    limit = max_kernel_diameter_px()
+    if not math.isfinite(diameter_px) or diameter_px > limit:
+        raise InputError(
+            f"a blur {diameter_px:.4g} px wide is over the {limit} px limit (RAYS_MEMORY_BUDGET_MB): change {culprit}"
+        )
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from rays_vfx.dpsf.bank import check_kernel_diameter
 from rays_vfx.dpsf.spectral import channel_weights, combine_channels
 from rays_vfx.optics.eye import Eye
 
@@ -64,6 +65,9 @@ def ray_kernels(
     weights = channel_weights(wavelengths_nm)
     apodisation = {lam: eye.intensity_apodisation(x64, y64, lam) for lam in wavelengths_nm}
     to_px = np.float32(1e-3 / pitch_rad)
+    worst = max(abs(eye.defocus_diopters(p, lam)) for p in plane_diopters for lam in wavelengths_nm)
+    extent_px = (0.5 * eye.pupil_diameter_mm * worst + float(np.max(np.hypot(gx, gy)))) * float(to_px)
+    check_kernel_diameter(2 * extent_px + 1, "--fov-deg, --pupil-mm or the plane span")
     kernels = []
     for plane in plane_diopters:
         landings = []

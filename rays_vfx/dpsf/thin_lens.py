@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from rays_vfx.dpsf.bank import DpsfBank
+from rays_vfx.dpsf.bank import DpsfBank, check_kernel_diameter
 from rays_vfx.optics.lens import ThinLens
 
 #: Subsamples per pixel and axis when rasterising an aperture.
@@ -51,7 +51,11 @@ def aperture_kernel(
 def thin_lens_bank(lens: ThinLens, image_width_px: int, plane_diopters: np.ndarray) -> DpsfBank:
     """One aperture kernel per plane (inverse depth in diopters) for ``lens`` in a ``image_width_px`` frame."""
     diameters = lens.coc_diameter_px_at_diopters(plane_diopters, image_width_px)
-    kernels = tuple(aperture_kernel(d, blades=lens.blades, rotation_deg=lens.blade_rotation_deg) for d in diameters)
+    check_kernel_diameter(float(np.max(diameters)), "the lens's largest blur (--fstop, --focal-length-mm, the depth)")
+    kernels = tuple(
+        aperture_kernel(d, blades=lens.blades, rotation_deg=lens.blade_rotation_deg, squeeze=lens.anamorphic_squeeze)
+        for d in diameters
+    )
     return DpsfBank(
         diopters=np.asarray(plane_diopters, dtype=np.float64),
         kernels=kernels,

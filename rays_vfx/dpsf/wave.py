@@ -21,9 +21,12 @@ from dataclasses import replace
 import numpy as np
 import scipy.fft
 
+from rays_vfx.dpsf.bank import check_kernel_diameter
 from rays_vfx.dpsf.ray import pupil_samples
 from rays_vfx.dpsf.spectral import channel_weights, combine_channels
+from rays_vfx.errors import InputError
 from rays_vfx.fft import FFT_WORKERS, next_smooth_size
+from rays_vfx.io.limits import memory_budget_mb
 from rays_vfx.optics.eye import Eye
 
 #: Airy radii of margin around the geometric extent of a kernel.
@@ -53,14 +56,22 @@ def kernel_half_px(eye: Eye, plane: float, pitch_rad: float, wavelengths_nm: Seq
     return int(math.ceil((extent * 1e-3 + DIFFRACTION_MARGIN_AIRY * airy) / pitch_rad)) + 1
 
 
+def pupil_grid_size(pupil_diameter_mm: float, pitch_rad: float, wavelength_nm: float, half: int):
+    """(oversampling, pupil-plane side L in mm, grid samples n) of a PSF of half-size ``half`` px."""
+    oversampling = oversampling_for(pupil_diameter_mm, pitch_rad, wavelength_nm)
+    side_mm = wavelength_nm * 1e-6 * oversampling / pitch_rad  # L, so that λ/L = pitch/oversampling
+    pupil_fraction = pupil_diameter_mm / side_mm  # 1/Q
+    n = next_smooth_size(max(oversampling * (2 * half + 3), math.ceil(MIN_PUPIL_SAMPLES / pupil_fraction)))
+    return oversampling, side_mm, n + n % 2
+
+
+#: Bytes per pupil-grid sample while a PSF is computed (complex64 field, intensity, phase and amplitude).
+_GRID_BYTES_PER_SAMPLE = 32
+
+
 def monochromatic_psf(eye: Eye, plane: float, pitch_rad: float, wavelength_nm: float, half: int) -> np.ndarray:
     """Unit-energy wave PSF (2h+1)² at the pixel pitch, image orientation (rows downward)."""
-    oversampling = oversampling_for(eye.pupil_diameter_mm, pitch_rad, wavelength_nm)
-    lam_mm = wavelength_nm * 1e-6
-    side_mm = lam_mm * oversampling / pitch_rad  # L, so that λ/L = pitch/oversampling
-    pupil_fraction = eye.pupil_diameter_mm / side_mm  # 1/Q
-    n = next_smooth_size(max(oversampling * (2 * half + 3), math.ceil(MIN_PUPIL_SAMPLES / pupil_fraction)))
-    n += n % 2
+    oversampling, side_mm, n = pupil_grid_size(eye.pupil_diameter_mm, pitch_rad, wavelength_nm, half)
     pupil, phase = _pupil_phase(eye, plane, wavelength_nm, side_mm, n)
     field = scipy.fft.fft2(pupil * np.exp(1j * phase).astype(np.complex64), workers=FFT_WORKERS)
     intensity = scipy.fft.fftshift(np.abs(field) ** 2)
@@ -105,9 +116,17 @@ def wave_kernels(
     x, y = pupil_samples(eye.pupil_diameter_mm, 20_000)
     gx, gy = eye.simulated_wavefront.slope(x, y)
     weights = channel_weights(wavelengths_nm)
+    halves = [kernel_half_px(eye, plane, pitch_rad, wavelengths_nm, (x, y, gx, gy)) for plane in plane_diopters]
+    check_kernel_diameter(2 * max(halves) + 1, "--fov-deg, --pupil-mm or the plane span")
+    n = max(pupil_grid_size(eye.pupil_diameter_mm, pitch_rad, lam, max(halves))[2] for lam in wavelengths_nm)
+    budget = memory_budget_mb()
+    if n * n * _GRID_BYTES_PER_SAMPLE > budget * 2**20:
+        raise InputError(
+            f"wave optics: a {n}x{n} pupil grid needs {n * n * _GRID_BYTES_PER_SAMPLE / 2**20:.0f} MiB, over the "
+            f"{budget} MiB budget (RAYS_MEMORY_BUDGET_MB): use --method ray, or a larger --fov-deg or smaller span"
+        )
     kernels = []
-    for plane in plane_diopters:
-        half = kernel_half_px(eye, plane, pitch_rad, wavelengths_nm, (x, y, gx, gy))
+    for plane, half in zip(plane_diopters, halves, strict=True):
         psfs = [monochromatic_psf(eye, plane, pitch_rad, lam, half) for lam in wavelengths_nm]
         kernels.append(combine_channels(psfs, weights))
     return kernels

@@ -8,7 +8,6 @@ frame at 3 samples per pixel), too slow for frames.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,10 +16,14 @@ import OpenEXR
 import OpenImageIO as oiio
 
 from rays_vfx.errors import InputError, MissingFileError
-from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, find_color_channels, find_depth_channel, library_error
-
-#: Most samples a deep frame may hold ($RAYS_MAX_DEEP_SAMPLES): about 40 bytes each while rendering.
-MAX_DEEP_SAMPLES = int(os.environ.get("RAYS_MAX_DEEP_SAMPLES", "60000000"))
+from rays_vfx.io.exr import (
+    FAR_DEPTH_THRESHOLD,
+    check_rgba,
+    find_color_channels,
+    find_depth_channel,
+    library_error,
+)
+from rays_vfx.io.limits import max_deep_samples
 
 
 @dataclass(frozen=True)
@@ -126,9 +129,9 @@ def read_deep(
     height, width = z_cells.shape
     counts = np.fromiter((0 if c is None else len(c) for c in z_cells.ravel()), np.int64, count=height * width)
     total = int(counts.sum())
-    if total > MAX_DEEP_SAMPLES:
+    if total > max_deep_samples():
         raise InputError(
-            f"{path}: {total} deep samples, more than the {MAX_DEEP_SAMPLES} allowed (RAYS_MAX_DEEP_SAMPLES)"
+            f"{path}: {total} deep samples, more than the {max_deep_samples()} allowed (RAYS_MAX_DEEP_SAMPLES)"
         )
     if total == 0:
         raise InputError(f"{path}: deep image has no samples")
@@ -140,6 +143,7 @@ def read_deep(
     bad = ~np.isfinite(z) | (z <= 0) | ~np.isfinite(rgba).all(axis=1)
     if bad.any():
         raise InputError(f"{path}: {int(bad.sum())} deep sample(s) have NaN, infinite colour or non-positive depth")
+    check_rgba(rgba, path)
     keep = z < FAR_DEPTH_THRESHOLD
     zback = np.maximum(zback, z)
     return DeepFrame(path, height, width, pixel[keep], rgba[keep], z[keep] * np.float32(depth_unit_m),

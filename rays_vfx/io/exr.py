@@ -23,22 +23,13 @@ import numpy as np
 import OpenImageIO as oiio
 
 from rays_vfx.errors import InputError, MissingFileError, OutputError
+from rays_vfx.io.limits import WORKING_SET_FACTOR, memory_budget_mb
+from rays_vfx.io.paths import temporary_path
 
 #: Depth at or beyond this value (in the file's units) means "nothing there": infinitely far.
 FAR_DEPTH_THRESHOLD = 1e9
-
-#: Memory a job may plan to use, in MiB ($RAYS_MEMORY_BUDGET_MB; default 8192). Rendering a frame holds about
-#: WORKING_SET_FACTOR times its decoded float32 size (layers, pyramids, FFT buffers; measured at 4K: 1.8 GiB for
-#: a 141 MiB RGBA frame).
-MEMORY_BUDGET_MB = int(os.environ.get("RAYS_MEMORY_BUDGET_MB", "8192"))
-WORKING_SET_FACTOR = 14
-
-# Limits set after import, in code, so the environment cannot loosen them (reliability_anchors.md §0.2):
-# OpenImageIO rejects a header declaring more than this before allocating anything.
-oiio.attribute("limits:imagesize_MB", MEMORY_BUDGET_MB // 2)
-oiio.attribute("limits:resolution", 32768)
-oiio.attribute("limits:channels", 512)
-oiio.attribute("try_all_readers", 0)  # a file is read by the reader its name and magic choose, or not at all
+#: Nearest depth accepted, metres (nothing is in front of a lens by less).
+MIN_DEPTH_M = 1e-4
 
 _COLOR_SUFFIXES = (("R", "G", "B", "A"), ("red", "green", "blue", "alpha"), ("r", "g", "b", "a"))
 _DEPTH_NAMES = ("Z", "depth.Z", "depth", "Depth.Z", "depth.z")
@@ -164,10 +155,11 @@ def _check_budget(path: Path, part: ExrPart) -> None:
     """Refuse, before allocating, a frame whose render would not fit the memory budget."""
     spec = part.spec
     decoded_mb = spec.width * spec.height * spec.nchannels * 4 / 2**20
-    if decoded_mb * WORKING_SET_FACTOR > MEMORY_BUDGET_MB:
+    budget = memory_budget_mb()
+    if decoded_mb * WORKING_SET_FACTOR > budget:
         raise InputError(
             f"{path}: part '{part.name}' is {spec.width}x{spec.height}x{spec.nchannels}; rendering it needs about "
-            f"{decoded_mb * WORKING_SET_FACTOR:.0f} MiB, over the {MEMORY_BUDGET_MB} MiB budget (RAYS_MEMORY_BUDGET_MB)"
+            f"{decoded_mb * WORKING_SET_FACTOR:.0f} MiB, over the {budget} MiB budget (RAYS_MEMORY_BUDGET_MB)"
         )
 
 
@@ -309,10 +301,34 @@ def read_flat(
     rgb = [channel(c) for c in layout.color]
     alpha = channel(layout.alpha) if layout.alpha else np.ones_like(rgb[0])
     rgba = np.ascontiguousarray(np.stack([*rgb, alpha], axis=-1), dtype=np.float32)
-    if not np.all(np.isfinite(rgba)):
-        bad = int(np.count_nonzero(~np.isfinite(rgba).all(axis=-1)))
-        raise InputError(f"{path}: {bad} pixel(s) have NaN or infinite colour/alpha")
+    check_rgba(rgba, path)
     return FlatFrame(path=path, parts=parts, layout=layout, rgba=rgba, depth_raw=channel(layout.depth).copy())
+
+
+#: Largest colour magnitude accepted (scene-linear; the sun in a Cycles render is about 1e5). Beyond it float32
+#: sums over a kernel lose every digit of the rest of the frame, and near float32's maximum they overflow.
+COLOR_LIMIT = 1e8
+#: Alpha may stray this far outside [0, 1] (filtering overshoot) and is clamped; further is an error.
+ALPHA_TOLERANCE = 1e-3
+
+
+def check_rgba(rgba: np.ndarray, path: Path | str) -> None:
+    """Refuse non-finite or absurd premultiplied RGBA (N…, 4), naming the file and pixel count; clamp alpha that
+    strays at most :data:`ALPHA_TOLERANCE` outside [0, 1], in place."""
+    finite = np.isfinite(rgba).all(axis=-1)
+    if not finite.all():
+        raise InputError(f"{path}: {int(np.count_nonzero(~finite))} pixel(s) have NaN or infinite colour/alpha")
+    huge = np.abs(rgba[..., :3]).max(axis=-1) > COLOR_LIMIT
+    if huge.any():
+        raise InputError(f"{path}: {int(np.count_nonzero(huge))} pixel(s) have colour beyond ±{COLOR_LIMIT:g}")
+    alpha = rgba[..., 3]
+    outside = (alpha < -ALPHA_TOLERANCE) | (alpha > 1 + ALPHA_TOLERANCE)
+    if outside.any():
+        raise InputError(
+            f"{path}: alpha outside [0, 1] in {int(np.count_nonzero(outside))} pixel(s) "
+            f"({float(alpha.min()):.6g} .. {float(alpha.max()):.6g})"
+        )
+    np.clip(alpha, 0.0, 1.0, out=alpha)
 
 
 #: Channel names that carry identities, not light: passed through untouched (cryptomatte, object/material IDs).
@@ -349,8 +365,14 @@ def depth_to_metres(depth_raw: np.ndarray, alpha: np.ndarray, *, unit_m: float, 
     non_positive = (depth <= 0.0) & ~far
     if non_positive.any():
         raise InputError(f"{path}: depth is negative or zero in {int(non_positive.sum())} pixel(s)")
-    metres = np.where(far, np.float32(np.inf), depth * np.float32(unit_m))
-    return metres.astype(np.float32)
+    metres = np.where(far, np.float32(np.inf), depth * np.float32(unit_m)).astype(np.float32)
+    too_near = metres < MIN_DEPTH_M
+    if too_near.any():
+        raise InputError(
+            f"{path}: depth under {MIN_DEPTH_M * 1e3:g} mm in {int(too_near.sum())} pixel(s) "
+            f"(nearest {float(metres.min()):.3g} m; check --depth-unit-m)"
+        )
+    return metres
 
 
 def write_like(
@@ -379,9 +401,33 @@ def write_like(
     for part in frame.parts:
         spec = oiio.ImageSpec(part.spec)
         for key, value in (attributes or {}).items():
-            spec.attribute(key, value)
+            set_attribute(spec, key, value)
         specs.append(spec)
     write_parts(out_path, specs, pixels)
+
+
+def set_attribute(spec: oiio.ImageSpec, key: str, value) -> None:
+    """A header attribute: a number, a string, or a tuple of floats (float[n], as ``chromaticities``)."""
+    if isinstance(value, tuple):
+        spec.attribute(key, oiio.TypeDesc(f"float[{len(value)}]"), tuple(float(v) for v in value))
+    else:
+        spec.attribute(key, value)
+
+
+def header_of(path: Path | str, part_name: str | None = None) -> oiio.ImageSpec:
+    """The header of an image's part named ``part_name`` (default: the first), flat or deep."""
+    inp = _open(Path(path))
+    try:
+        index = 0
+        while inp.seek_subimage(index, 0):
+            spec = inp.spec()
+            name = spec.getattribute("name") or spec.getattribute("oiio:subimagename") or f"part{index}"
+            if part_name in (None, str(name)):
+                return oiio.ImageSpec(spec)
+            index += 1
+        return oiio.ImageSpec(inp.spec(0, 0))
+    finally:
+        inp.close()
 
 
 def write_parts(out_path: Path, specs: Sequence[oiio.ImageSpec], pixels: Sequence[np.ndarray]) -> None:
@@ -391,7 +437,7 @@ def write_parts(out_path: Path, specs: Sequence[oiio.ImageSpec], pixels: Sequenc
         out_path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise OutputError(f"{out_path}: cannot create the output folder: {error.strerror}") from None
-    tmp = out_path.with_name(f".{out_path.stem}.tmp{os.getpid()}{out_path.suffix}")
+    tmp = temporary_path(out_path)
     try:
         out = oiio.ImageOutput.create(str(tmp))
         if out is None:
@@ -411,6 +457,27 @@ def write_parts(out_path: Path, specs: Sequence[oiio.ImageSpec], pixels: Sequenc
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def is_complete(path: Path | str) -> bool:
+    """Whether an existing image opens and every part's pixels decode (a frame truncated after it was written,
+    by a failed copy or a full disk elsewhere, does not)."""
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        oiio.geterror()
+        return False
+    try:
+        index = 0
+        while inp.seek_subimage(index, 0):
+            spec = inp.spec()
+            data = inp.read_native_deep_image(index, 0) if spec.deep else inp.read_image(index, 0, 0, -1, "half")
+            if data is None or inp.has_error:
+                inp.geterror()
+                return False
+            index += 1
+        return index > 0
+    finally:
+        inp.close()
 
 
 def recorded_attribute(path: Path | str, name: str) -> str | None:
@@ -439,5 +506,5 @@ def write_rgba_z(
     spec.channelformats = (oiio.HALF,) * 4 + (oiio.FLOAT,)
     spec.attribute("compression", "zip")
     for key, value in attributes.items():
-        spec.attribute(key, value)
+        set_attribute(spec, key, value)
     write_parts(Path(path), [spec], [np.concatenate([rgba, z[..., None]], axis=-1)])

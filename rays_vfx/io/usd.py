@@ -6,19 +6,32 @@ converts scene units to metres. So millimetres = value × metersPerUnit × 100: 
 lens as 50, a metre stage (Blender's export) as 0.5. fStop = 0 means no depth of field.
 
 The rays schemas (``usd_schemas/``: RaysEyeAPI, RaysLensAPI, RaysShotAPI) are registered when this module is
-imported. Registration after USD's schema registry has been built silently does nothing, so importing this
-module after a stage was opened is checked and refused.
+imported. Registration after USD's schema registry has been built silently does nothing, so the reader never
+depends on it: applied schemas are read from the prims' ``apiSchemas`` and unauthored attributes take the
+schema's own defaults, read from ``generatedSchema.usda``.
+
+Every value read is checked against its declaration (:mod:`rays_vfx.params`), and an error names the stage, the
+prim, the attribute and the time code.
+
+Which files a stage may read (:func:`check_layer_paths`): every sublayer, reference and payload is resolved as
+USD resolves it (variable expressions evaluated, anchored to its layer, through the Ar resolver) before it is
+opened. By default a layer may come from the stage's own folder tree, from an explicit relative path (``./`` or
+``../``: how shots reach ``../../assets``), or from $RAYS_USD_ALLOWED_ROOTS; URLs and other schemes are refused.
+In strict mode (``allowed_roots``, the ``--usd-allowed-roots`` flag) every layer must lie in those folders,
+however its path was written.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from pxr import Plug, Sdf, Usd, UsdGeom
+from pxr import Ar, Plug, Sdf, Usd, UsdGeom
 
+from rays_vfx import params
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.eye import Eye
@@ -29,12 +42,38 @@ from usd_schemas import PLUGIN_DIR
 
 RAYS_SCHEMAS = ("RaysEyeAPI", "RaysLensAPI", "RaysShotAPI")
 
-Plug.Registry().RegisterPlugins(str(PLUGIN_DIR))
-if Usd.SchemaRegistry().FindAppliedAPIPrimDefinition("RaysEyeAPI") is None:  # pragma: no cover - import order
-    raise ImportError(
-        "rays_vfx USD schemas could not be registered: import rays_vfx.io.usd before opening any USD stage, or set "
-        f"PXR_PLUGINPATH_NAME={PLUGIN_DIR}"
-    )
+
+def register_schemas() -> bool:
+    """Register the rays schemas with USD; returns whether USD knows them. Registration only takes effect
+    before USD's schema registry is first built (the first stage opened or created); reading does not depend on
+    it (:func:`has_api` and :func:`schema_default` fall back on the schema files themselves)."""
+    Plug.Registry().RegisterPlugins(str(PLUGIN_DIR))
+    return Usd.SchemaRegistry().FindAppliedAPIPrimDefinition("RaysEyeAPI") is not None
+
+
+register_schemas()  # where this module is imported before any stage, USD itself knows the schemas
+
+
+@functools.cache
+def _schema_defaults() -> dict[str, object]:
+    """Attribute name → fallback value of every rays schema attribute, from generatedSchema.usda."""
+    layer = Sdf.Layer.FindOrOpen(str(PLUGIN_DIR / "generatedSchema.usda"))
+    defaults: dict[str, object] = {}
+    for prim in layer.rootPrims:
+        for attribute in prim.attributes:
+            defaults[attribute.name] = attribute.default
+    return defaults
+
+
+def applied_schemas(prim: Usd.Prim) -> list[str]:
+    """API schema names applied to ``prim``, as authored (whether or not USD has them registered)."""
+    listed = prim.GetMetadata("apiSchemas")
+    authored = list(listed.ApplyOperations([])) if listed else []
+    return list(dict.fromkeys([*prim.GetAppliedSchemas(), *authored]))
+
+
+def has_api(prim: Usd.Prim, schema: str) -> bool:
+    return schema in applied_schemas(prim)
 
 
 @dataclass(frozen=True)
@@ -86,18 +125,38 @@ class ShotSettings:
     output_colorspace: str
 
 
-def allowed_roots(root_layer: Path) -> list[Path]:
-    """Folders a stage may read layers from: the root layer's own folder, and those in $RAYS_USD_ALLOWED_ROOTS
-    (separated by the OS path separator)."""
-    extra = [Path(p).resolve() for p in os.environ.get("RAYS_USD_ALLOWED_ROOTS", "").split(os.pathsep) if p]
-    return [root_layer.resolve().parent, *extra]
+def _roots(text: str | None) -> list[Path]:
+    return [Path(p).resolve() for p in (text or "").split(os.pathsep) if p]
 
 
-def check_layer_paths(path: Path) -> None:
-    """Refuse, before composing, a stage whose sublayers, references or payloads leave the allowed folders
-    (a shot file from elsewhere must not make rays_vfx read arbitrary files)."""
-    roots = allowed_roots(path)
-    pending, seen = [path.resolve()], set()
+def _resolve_asset(layer: Sdf.Layer, asset: str, variables: dict, where: str) -> tuple[Path, bool]:
+    """(resolved file, written as an explicit relative path) of a composition arc's asset path."""
+    explicit = asset.startswith(("./", "../"))
+    if Sdf.VariableExpression.IsExpression(asset):
+        result = Sdf.VariableExpression(asset).Evaluate(variables)
+        if result.errors or not isinstance(result.value, str):
+            raise InputError(f"{where}: layer {layer.identifier} has an asset path expression {asset!r} that does "
+                             f"not evaluate to a path ({'; '.join(result.errors) or result.value!r})")  # fmt: skip
+        asset, explicit = result.value, False  # an expression's result is never taken as an explicit path
+    if ":" in asset.split("/")[0] and not (len(asset) > 1 and asset[1] == ":"):  # a URL or resolver scheme
+        raise InputError(f"{where}: layer {layer.identifier} refers to {asset!r}: URLs and schemes are not read")
+    anchored = layer.ComputeAbsolutePath(asset)
+    resolved = str(Ar.GetResolver().Resolve(anchored)) or anchored
+    return Path(resolved).resolve(), explicit
+
+
+def check_layer_paths(path: Path, allowed_roots: str | None = None) -> set[Path]:
+    """Refuse, before composing, a stage whose sublayers, references or payloads leave the allowed folders (see
+    the module docstring); returns every layer file the stage may read."""
+    root = path.resolve()
+    strict = _roots(allowed_roots)
+    extra = _roots(os.environ.get("RAYS_USD_ALLOWED_ROOTS"))
+    tree = root.parent
+    root_layer = Sdf.Layer.FindOrOpen(str(root))
+    if root_layer is None:
+        raise InputError(f"{path}: cannot be opened as USD")
+    variables = dict(root_layer.expressionVariables)
+    pending, seen = [root], set()
     while pending:
         layer_path = pending.pop()
         if layer_path in seen:
@@ -107,24 +166,29 @@ def check_layer_paths(path: Path) -> None:
         if layer is None:
             raise InputError(f"{path}: cannot open layer {layer_path}")
         for asset in layer.GetCompositionAssetDependencies():
-            target = (layer_path.parent / asset).resolve() if not Path(asset).is_absolute() else Path(asset).resolve()
-            if not any(target.is_relative_to(root) for root in roots):
-                raise InputError(
-                    f"{path}: layer {layer_path.name} refers to {asset!r}, outside the allowed folders "
-                    f"({', '.join(str(r) for r in roots)}; extend with RAYS_USD_ALLOWED_ROOTS)"
-                )
+            target, explicit = _resolve_asset(layer, asset, variables, str(path))
+            if strict:
+                allowed = any(target.is_relative_to(r) for r in strict)
+            else:
+                allowed = explicit or any(target.is_relative_to(r) for r in [tree, *extra])
+            if not allowed:
+                folders = ", ".join(str(r) for r in (strict or [tree, *extra]))
+                hint = "--usd-allowed-roots" if strict else "RAYS_USD_ALLOWED_ROOTS"
+                raise InputError(f"{path}: layer {layer_path.name} refers to {asset!r} ({target}), outside the "
+                                 f"allowed folders ({folders}; extend with {hint})")  # fmt: skip
             if target.is_file():
                 pending.append(target)
+    return seen
 
 
-def open_stage(path: Path | str) -> Usd.Stage:
+def open_stage(path: Path | str, allowed_roots: str | None = None) -> Usd.Stage:
     """Open a USD layer, with a clear error for a missing or unreadable file or one reaching outside the
-    allowed folders."""
+    allowed folders (``allowed_roots``: strict mode, see :func:`check_layer_paths`)."""
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(f"{path}: no such USD file")
     try:
-        check_layer_paths(path)
+        checked = check_layer_paths(path, allowed_roots)
         stage = Usd.Stage.Open(str(path))
     except InputError:
         raise
@@ -132,20 +196,27 @@ def open_stage(path: Path | str) -> Usd.Stage:
         raise InputError(f"{path}: cannot be opened as USD: {str(error).strip().splitlines()[-1]}") from None
     if stage is None:
         raise InputError(f"{path}: cannot be opened as USD")
+    for layer in stage.GetUsedLayers():  # whatever USD composed must be what was checked
+        real = layer.realPath
+        if real and not layer.anonymous and Path(real).resolve() not in checked:
+            raise InputError(f"{path}: the stage reads {real}, which the folder check did not see")
+    meters_per_unit(stage)
     return stage
 
 
 def meters_per_unit(stage: Usd.Stage) -> float:
-    return float(UsdGeom.GetStageMetersPerUnit(stage))
+    """The stage's metersPerUnit, checked (positive and finite)."""
+    value = float(UsdGeom.GetStageMetersPerUnit(stage))
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(f"{stage.GetRootLayer().identifier}: metersPerUnit = {value:g}: must be a positive number")
+    return value
 
 
 def _check_applied_schemas(prim: Usd.Prim, stage_path: str) -> None:
     """A prim naming an API schema that is not registered is an error (USD would silently ignore it)."""
-    listed = prim.GetMetadata("apiSchemas")
-    names = list(listed.GetAddedOrExplicitItems()) if listed else []
     registry = Usd.SchemaRegistry()
-    for name in names:
-        if registry.FindAppliedAPIPrimDefinition(name.split(":")[0]) is None:
+    for name in applied_schemas(prim):
+        if name not in RAYS_SCHEMAS and registry.FindAppliedAPIPrimDefinition(name.split(":")[0]) is None:
             raise InputError(f"{stage_path}: prim {prim.GetPath()} applies unregistered schema '{name}'")
 
 
@@ -170,11 +241,29 @@ def find_camera(stage: Usd.Stage, prim_path: str | None = None) -> Usd.Prim:
 
 
 def _get(prim: Usd.Prim, name: str, time: Usd.TimeCode, where: str):
+    """The attribute's value at ``time``, else the rays schema's default for it."""
     attribute = prim.GetAttribute(name)
     value = attribute.Get(time) if attribute else None
     if value is None:
+        value = _schema_defaults().get(name)
+    if value is None:
         raise InputError(f"{where}: {prim.GetPath()}.{name} has no value")
     return value
+
+
+def _checked(prim: Usd.Prim, name: str, time: Usd.TimeCode, where: str, declared: str, scale: float = 1.0):
+    """A number read from USD, scaled to the declaration's unit and checked against it; an error names the
+    stage, prim, attribute, authored value and time code."""
+    raw = _get(prim, name, time, where)
+    try:
+        value = float(raw) * scale
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: {prim.GetPath()}.{name} = {raw!r}: expected a number") from None
+    at = "default" if time.IsDefault() else f"time {time.GetValue():g}"
+    declaration = params.param(declared)
+    checked = declaration.check(value if declaration.kind is float else raw, f"{where}: {prim.GetPath()}.{name} "
+                                f"= {raw!r} at {at}, i.e. {declared}")  # fmt: skip
+    return checked
 
 
 def camera_sample(prim: Usd.Prim, time_code: float) -> CameraSample:
@@ -184,19 +273,15 @@ def camera_sample(prim: Usd.Prim, time_code: float) -> CameraSample:
     time = Usd.TimeCode(time_code)
     mpu = meters_per_unit(stage)
     tenths_to_mm = mpu * 100.0
-    focal = float(_get(prim, "focalLength", time, where)) * tenths_to_mm
-    h_aperture = float(_get(prim, "horizontalAperture", time, where)) * tenths_to_mm
-    v_aperture = float(_get(prim, "verticalAperture", time, where)) * tenths_to_mm
-    f_stop = float(_get(prim, "fStop", time, where))
-    focus = float(_get(prim, "focusDistance", time, where)) * mpu
-    if f_stop < 0 or not math.isfinite(f_stop):
-        raise InputError(f"{where}: {prim.GetPath()}.fStop is {f_stop} at time {time_code}; it must be >= 0")
-    if f_stop > 0 and not focus > 0:
-        raise InputError(
-            f"{where}: {prim.GetPath()}.focusDistance is {focus / mpu} at time {time_code}; it must be > 0"
-        )
+    focal = _checked(prim, "focalLength", time, where, "focal_length_mm", tenths_to_mm)
+    h_aperture = _checked(prim, "horizontalAperture", time, where, "sensor_width_mm", tenths_to_mm)
+    v_aperture = _checked(prim, "verticalAperture", time, where, "sensor_width_mm", tenths_to_mm)
+    if float(_get(prim, "fStop", time, where)) == 0:  # no depth of field: the lens's aperture is not used
+        return CameraSample(str(prim.GetPath()), time_code, focal, h_aperture, v_aperture, 0.0, math.inf)
+    f_stop = _checked(prim, "fStop", time, where, "f_number")
+    focus = _checked(prim, "focusDistance", time, where, "focus_distance_m", mpu)
     extras: dict[str, float] = {}
-    if prim.HasAPI("RaysLensAPI"):
+    if has_api(prim, "RaysLensAPI"):
         extras = _lens_extras(prim, time, where)
     return CameraSample(str(prim.GetPath()), time_code, focal, h_aperture, v_aperture, f_stop, focus, **extras)
 
@@ -208,16 +293,16 @@ def _lens_extras(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> dict:
     if bokeh and bokeh.Get(time):
         raise InputError(f"{where}: {prim.GetPath()}.rays:lens:bokehKernel is not supported yet")
     return {
-        "blades": int(_get(prim, "rays:lens:apertureBlades", time, where)),
-        "blade_rotation_deg": float(_get(prim, "rays:lens:bladeRotationDeg", time, where)),
-        "anamorphic_squeeze": float(_get(prim, "rays:lens:anamorphicSqueeze", time, where)),
+        "blades": _checked(prim, "rays:lens:apertureBlades", time, where, "blades"),
+        "blade_rotation_deg": _checked(prim, "rays:lens:bladeRotationDeg", time, where, "blade_rotation_deg"),
+        "anamorphic_squeeze": _checked(prim, "rays:lens:anamorphicSqueeze", time, where, "anamorphic_squeeze"),
     }
 
 
 def eye_at(prim: Usd.Prim, time_code: float) -> tuple[Eye, tuple[float, ...], str, str]:
     """The eye authored with RaysEyeAPI on ``prim`` at ``time_code``: (eye, wavelengths, method, description)."""
     where = prim.GetStage().GetRootLayer().identifier
-    if not prim.HasAPI("RaysEyeAPI"):
+    if not has_api(prim, "RaysEyeAPI"):
         raise InputError(f"{where}: {prim.GetPath()} has no RaysEyeAPI applied")
     time = Usd.TimeCode(time_code)
     preset = str(_get(prim, "rays:eye:preset", time, where))
@@ -226,19 +311,22 @@ def eye_at(prim: Usd.Prim, time_code: float) -> tuple[Eye, tuple[float, ...], st
     else:
         wavefront = _authored_wavefront(prim, time, where)
         description = f"{where}:{prim.GetPath()}"
-    rho = float(_get(prim, "rays:eye:stilesCrawfordRho", time, where))
-    accommodation = float(_get(prim, "rays:eye:accommodationDiopters", time, where))
+    rho = _checked(prim, "rays:eye:stilesCrawfordRho", time, where, "stiles_crawford_rho")
+    accommodation = _checked(prim, "rays:eye:accommodationDiopters", time, where, "accommodation_d")
     eye = Eye(
         wavefront,
-        float(_get(prim, "rays:eye:pupilDiameterMm", time, where)),
+        _checked(prim, "rays:eye:pupilDiameterMm", time, where, "pupil_mm"),
         math.inf if accommodation == 0 else 1.0 / accommodation,
         reference_wavelength_nm=wavefront.wavelength_nm
-        or float(_get(prim, "rays:eye:measurementWavelengthNm", time, where)),
+        or _checked(prim, "rays:eye:measurementWavelengthNm", time, where, "measurement_wavelength_nm"),
         stiles_crawford=rho > 0,
         stiles_crawford_rho_per_mm2=rho if rho > 0 else None,
     )
-    wavelengths = tuple(float(w) for w in _get(prim, "rays:eye:wavelengthsNm", time, where))
-    return eye, wavelengths, str(_get(prim, "rays:eye:method", time, where)), description
+    raw = _get(prim, "rays:eye:wavelengthsNm", time, where)
+    wavelengths = params.wavelengths(list(raw), f"{where}: {prim.GetPath()}.rays:eye:wavelengthsNm = {list(raw)}")
+    method = params.check("method", str(_get(prim, "rays:eye:method", time, where)),
+                          f"{where}: {prim.GetPath()}.rays:eye:method")  # fmt: skip
+    return eye, wavelengths, method, description
 
 
 def _authored_wavefront(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> Wavefront:
@@ -255,8 +343,8 @@ def _authored_wavefront(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> Wavef
         coefficients[from_j(int(j))] = float(c)
     return Wavefront(
         coefficients,
-        float(_get(prim, "rays:eye:measuredPupilDiameterMm", time, where)),
-        float(_get(prim, "rays:eye:measurementWavelengthNm", time, where)),
+        _checked(prim, "rays:eye:measuredPupilDiameterMm", time, where, "measured_pupil_mm"),
+        _checked(prim, "rays:eye:measurementWavelengthNm", time, where, "measurement_wavelength_nm"),
         source=f"{where}:{prim.GetPath()}",
     )
 
@@ -266,7 +354,7 @@ def find_shot(stage: Usd.Stage) -> Usd.Prim | None:
     where = stage.GetRootLayer().identifier
     for prim in stage.Traverse():
         _check_applied_schemas(prim, where)
-    shots = [p for p in stage.Traverse() if p.HasAPI("RaysShotAPI")]
+    shots = [p for p in stage.Traverse() if has_api(p, "RaysShotAPI")]
     if len(shots) > 1:
         raise InputError(f"{where}: has {len(shots)} prims with RaysShotAPI; expected one")
     return shots[0] if shots else None

@@ -22,31 +22,22 @@ from __future__ import annotations
 import csv
 import json
 import math
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rays_vfx.errors import InputError, MissingFileError
-from rays_vfx.optics.wavefront import Wavefront, fit_slopes
+from rays_vfx.io.presets import presets as all_presets
+from rays_vfx.optics.wavefront import MAX_ZERNIKE_ORDER, Wavefront, fit_slopes
 from rays_vfx.optics.zernike import nm_from_ansi, nm_from_noll
 
 _UNITS_UM = {"um", "µm", "micrometres", "micrometers", "microns"}
 
 
-def preset_names() -> list[str]:
-    return sorted(_presets())
-
-
-def _presets() -> dict[str, dict[str, Any]]:
-    text = resources.files("rays_vfx").joinpath("data/eyes.json").read_text()
-    return json.loads(text)["presets"]
-
-
 def load_wavefront(spec: str | Path) -> tuple[Wavefront, str]:
     """A preset name or a file (JSON Zernike table, CSV table, Shack-Hartmann JSON) → (Wavefront, description)."""
-    presets = _presets()
+    presets = all_presets()
     if str(spec) in presets:
         entry = presets[str(spec)]
         return _from_entry(entry, f"preset '{spec}'"), f"preset {spec}: {entry['condition']} ({entry['source']})"
@@ -139,14 +130,16 @@ def _read_csv(path: Path) -> dict[str, Any]:
 
 def _from_shack_hartmann(entry: dict[str, Any], where: str) -> tuple[Wavefront, float]:
     pupil = _number(entry, "pupil_diameter_mm", where)
-    order = int(entry.get("max_order", 6))
-    if "slopes_mrad" in entry:
-        data = np.asarray(entry["slopes_mrad"], dtype=np.float64)
-        scale = 1.0
-    else:
-        data = np.asarray(entry.get("lenslets", []), dtype=np.float64)
-        scale = 1.0 / _number(entry, "lenslet_focal_length_mm", where)  # µm / mm = mrad
-    if data.ndim != 2 or data.shape[1] != 4 or not np.all(np.isfinite(data)):
+    order = entry.get("max_order", 6)
+    if isinstance(order, bool) or not isinstance(order, int) or not 1 <= order <= MAX_ZERNIKE_ORDER:
+        raise InputError(f"{where}: 'max_order' must be a whole number in [1, {MAX_ZERNIKE_ORDER}], got {order!r}")
+    key = "slopes_mrad" if "slopes_mrad" in entry else "lenslets"
+    try:
+        data = np.asarray(entry.get(key, []), dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: '{key}' must be rows of four numbers [x_mm, y_mm, dx, dy]") from None
+    scale = 1.0 if key == "slopes_mrad" else 1.0 / _number(entry, "lenslet_focal_length_mm", where)  # µm/mm = mrad
+    if data.ndim != 2 or data.shape[1] != 4 or not np.all(np.isfinite(data)) or np.any(np.abs(data) > 1e6):
         raise InputError(f"{where}: lenslet data must be finite rows [x_mm, y_mm, dx, dy]")
     wavefront, residual = fit_slopes(
         data[:, 0], data[:, 1], data[:, 2] * scale, data[:, 3] * scale, pupil_diameter_mm=pupil, max_order=order,

@@ -23,6 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
+from rays_vfx import params
 from rays_vfx.errors import InputError
 from rays_vfx.optics.wavefront import Wavefront
 
@@ -65,10 +66,11 @@ class Eye:
     stiles_crawford_rho_per_mm2: float | None = None
 
     def __post_init__(self) -> None:
-        if not (self.pupil_diameter_mm > 0 and math.isfinite(self.pupil_diameter_mm)):
-            raise InputError(f"eye: pupil_diameter_mm must be positive, got {self.pupil_diameter_mm}")
-        if not self.focus_distance_m > 0:
-            raise InputError(f"eye: focus_distance_m must be positive (inf allowed), got {self.focus_distance_m}")
+        params.check("pupil_mm", self.pupil_diameter_mm, "eye: pupil_diameter_mm")
+        params.check("focus_distance_m", self.focus_distance_m, "eye: focus_distance_m")
+        params.check("measurement_wavelength_nm", self.reference_wavelength_nm, "eye: reference_wavelength_nm")
+        if self.stiles_crawford_rho_per_mm2 is not None:
+            params.check("stiles_crawford_rho", self.stiles_crawford_rho_per_mm2, "eye: stiles_crawford_rho_per_mm2")
 
     @property
     def accommodation_diopters(self) -> float:
@@ -109,3 +111,27 @@ def pixel_pitch_rad(fov_deg: float, width_px: int) -> float:
             f"view: field of view must be in (0, 180) degrees and width >= 1 px, got {fov_deg}, {width_px}"
         )
     return 2.0 * math.tan(math.radians(fov_deg) / 2.0) / width_px
+
+
+@dataclass(frozen=True)
+class EyeView:
+    """Seeing a frame with an eye: the eye, the frame's horizontal field of view, the DPSF method, wavelengths,
+    and the plane spacing (¼ D, about the eye's blur threshold, as in the RAYS paper)."""
+
+    eye: Eye
+    fov_deg: float
+    method: str = "ray"
+    wavelengths_nm: tuple[float, ...] = (450.0, 550.0, 610.0)
+    plane_step_diopters: float = 0.25
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        params.check("fov_deg", self.fov_deg, "view: fov_deg")
+        params.check("method", self.method, "view: method")
+        params.check("plane_step_d", self.plane_step_diopters, "view: plane_step_diopters")
+        params.wavelengths(self.wavelengths_nm, "view: wavelengths_nm")
+
+    @property
+    def pinhole_camera_mm(self) -> tuple[float, float]:
+        """(focal length, film width) in mm of the pinhole camera with this field of view (36 mm film)."""
+        return 18.0 / math.tan(math.radians(self.fov_deg) / 2), 36.0

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rays_vfx.errors import InputError
+from rays_vfx.params import LENS
 
 
 @dataclass(frozen=True)
@@ -43,23 +44,14 @@ class ThinLens:
     anamorphic_squeeze: float = 1.0
 
     def __post_init__(self) -> None:
-        checks = {
-            "focal_length_mm": self.focal_length_mm,
-            "f_number": self.f_number,
-            "focus_distance_m": self.focus_distance_m,
-            "sensor_width_mm": self.sensor_width_mm,
-        }
-        for name, value in checks.items():
-            if not np.isfinite(value) or value <= 0:
-                raise InputError(f"lens: {name} must be a positive finite number, got {value!r}")
+        for declared in LENS:  # rays_vfx.params: each field's range, declared once
+            declared.check(getattr(self, declared.name), f"lens: {declared.name}")
         if self.focus_distance_m * 1000.0 <= self.focal_length_mm:
             raise InputError(
                 f"lens: focus_distance_m={self.focus_distance_m} is inside the focal length "
                 f"({self.focal_length_mm} mm): such a lens cannot focus there"
             )
-        if not (np.isfinite(self.anamorphic_squeeze) and self.anamorphic_squeeze >= 1):
-            raise InputError(f"lens: anamorphic_squeeze must be >= 1, got {self.anamorphic_squeeze}")
-        if self.blades != 0 and self.blades < 3:
+        if self.blades in (1, 2):
             raise InputError(f"lens: blades must be 0 (circular) or >= 3, got {self.blades}")
 
     @property
@@ -69,7 +61,7 @@ class ThinLens:
 
     @property
     def focus_diopters(self) -> float:
-        """Inverse focus distance 1/z_f, in diopters (1/m)."""
+        """Inverse focus distance 1/z_f, in diopters (1/m); 0 focused at infinity."""
         return 1.0 / self.focus_distance_m
 
     def coc_px_per_diopter(self, image_width_px: int) -> float:

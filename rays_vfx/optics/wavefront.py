@@ -16,6 +16,10 @@ import numpy as np
 from rays_vfx.errors import InputError
 from rays_vfx.optics.zernike import radial_monomial_matrix, weighted_gradient, zernike, zernike_gradient
 
+#: Highest Zernike radial order accepted, and the number of terms up to it.
+MAX_ZERNIKE_ORDER = 20
+MAX_TERMS = (MAX_ZERNIKE_ORDER + 1) * (MAX_ZERNIKE_ORDER + 2) // 2
+
 
 @dataclass(frozen=True)
 class PowerVector:
@@ -41,7 +45,17 @@ class Wavefront:
             raise InputError(
                 f"wavefront {self.source}: pupil_diameter_mm must be positive, got {self.pupil_diameter_mm}"
             )
+        if len(self.coefficients_um) > MAX_TERMS:
+            raise InputError(
+                f"wavefront {self.source}: {len(self.coefficients_um)} Zernike terms, more than the {MAX_TERMS} of "
+                f"orders up to {MAX_ZERNIKE_ORDER}"
+            )
         for (n, m), value in self.coefficients_um.items():
+            if n > MAX_ZERNIKE_ORDER:
+                raise InputError(
+                    f"wavefront {self.source}: Zernike order {n} is over {MAX_ZERNIKE_ORDER} (no aberrometer "
+                    "resolves it; ANSI Z80.28 tabulates up to 10)"
+                )
             if n < 0 or abs(m) > n or (n - m) % 2:
                 raise InputError(f"wavefront {self.source}: invalid Zernike (n, m) = ({n}, {m})")
             if not np.isfinite(value):
@@ -145,6 +159,12 @@ def fit_slopes(
         raise InputError(f"Shack-Hartmann {source}: lenslets lie outside the {pupil_diameter_mm} mm pupil")
     columns = [np.concatenate(zernike_gradient(n, m, xn, yn)) / r for n, m in terms]
     design = np.stack(columns, axis=1)
+    rank = int(np.linalg.matrix_rank(design))
+    if rank < len(terms):
+        raise InputError(
+            f"Shack-Hartmann {source}: the lenslets do not span the pupil (they determine {rank} of the "
+            f"{len(terms)} Zernike terms of order {max_order}): lower max_order or check the lenslet positions"
+        )
     target = np.concatenate([slope_x, slope_y])
     solution, *_ = np.linalg.lstsq(design, target, rcond=None)
     residual = float(np.sqrt(np.mean((design @ solution - target) ** 2)))

@@ -10,23 +10,32 @@ frame is lost or half-written.
 
 from __future__ import annotations
 
+import logging
+import re
+import socket
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
-from rays_vfx.errors import InputError
-from rays_vfx.memory import retain_freed_memory
+from rays_vfx.errors import InputError, MissingFileError, NumericalError, OutputError, RaysError, ServiceError
+from rays_vfx.io.limits import apply_process_limits
 from rays_vfx.pipeline.job import BankCache, FrameOptics
 from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
 from rays_vfx.render.convolve import SpectrumCache
 
+#: Seconds to reach a scheduler (TCP connect and Dask handshake), and to wait for the first worker.
+CONNECT_TIMEOUT_S = 10.0
+_ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
+
 
 @dataclass(frozen=True)
 class FrameTask:
-    """One frame of a job, as sent to a worker."""
+    """One frame of a job, as sent to a worker, with its header attributes resolved on the client."""
 
     job: SequenceJob
     frame: int
     optics: FrameOptics | None
+    attributes: dict[str, str | float | int]
 
 
 _WORKER_BANKS = BankCache(max_entries=16)
@@ -34,44 +43,96 @@ _WORKER_SPECTRA = SpectrumCache()
 
 
 def _run_frame(task: FrameTask) -> tuple[int, str]:
-    """On a worker: render one frame with the worker's own caches."""
-    retain_freed_memory()
+    """On a worker: render one frame with the worker's own caches; a rays_vfx error comes back as its message
+    (not a remote traceback) for the client to raise."""
+    apply_process_limits()
     job = replace(task.job, frames=[task.frame], optics_at=_Fixed(task.optics), banks=_WORKER_BANKS,
-                  spectra=_WORKER_SPECTRA)  # fmt: skip
-    ((frame, status, _report),) = list(render_sequence(job))
+                  spectra=_WORKER_SPECTRA, attributes_at=_Fixed(task.attributes))  # fmt: skip
+    try:
+        ((frame, status, _report),) = list(render_sequence(job))
+    except RaysError as error:
+        return task.frame, f"error {type(error).__name__}: {error}"
     return frame, status
 
 
 @dataclass(frozen=True)
 class _Fixed:
-    """Picklable stand-in for a per-frame optics function: always the same optics."""
+    """Picklable stand-in for a per-frame function: always the same value."""
 
-    optics: FrameOptics | None
+    value: object
 
-    def __call__(self, _frame: int) -> FrameOptics | None:
-        return self.optics
+    def __call__(self, _frame: int):
+        return self.value
+
+
+def _errors() -> dict[str, type[RaysError]]:
+    return {kind.__name__: kind for kind in (InputError, MissingFileError, OutputError, NumericalError, RaysError)}
+
+
+def check_address(address: str) -> tuple[str, int]:
+    """(host, port) of a scheduler address like tcp://10.0.0.5:8786, or InputError naming it."""
+    match = _ADDRESS.match(address.strip())
+    if not match or not 0 < int(match.group(3)) < 65536:
+        raise InputError(f"--scheduler {address!r}: expected an address like tcp://HOST:PORT")
+    return match.group(2).strip("[]"), int(match.group(3))
+
+
+def connect(address: str):
+    """A Dask client of the scheduler at ``address``, within :data:`CONNECT_TIMEOUT_S`: the TCP connection is
+    tried first (a refused or unreachable address fails at once, naming it), then the Dask handshake on a
+    thread with a deadline (a server that accepts and never answers, or is not a Dask scheduler, cannot hang
+    the job)."""
+    from dask.distributed import Client
+
+    host, port = check_address(address)
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as error:
+        raise ServiceError(f"--scheduler {address}: cannot connect: {error.strerror or error}") from None
+    result: list = []
+
+    def handshake() -> None:
+        try:
+            result.append(Client(address, timeout=f"{CONNECT_TIMEOUT_S}s"))
+        except BaseException as error:  # noqa: BLE001 (reported on the caller's thread)
+            result.append(error)
+
+    thread = threading.Thread(target=handshake, daemon=True, name="rays-dask-connect")
+    thread.start()
+    thread.join(CONNECT_TIMEOUT_S + 2)
+    if not result or isinstance(result[0], BaseException):
+        why = "no Dask answer" if not result else " ".join(str(result[0]).split())[:200] or type(result[0]).__name__
+        raise ServiceError(f"--scheduler {address}: not a Dask scheduler answering within "
+                           f"{CONNECT_TIMEOUT_S:g} s ({why})")  # fmt: skip
+    return result[0]
 
 
 def render_on_cluster(job: SequenceJob, *, scheduler: str | None = None, workers: int = 0) -> Iterator[tuple[int, str]]:
-    """Render ``job``'s frames as Dask tasks; yields (frame, status) as frames complete."""
-    from dask.distributed import Client, LocalCluster, as_completed
+    """Render ``job``'s frames as Dask tasks; yields (frame, status) as frames complete. A frame that fails on a
+    worker raises the same rays_vfx error here, in one line."""
+    from dask.distributed import LocalCluster, as_completed
 
     render_sequence(job)  # validates patterns and colour before any task (the returned generator is not run)
-    shipped = replace(job, optics_at=_Fixed(None), banks=BankCache(), spectra=SpectrumCache())
-    tasks = [FrameTask(shipped, frame, job.optics_at(frame)) for frame in job.frames]
+    shipped = replace(job, optics_at=_Fixed(None), attributes_at=None, banks=BankCache(), spectra=SpectrumCache())
+    tasks = [FrameTask(shipped, frame, job.optics_at(frame), job.attributes_at(frame) if job.attributes_at else {})
+             for frame in job.frames]  # fmt: skip
+    cluster = None
     if scheduler:
-        client = Client(scheduler, timeout="20s")
-        cluster = None
+        client = connect(scheduler)
     elif workers > 0:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None)  # fmt: skip
-        client = Client(cluster)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)  # fmt: skip
+        client = connect(cluster.scheduler_address)
     else:
         raise InputError("distributed rendering needs --scheduler ADDRESS or --workers N")
     try:
         futures = client.map(_run_frame, tasks, key=[f"rays-frame-{t.frame}" for t in tasks], retries=2, pure=False)
         for future in as_completed(futures):
-            yield future.result()
+            frame, status = future.result()
+            if status.startswith("error "):
+                kind, _, message = status[6:].partition(": ")
+                raise _errors().get(kind, RaysError)(message)
+            yield frame, status
     finally:
         client.close()
         if cluster is not None:

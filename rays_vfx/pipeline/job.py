@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,19 +15,21 @@ from rays_vfx import __version__
 from rays_vfx.dpsf import eye_bank
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
-from rays_vfx.errors import InputError
-from rays_vfx.io.color import ColorOptions, ColorPipeline
+from rays_vfx.errors import InputError, NumericalError
+from rays_vfx.io.color import ColorOptions, ColorPipeline, pipeline_for
 from rays_vfx.io.deep import DeepFrame, is_deep, read_deep
 from rays_vfx.io.exr import (
+    COLOR_LIMIT,
     ChannelRef,
     FlatFrame,
     aov_channels,
     depth_to_metres,
+    header_of,
     read_flat,
     write_like,
     write_rgba_z,
 )
-from rays_vfx.optics.eye import Eye, pixel_pitch_rad
+from rays_vfx.optics.eye import EyeView, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens, planar_depth_from_ray_distance
 from rays_vfx.pipeline.writer import Deliver, run_now
 from rays_vfx.render.composite import RenderSettings, defocus
@@ -82,24 +83,6 @@ class FrameReport:
     seconds: dict[str, float] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class EyeView:
-    """Seeing a frame with an eye: the eye, the frame's horizontal field of view, the DPSF method, wavelengths,
-    and the plane spacing (¼ D, about the eye's blur threshold, as in the RAYS paper)."""
-
-    eye: Eye
-    fov_deg: float
-    method: str = "ray"
-    wavelengths_nm: tuple[float, ...] = (450.0, 550.0, 610.0)
-    plane_step_diopters: float = 0.25
-    description: str = ""
-
-    @property
-    def pinhole_camera_mm(self) -> tuple[float, float]:
-        """(focal length, film width) in mm of the pinhole camera with this field of view (36 mm film)."""
-        return 18.0 / math.tan(math.radians(self.fov_deg) / 2), 36.0
-
-
 FrameOptics = ThinLens | EyeView
 
 
@@ -131,12 +114,6 @@ def read_frame(path: Path | str, channels: ChannelOptions) -> FlatFrame:
         rgba_part=channels.rgba_part,
         depth_part=channels.depth_part,
     )
-
-
-def frame_colorspace(frame: FlatFrame) -> str | None:
-    """The colorspace the file says its colour is in (OpenImageIO's ``oiio:ColorSpace``), if any."""
-    value = frame.parts[frame.layout.color[0].part].spec.getattribute("oiio:ColorSpace")
-    return str(value) if value else None
 
 
 def frame_depth_m(frame: FlatFrame, optics: FrameOptics, depth: DepthOptions) -> np.ndarray:
@@ -219,13 +196,30 @@ def defocus_aovs(
     for start in range(0, len(refs), 3):
         group = refs[start : start + 3]
         stack = np.zeros_like(frame.rgba)
-        for k, ref in enumerate(group):
-            stack[..., k] = frame.parts[ref.part].pixels[..., ref.channel]  # type: ignore[index]
+        sources = [frame.parts[ref.part].pixels[..., ref.channel] for ref in group]  # type: ignore[index]
+        for k, (ref, values) in enumerate(zip(group, sources, strict=True)):
+            finite = np.isfinite(values)
+            huge = np.count_nonzero(np.abs(values[finite]) > COLOR_LIMIT)
+            if huge:
+                raise InputError(f"{frame.path}: AOV {ref.name} has {huge} value(s) beyond ±{COLOR_LIMIT:g}")
+            stack[..., k] = np.where(finite, values, 0.0)
         stack[..., 3] = alpha
         blurred = defocus(stack, depth_m, bank, settings, cache)
-        for k, ref in enumerate(group):
-            out[ref] = blurred[..., k]
+        for k, (ref, values) in enumerate(zip(group, sources, strict=True)):
+            out[ref] = np.where(np.isfinite(values), blurred[..., k], values)  # a NaN stays where it was
     return out
+
+
+def refuse_non_finite(target: Path | str, images: dict[str, np.ndarray]) -> None:
+    """The last check before a rendered frame is written: every value finite (inputs were checked, so a
+    non-finite value here is a bug, reported instead of written)."""
+    for name, values in images.items():
+        bad = int(np.count_nonzero(~np.isfinite(values)))
+        if bad:
+            raise NumericalError(
+                f"{target}: the render produced {bad} non-finite value(s) in {name} from finite input; nothing "
+                "was written (a bug: please report it with the input)"
+            )
 
 
 def render_file(
@@ -261,12 +255,15 @@ def render_file(
         )
     frame = read_frame(in_path, channels)
     depth_m = frame_depth_m(frame, optics, depth)
-    color = color or ColorPipeline(ColorOptions(), file_colorspace=frame_colorspace(frame), output_path=out_path)
+    color = color or pipeline_for(ColorOptions(), frame.parts[frame.layout.color[0].part].spec, out_path)
     lap("read")
     bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks)
     lap("bank")
     result = defocus(color.linearise(frame.rgba), depth_m, bank, settings, cache)
     aovs = defocus_aovs(frame, depth_m, bank, settings, cache) if aov_mode == "defocus" else {}
+    refuse_non_finite(out_path, {"colour": result})
+    refuse_non_finite(out_path, {ref.name: values[np.isfinite(frame.parts[ref.part].pixels[..., ref.channel])]
+                                 for ref, values in aovs.items()})  # fmt: skip
     lap("defocus")
     attributes = optics_attributes(optics, bank) | {"rays:color": color.describe()} | (attributes or {})
     deliver(partial(color.write, out_path, result, attributes, partial(write_like, frame, result, out_path,
@@ -311,11 +308,12 @@ def render_deep_file(
         raise InputError(f"{in_path}: deep input is read from its first part; --rgba-part/--depth-part do not apply")
     deep = read_deep(in_path, depth_unit_m=depth.unit_m, rgba_layer=channels.rgba_layer,
                      depth_channel=channels.depth_channel)  # fmt: skip
-    color = color or ColorPipeline(ColorOptions(), file_colorspace=None, output_path=out_path)
+    color = color or pipeline_for(ColorOptions(), header_of(in_path), out_path)
     deep.rgba = color.linearise(deep.rgba[None])[0]
     read_s = time.perf_counter() - start
     bank = deep_bank(optics, deep, planes, banks)
     result = defocus_deep(deep, bank, settings, cache)
+    refuse_non_finite(out_path, {"colour": result})
     render_s = time.perf_counter() - start - read_s
     header = optics_attributes(optics, bank) | {"rays:color": color.describe(), "rays:deepSamples": len(deep.z)}
     header |= attributes or {}

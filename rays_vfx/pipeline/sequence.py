@@ -2,13 +2,16 @@
 banks reused while the optics and the planes stay the same.
 
 Resume: every output frame records ``rays:jobHash``, a hash of its input file's bytes, its optics and every
-setting that changes pixels, and the software version. A rerun skips frames whose output already carries the
-same hash (frames are written atomically, so an existing output is complete) and renders the others; a crash
-leaves at most a hidden temporary file, which is removed. ``overwrite`` renders everything again.
+setting that changes pixels, the OCIO config's content and the code's identity. A rerun skips frames whose
+output carries the same hash and whose pixels all decode (a frame truncated after it was written is rendered
+again), and renders the others; a crash leaves at most a hidden temporary file, which is removed (found by its
+exact name). ``overwrite`` renders everything again. An output that is one of the job's inputs is refused
+before anything is read.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -17,9 +20,9 @@ from pathlib import Path
 
 from rays_vfx import __version__
 from rays_vfx.errors import InputError, MissingFileError
-from rays_vfx.io.color import ColorOptions, ColorPipeline
-from rays_vfx.io.deep import is_deep
-from rays_vfx.io.exr import read_parts, recorded_attribute, write_like
+from rays_vfx.io.color import ColorOptions, ColorPipeline, pipeline_for
+from rays_vfx.io.exr import header_of, is_complete, recorded_attribute, write_like
+from rays_vfx.io.paths import refuse_overwriting_inputs, remove_stale_temporaries
 from rays_vfx.io.sequence import frame_path, is_sequence
 from rays_vfx.pipeline.job import (
     AovMode,
@@ -53,6 +56,10 @@ class SequenceJob:
     color: ColorOptions = ColorOptions()
     overwrite: bool = False
     aov_mode: AovMode = "defocus"
+    #: Files the job reads besides its frames (a USD stage, an eye file): never written either.
+    other_inputs: tuple[Path, ...] = ()
+    #: Header attributes of each frame beside the optics (a USD shot's stage, camera and time code).
+    attributes_at: Callable[[int], dict[str, str | float | int]] | None = None
     banks: BankCache = field(default_factory=BankCache, compare=False)
     spectra: SpectrumCache = field(default_factory=SpectrumCache, compare=False)
 
@@ -65,6 +72,10 @@ def render_sequence(job: SequenceJob) -> Iterator[tuple[int, str, FrameReport | 
             f"output {job.output_pattern!r} has no frame pattern (####, %04d or $F4) but {len(job.frames)} frames "
             "are rendered"
         )
+    refuse_overwriting_inputs(
+        [frame_path(job.input_pattern, f) for f in job.frames] + list(job.other_inputs),
+        [frame_path(job.output_pattern, f) for f in job.frames],
+    )
     return _frames(job, color_for(job))  # every check and processor before frame 1, not when iteration starts
 
 
@@ -79,10 +90,11 @@ def _frames(job: SequenceJob, color: ColorPipeline) -> Iterator[tuple[int, str, 
                 raise MissingFileError(f"{source}: no such input frame")
             input_hash = file_hash(source)
             key = job_hash(job, input_hash, optics, color)
-            if not job.overwrite and recorded_attribute(target, "rays:jobHash") == key:
+            if not job.overwrite and recorded_attribute(target, "rays:jobHash") == key and is_complete(target):
                 yield frame, "up to date", None
                 continue
             attributes = {"rays:jobHash": key, "rays:inputHash": input_hash}
+            attributes |= job.attributes_at(frame) if job.attributes_at else {}
             if optics is None:
                 flat = read_frame(source, job.channels)
                 attributes["rays:method"] = "none (fStop = 0: no depth of field)"
@@ -109,27 +121,28 @@ def file_hash(path: Path) -> str:
 
 
 def job_hash(job: SequenceJob, input_hash: str, optics: FrameOptics | None, color: ColorPipeline) -> str:
-    """Hash of everything that decides a frame's pixels: the input's bytes (their hash), optics and settings."""
+    """Hash of everything that decides a frame's pixels: the input's bytes (their hash), the optics, every
+    setting, the OCIO config's content (its cache ID) and the code's identity (a hash of the package's source)."""
     settings = (repr(optics), job.depth, job.channels, job.planes, job.settings, job.aov_mode, color.describe(),
-                __version__)  # fmt: skip
+                color.config_id, code_identity())  # fmt: skip
     return hashlib.sha1((input_hash + repr(settings)).encode()).hexdigest()
 
 
-def remove_stale_temporaries(target: Path) -> None:
-    """Delete temporary files a killed writer left beside ``target`` (their writer's process is gone)."""
-    for stale in target.parent.glob(f".{target.stem}.tmp*{target.suffix}") if target.parent.is_dir() else []:
-        pid = stale.name[len(target.stem) + 5 : -len(target.suffix)]
-        if pid.isdigit() and not Path(f"/proc/{pid}").exists():
-            stale.unlink(missing_ok=True)
+@functools.cache
+def code_identity() -> str:
+    """SHA-1 over rays_vfx's own source and data files (names and bytes): any change to the code that computes
+    pixels changes it, whatever the version number says."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha1(__version__.encode())
+    for path in sorted(p for p in root.rglob("*") if p.suffix in (".py", ".json", ".usda") and p.is_file()):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 def color_for(job: SequenceJob) -> ColorPipeline:
     """The job's colour processors, from its options and the first input frame's header."""
     first = frame_path(job.input_pattern, job.frames[0])
-    if is_deep(first):
-        return ColorPipeline(job.color, file_colorspace=None, output_path=frame_path(job.output_pattern, job.frames[0]))
-    parts = read_parts(first, pixels=False)
-    part = next((p for p in parts if job.channels.rgba_part in (None, p.name)), parts[0])
-    value = part.spec.getattribute("oiio:ColorSpace")
     target = frame_path(job.output_pattern, job.frames[0])
-    return ColorPipeline(job.color, file_colorspace=str(value) if value else None, output_path=target)
+    header = header_of(first, job.channels.rgba_part) if first.is_file() else None
+    return pipeline_for(job.color, header, target)

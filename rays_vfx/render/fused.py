@@ -7,21 +7,16 @@ expressions documented with each function, so results agree with them to the las
 Compiled code is cached next to this module (numba ``cache=True``), so only the first run on a machine pays the
 compilation (about 10 s).
 
-numba's OpenMP threads are told to sleep as soon as a pass ends (``OMP_WAIT_POLICY=PASSIVE``, unless the
-environment already says otherwise) instead of spinning for the next one: on two cores the spinning threads took
-CPU from the FFT, OpenCV and the frame writer running between passes. A 12-frame 960×540 rack focus took
-4.14-4.36 s with spinning threads and 3.62-3.92 s without (three runs each, interleaved).
+The command line and the executors tell numba's OpenMP threads to sleep as soon as a pass ends
+(:func:`rays_vfx.io.limits.apply_process_limits`); importing this module sets nothing.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # read when numba first starts its OpenMP threads
-
-import numba  # noqa: E402 (after the OpenMP setting)
-import numpy as np  # noqa: E402
+import numba
+import numpy as np
 
 #: Smallest coverage divided by (premultiplied colour over a vanishing alpha is left at zero weight).
 EPS = np.float32(1e-6)

@@ -54,12 +54,60 @@ def test_png_output_is_display_referred_and_exr_is_tagged(write_exr, tmp_path):
     assert png.spec().format == oiio.UINT8
     config = OCIO.Config.CreateFromFile(BUILTIN_CONFIG)
     display = config.getDefaultDisplay()
-    processor = config.getProcessor("ACEScg", display, config.getDefaultView(display), OCIO.TRANSFORM_DIR_FORWARD)
+    # an untagged EXR without chromaticities is linear Rec.709 (the OpenEXR default), not the ACEScg role
+    processor = config.getProcessor("lin_rec709", display, config.getDefaultView(display), OCIO.TRANSFORM_DIR_FORWARD)
     expected = np.array([[[0.18, 0.18, 0.18, 1.0]]], np.float32)
     processor.getDefaultCPUProcessor().applyRGBA(expected)
     assert np.allclose(png.get_pixels(oiio.FLOAT)[12, 16, :3], expected[0, 0, :3], atol=1 / 255)
-    assert main(["render", str(path), "-o", str(tmp_path / "grey.exr"), *LENS]) == 0
-    exr = oiio.ImageInput.open(str(tmp_path / "grey.exr"))
-    tagged = exr.spec().getattribute("oiio:ColorSpace")  # OpenImageIO may store the interop id (lin_ap1_scene)
-    assert config.getColorSpace(tagged).getName() == "ACEScg"
+    assert "srgb" in png.spec().getattribute("oiio:ColorSpace").lower()  # the sRGB display's encoding, not linear
+    assert main(["render", str(path), "-o", str(tmp_path / "grey_dof.exr"), *LENS]) == 0
+    exr = oiio.ImageInput.open(str(tmp_path / "grey_dof.exr"))
+    tagged = exr.spec().getattribute("oiio:ColorSpace")  # OpenImageIO may store the interop id
+    assert config.getColorSpace(tagged).getName() == "Linear Rec.709 (sRGB)"
+    assert exr.spec().getattribute("chromaticities") == pytest.approx((0.64, 0.33, 0.3, 0.6, 0.15, 0.06, 0.3127, 0.329))
     exr.close()
+
+
+AP1 = (0.713, 0.293, 0.165, 0.830, 0.128, 0.044, 0.32168, 0.33767)
+
+
+@pytest.mark.parametrize(
+    ("attributes", "expected", "rule"),
+    [
+        ({}, "Linear Rec.709 (sRGB)", "OpenEXR default"),
+        ({"chromaticities": AP1}, "ACEScg", "chromaticities"),
+        ({"chromaticities": (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)}, "Linear Rec.709 (sRGB)",
+         "chromaticities"),
+        ({"oiio:ColorSpace": "ACEScg", "chromaticities": (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)},
+         "ACEScg", "colour tag"),
+    ],
+)  # fmt: skip
+def test_input_colourspace_rules_and_tags_written_back(tmp_path, capsys, attributes, expected, rule):
+    from rays_vfx.io.exr import set_attribute
+
+    rgba = np.full((16, 16, 4), 0.18, np.float32)
+    rgba[..., 3] = 1
+    spec = oiio.ImageSpec(16, 16, 5, oiio.FLOAT)
+    spec.channelnames = ("R", "G", "B", "A", "Z")
+    for key, value in attributes.items():
+        set_attribute(spec, key, value)
+    source = tmp_path / "in.exr"
+    out = oiio.ImageOutput.create(str(source))
+    out.open(str(source), spec)
+    out.write_image(np.concatenate([rgba, np.full((16, 16, 1), 2.0, np.float32)], axis=-1))
+    out.close()
+    assert main(["info", str(source)]) == 0
+    info = capsys.readouterr().out
+    assert f"colourspace: {expected} (by " in info and rule in info
+    assert main(["render", str(source), "-o", str(tmp_path / "out.exr"), *LENS]) == 0
+    written = oiio.ImageInput.open(str(tmp_path / "out.exr"))
+    config = OCIO.Config.CreateFromFile(BUILTIN_CONFIG)
+    assert config.getColorSpace(written.spec().getattribute("oiio:ColorSpace")).getName() == expected
+    primaries = AP1 if expected == "ACEScg" else (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
+    assert written.spec().getattribute("chromaticities") == pytest.approx(primaries, abs=1e-6)
+    written.close()
+
+
+def test_unknown_chromaticities_are_refused_naming_them():
+    with pytest.raises(InputError, match="chromaticities .* match no linear colourspace"):
+        ColorPipeline(ColorOptions(), file_colorspace=None, chromaticities=(0.5,) * 8, output_path="o.exr")

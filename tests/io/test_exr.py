@@ -8,6 +8,7 @@ from rays_vfx.io.exr import depth_to_metres, read_flat, read_parts, write_like
 H, W = 6, 8
 RNG = np.random.default_rng(3)
 COLOR = RNG.uniform(0, 2, (4, H, W)).astype(np.float16).astype(np.float32)
+COLOR[3] *= 0.5  # alpha within [0, 1]
 DEPTH = RNG.uniform(1, 20, (H, W)).astype(np.float32)
 
 

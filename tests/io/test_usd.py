@@ -50,7 +50,7 @@ def test_no_depth_of_field_and_bad_cameras(tmp_path):
     with pytest.raises(InputError, match="contains no UsdGeom.Camera"):
         find_camera(empty)
     negative = camera_stage(tmp_path / "neg.usda", meters_per_unit=1.0, focus_m=-2.0)
-    with pytest.raises(InputError, match=r"/World/Cam.focusDistance is -2"):
+    with pytest.raises(InputError, match=r"/World/Cam.focusDistance = -2.0 at time 0"):
         camera_sample(find_camera(negative), 0)
     with pytest.raises(MissingFileError):
         open_stage(tmp_path / "missing.usda")

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from rays_vfx.errors import InputError, MissingFileError
-from rays_vfx.io.wavefront_files import load_wavefront, preset_names
+from rays_vfx.io.presets import preset_names
+from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.wavefront import Wavefront
 
 PRESETS = ["aberration_free", "astigmatic", "high_hoa", "keratoconus", "myope_3d", "normal_mean", "post_lasik"]

@@ -94,9 +94,7 @@ def test_deep_files_through_the_command_line_and_bad_deep_files(tmp_path, capsys
 
 
 def test_sample_cap(tmp_path, monkeypatch):
-    import rays_vfx.io.deep as deep_module
-
     write_deep(tmp_path / "many.exr", 2, 2, [[(0, 0, 0, 0.5, 1 + k, 1 + k) for k in range(5)]] * 4)
-    monkeypatch.setattr(deep_module, "MAX_DEEP_SAMPLES", 10)
+    monkeypatch.setenv("RAYS_MAX_DEEP_SAMPLES", "10")
     with pytest.raises(InputError, match="20 deep samples, more than the 10"):
         read_deep(tmp_path / "many.exr")

@@ -1,0 +1,263 @@
+"""What each command-line command does, given its parsed flags: resolve the flags into optics and jobs, hand
+them to :mod:`rays_vfx.pipeline`, report progress through ``logging`` (a bar on a terminal, one plain line per
+frame otherwise)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import math
+import sys
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rays_vfx import params
+from rays_vfx.errors import InputError
+from rays_vfx.io.sequence import frame_path, parse_frames
+from rays_vfx.optics.eye import Eye, EyeView
+from rays_vfx.optics.lens import ThinLens
+
+LOG = logging.getLogger("rays_vfx")
+
+
+def run(command: str, args: argparse.Namespace) -> None:
+    COMMANDS[command](args)
+
+
+def _progress(items: Iterable[Any], total: int) -> Iterator[Any]:
+    """``items`` with a progress bar on an interactive terminal (messages logged meanwhile go above it); plain
+    otherwise, so a farm's log file holds one line per frame and no carriage returns."""
+    if total < 2 or not sys.stderr.isatty() or LOG.level > logging.INFO:
+        yield from items
+        return
+    from tqdm import tqdm
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    with logging_redirect_tqdm(loggers=[LOG]):
+        yield from tqdm(items, total=total, unit="frame", leave=False, file=sys.stderr)
+
+
+def _channels(args: argparse.Namespace):
+    from rays_vfx.pipeline.job import ChannelOptions
+
+    return ChannelOptions(args.rgba_layer, args.depth_channel, args.rgba_part, args.depth_part)
+
+
+def _info(args: argparse.Namespace) -> None:
+    from rays_vfx.io.color import describe_input_colorspace
+    from rays_vfx.io.deep import is_deep, read_deep
+    from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_parts
+
+    if is_deep(args.file):
+        deep = read_deep(args.file, rgba_layer=args.rgba_layer, depth_channel=args.depth_channel)
+        found = deep.channels
+        counts = np.bincount(deep.pixel, minlength=deep.height * deep.width)
+        LOG.info(f"deep image {deep.width}x{deep.height}: {len(deep.z)} samples, {deep.samples_per_pixel:.2f} per "
+                 f"pixel (max {counts.max()}), {int(np.count_nonzero(deep.zback > deep.z))} volumetric")  # fmt: skip
+        LOG.info(f"channels: {', '.join(deep.channel_names)}")
+        LOG.info(f"detected: colour {', '.join(found.rgba[:3])}; alpha {found.rgba[3]}; depth {found.z}"
+                 f"{'; back depth ' + found.zback if found.zback else ' (point samples, no ZBack)'}")  # fmt: skip
+        LOG.info(f"depth range: {deep.z.min():.6g} .. {deep.zback.max():.6g}")
+        return
+    parts = read_parts(args.file)
+    for part in parts:
+        spec = part.spec
+        window = ""
+        if (spec.x, spec.y, spec.width, spec.height) != (spec.full_x, spec.full_y, spec.full_width, spec.full_height):
+            window = (f" (data window {spec.width}x{spec.height}+{spec.x}+{spec.y} over display window "
+                      f"{spec.full_width}x{spec.full_height}+{spec.full_x}+{spec.full_y})")  # fmt: skip
+        LOG.info(f"part {part.index} '{part.name}': {spec.width}x{spec.height}{window}, channels: "
+                 f"{', '.join(part.channel_names)}")  # fmt: skip
+    channels = _channels(args)
+    layout = detect_layout(parts, args.file, rgba_layer=channels.rgba_layer, depth_channel=channels.depth_channel,
+                           rgba_part=channels.rgba_part, depth_part=channels.depth_part)  # fmt: skip
+    LOG.info(f"detected: {layout.describe([p.name for p in parts])}")
+    LOG.info(f"colourspace: {describe_input_colorspace(parts[layout.color[0].part].spec, args.ocio)}")
+    depth = parts[layout.depth.part].pixels[:, :, layout.depth.channel]  # type: ignore[index]
+    finite = depth[np.isfinite(depth) & (depth < FAR_DEPTH_THRESHOLD)]
+    far = depth.size - finite.size
+    if finite.size:
+        LOG.info(f"depth range: {finite.min():.6g} .. {finite.max():.6g} (file units); {far} pixel(s) at "
+                 "infinity/NaN")  # fmt: skip
+    else:
+        LOG.info(f"depth range: every pixel at infinity or NaN ({far})")
+
+
+def _given(args: argparse.Namespace, declarations: Iterable[params.Param]) -> dict[str, Any]:
+    """The flags among ``declarations`` that were given on the command line (not left at None)."""
+    return {p.name: getattr(args, p.name) for p in declarations if getattr(args, p.name, None) not in (None, False)}
+
+
+def _with_defaults(given: dict[str, Any], declarations: Iterable[params.Param]) -> dict[str, Any]:
+    return {p.name: given.get(p.name, p.default) for p in declarations}
+
+
+def _eye_view(args: argparse.Namespace, focus_distance_m: float, fov_deg: float) -> EyeView:
+    from rays_vfx.io.wavefront_files import load_wavefront
+
+    wavefront, description = load_wavefront(args.eye)
+    pupil = args.pupil_mm if args.pupil_mm is not None else wavefront.pupil_diameter_mm
+    reference = wavefront.wavelength_nm or 555.0
+    eye = Eye(wavefront, pupil, focus_distance_m, reference, not args.no_lca, not args.no_sce)
+    step = (
+        args.plane_step_d if getattr(args, "plane_step_d", None) is not None else params.param("plane_step_d").default
+    )
+    return EyeView(eye, fov_deg, args.method or "ray", params.wavelengths(args.wavelengths_nm or "450,550,610"),
+                   step, description)  # fmt: skip
+
+
+def _optics(args: argparse.Namespace) -> ThinLens | EyeView:
+    if args.eye is not None:
+        if args.fov_deg is None:
+            raise InputError("--eye needs --fov-deg (the frame's horizontal field of view)")
+        return _eye_view(args, args.focus_distance_m, args.fov_deg)
+    if args.focal_length_mm is None or args.f_number is None:
+        raise InputError("render needs a lens (--focal-length-mm and --fstop) or an eye (--eye)")
+    return ThinLens(**_with_defaults(_given(args, params.LENS), params.LENS))
+
+
+def _render(args: argparse.Namespace) -> None:
+    from rays_vfx.io.color import ColorOptions
+    from rays_vfx.pipeline.job import DepthOptions, PlaneOptions
+    from rays_vfx.pipeline.sequence import SequenceJob
+    from rays_vfx.pipeline.shot import usd_sequence_job
+    from rays_vfx.render.composite import RenderSettings
+
+    planes = _with_defaults(_given(args, params.PLANES), params.PLANES)
+    options = {
+        "depth": DepthOptions(kind=args.depth_kind, unit_m=args.depth_unit_m),
+        "channels": _channels(args),
+        "planes": PlaneOptions(coc_step_px=planes["coc_step_px"], max_planes=planes["max_planes"]),
+        "settings": RenderSettings(fill_occluded=not args.no_fill),
+        "color": ColorOptions(args.ocio, args.input_colorspace, args.display, args.view),
+        "overwrite": args.overwrite,
+        "aov_mode": args.aovs,
+    }
+    usd = args.usd or (Path(args.input) if Path(args.input).suffix in (".usd", ".usda", ".usdc") else None)
+    if usd is None:
+        if args.output is None:
+            raise InputError("render needs -o/--output")
+        if args.focus_distance_m is None:
+            raise InputError("render needs --focus-distance-m (or a USD camera with --usd)")
+        for flag in ("camera", "eye_prim", "usd_allowed_roots"):
+            if getattr(args, flag):
+                raise InputError(f"--{flag.replace('_', '-')} needs a USD stage (--usd or a .usda input)")
+        optics = _optics(args)
+        frames = parse_frames(args.frames) if args.frames else [0]
+        job = SequenceJob(args.input, args.output, frames, lambda _frame: optics, **options)
+    else:
+        overrides = _given(args, params.LENS + params.EYE) | ({"eye": args.eye} if args.eye else {})
+        overrides |= {"plane_step_d": args.plane_step_d} if args.plane_step_d is not None else {}
+        base = SequenceJob("" if args.usd is None else args.input, args.output or "", [], lambda _f: None, **options)
+        job = usd_sequence_job(usd, base, camera=args.camera, eye=args.eye_prim, frames=args.frames,
+                               overrides=overrides, allowed_roots=args.usd_allowed_roots)  # fmt: skip
+    if args.scheduler or args.workers:
+        _render_distributed(job, args.scheduler, args.workers or 0)
+    else:
+        _render_local(job)
+
+
+def _render_distributed(job, scheduler: str | None, workers: int) -> None:
+    from rays_vfx.pipeline.distributed import render_on_cluster
+
+    for frame, status in _progress(render_on_cluster(job, scheduler=scheduler, workers=workers), len(job.frames)):
+        LOG.info(f"{frame_path(job.output_pattern, frame)}: {status}")
+
+
+def _render_local(job) -> None:
+    from rays_vfx.cli import check_stopped
+    from rays_vfx.pipeline.sequence import render_sequence
+
+    for frame, status, report in _progress(render_sequence(job), len(job.frames)):
+        check_stopped()
+        target = frame_path(job.output_pattern, frame)
+        if report is None:
+            reason = "fStop = 0, no depth of field: passed through" if status == "passed through" else "up to date"
+            LOG.info(f"{target}: {reason}")
+            continue
+        timing = ", ".join(f"{k} {v:.2f}s" for k, v in report.seconds.items())
+        LOG.info(f"{target}: {report.planes} planes, {report.step_diopters:.4f} D apart, "
+                 f"largest kernel {report.largest_kernel_px:.0f} px ({timing})")  # fmt: skip
+    if job.banks.builds:
+        LOG.info(f"{len(job.frames)} frame(s), {job.banks.builds} DPSF bank(s) built")
+
+
+def _dpsf(args: argparse.Namespace) -> None:
+    from rays_vfx.dpsf import eye_bank
+    from rays_vfx.dpsf.bank import uniform_planes
+    from rays_vfx.dpsf.bank_file import write_bank
+    from rays_vfx.optics.eye import pixel_pitch_rad
+    from rays_vfx.reports import contact_sheet, wavefront_and_mtf
+
+    view = _eye_view(args, args.focus_distance_m, args.fov_deg)
+    eye = view.eye
+    pitch = pixel_pitch_rad(args.fov_deg, args.width_px)
+    if args.near_d < args.far_d:
+        raise InputError(f"--near-d {args.near_d} is farther than --far-d {args.far_d}")
+    planes = uniform_planes(args.far_d, args.near_d, args.plane_step_d, anchor_diopters=eye.accommodation_diopters,
+                            max_planes=512)  # fmt: skip
+    bank = eye_bank(eye, planes, pitch, view.wavelengths_nm, method=view.method)
+    write_bank(bank, args.output)
+    stem = args.output.with_suffix("")
+    contact_sheet(bank, stem.with_name(stem.name + "_contact.png"), title=str(args.eye))
+    wavefront_and_mtf(eye, stem.with_name(stem.name + "_wavefront_mtf.png"), title=str(args.eye))
+    LOG.info(f"{args.output}: {len(planes)} planes {planes[0]:.2f}..{planes[-1]:.2f} D, {view.method} method, "
+             f"{pitch * 180 * 60 / math.pi:.3f} arcmin/px; {view.description}")  # fmt: skip
+
+
+def _run(args: argparse.Namespace) -> None:
+    from rays_vfx.pipeline.graph import load_graph
+
+    graph = load_graph(args.graph)
+    for frame, outputs in graph.run(parse_frames(args.frames)):
+        LOG.info(f"frame {frame}: " + ", ".join(f"{name} → {value}" for name, value in outputs.items()))
+
+
+def _contact_sheet(args: argparse.Namespace) -> None:
+    from rays_vfx.io.exr import read_flat
+    from rays_vfx.io.paths import refuse_overwriting_inputs
+    from rays_vfx.reports import frames_contact_sheet
+
+    frames = parse_frames(args.frames)
+    refuse_overwriting_inputs([frame_path(args.pattern, f) for f in frames], [args.output])
+    images = [(str(frame), read_flat(frame_path(args.pattern, frame)).rgba) for frame in frames]
+    frames_contact_sheet(images, args.output, columns=args.columns)
+    LOG.info(f"{args.output}: {len(images)} frames")
+
+
+def _floats(text: str, flag: str, declared: params.Param) -> list[float]:
+    items = text.split(",")
+    if len(items) > 64:
+        raise InputError(f"{flag}: at most 64 values, got {len(items)}")
+    return [float(declared.check(item.strip(), flag)) for item in items]
+
+
+def _compare(args: argparse.Namespace) -> None:
+    from rays_vfx.io.wavefront_files import load_wavefront
+    from rays_vfx.optics.eye import pixel_pitch_rad
+    from rays_vfx.reports import ray_versus_wave
+
+    wavefront, _ = load_wavefront(args.eye)
+    eye = Eye(wavefront, wavefront.pupil_diameter_mm, math.inf, wavefront.wavelength_nm or 555.0, False, True)
+    pupil = params.param("pupil_mm")
+    defocus = dataclasses.replace(params.param("near_d"), name="defocus_d", flag="--defocus-d", maximum=20)
+    pupils = [min(p, wavefront.pupil_diameter_mm) for p in _floats(args.pupils_mm, "--pupils-mm", pupil)]
+    results = ray_versus_wave(eye, args.output, pupils_mm=pupils,
+                              defocus_diopters=_floats(args.defocus_d, "--defocus-d", defocus),
+                              pixel_pitch_rad=pixel_pitch_rad(args.fov_deg, args.width_px))  # fmt: skip
+    for size, values in results.items():
+        LOG.info(f"{size:g} mm: " + ", ".join(f"{v:.3f}" for v in values))
+
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], None]] = {
+    "info": _info,
+    "render": _render,
+    "dpsf": _dpsf,
+    "run": _run,
+    "contact-sheet": _contact_sheet,
+    "compare-methods": _compare,
+}

@@ -1,0 +1,71 @@
+"""Limits: the memory budget and the deep-sample cap (environment variables, checked when read), and the
+process-wide settings the command line and the executors apply when they start. Importing rays_vfx changes
+nothing outside it; :func:`apply_process_limits` does, on purpose, once.
+
+Environment:
+
+* ``RAYS_MEMORY_BUDGET_MB`` (default 8192): memory a job may plan to use, MiB, 256 … 16 777 216. Rendering a
+  frame holds about :data:`WORKING_SET_FACTOR` times its decoded float32 size (layers, pyramids, FFT buffers;
+  measured at 4K: 1.8 GiB for a 141 MiB RGBA frame). OpenImageIO refuses headers declaring more than half of it.
+* ``RAYS_MAX_DEEP_SAMPLES`` (default 60 000 000): most samples one deep frame may hold (about 40 bytes each).
+"""
+
+from __future__ import annotations
+
+import os
+
+from rays_vfx.errors import InputError
+from rays_vfx.memory import retain_freed_memory
+
+WORKING_SET_FACTOR = 14
+_BUDGET = ("RAYS_MEMORY_BUDGET_MB", 8192, 256, 1 << 24)
+_DEEP = ("RAYS_MAX_DEEP_SAMPLES", 60_000_000, 1, 1 << 40)
+
+
+def _whole_number(variable: str, default: int, low: int, high: int) -> int:
+    text = os.environ.get(variable, "").strip()
+    if not text:
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(f"environment variable {variable}={text!r}: expected a whole number") from None
+    if not (low <= value <= high) or value != int(value):
+        raise InputError(f"environment variable {variable}={text!r}: expected a whole number in [{low}, {high}]")
+    return int(value)
+
+
+def memory_budget_mb() -> int:
+    """$RAYS_MEMORY_BUDGET_MB, checked."""
+    return _whole_number(*_BUDGET)
+
+
+def max_deep_samples() -> int:
+    """$RAYS_MAX_DEEP_SAMPLES, checked."""
+    return _whole_number(*_DEEP)
+
+
+def check_environment() -> None:
+    """Read every environment variable rays_vfx uses, so a bad one fails before any work."""
+    memory_budget_mb()
+    max_deep_samples()
+
+
+def apply_process_limits() -> None:
+    """What the command line and each executor's worker set for the whole process, at start:
+
+    * OpenImageIO's limits, in code so the environment cannot loosen them (reliability_anchors.md §0.2): image
+      size half the memory budget, 32768 px per side, 512 channels, and no fallback readers (a file is read by
+      the reader its name and magic choose, or not at all);
+    * idle OpenMP threads sleep at once (``OMP_WAIT_POLICY=PASSIVE`` unless set): spinning threads took CPU from
+      the FFT, OpenCV and the frame writer (a 12-frame 960×540 rack focus: 4.14-4.36 s against 3.62-3.92 s);
+    * freed memory stays in the heap (:func:`rays_vfx.memory.retain_freed_memory`).
+    """
+    import OpenImageIO as oiio
+
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # read when numba first starts its OpenMP threads
+    oiio.attribute("limits:imagesize_MB", memory_budget_mb() // 2)
+    oiio.attribute("limits:resolution", 32768)
+    oiio.attribute("limits:channels", 512)
+    oiio.attribute("try_all_readers", 0)
+    retain_freed_memory()
