@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from rays_vfx import params
 from rays_vfx.io.usd import camera_sample, eye_at, find_camera, open_stage
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.eye import Eye as EyeModel
@@ -20,12 +21,7 @@ class Camera(Node):
     plugs = {
         "usd": Plug(str, "", "USD stage holding the camera; empty uses the parameters below"),
         "camera": Plug(str, "", "camera prim path (empty: the only camera)"),
-        "focal_length_mm": Plug(float, 50.0, "focal length (mm)"),
-        "f_number": Plug(float, 2.8, "f-number"),
-        "focus_distance_m": Plug(float, 3.0, "planar distance in focus (m)"),
-        "sensor_width_mm": Plug(float, 36.0, "film-back width (mm)"),
-        "blades": Plug(int, 0, "aperture blades (0: circular)"),
-    }
+    } | {p.name: Plug.declared(p.name) for p in params.LENS}
 
     def depends_on_frame(self) -> bool:  # only a USD camera is time-sampled
         return bool(self.params["usd"])
@@ -35,7 +31,7 @@ class Camera(Node):
         if p["usd"]:
             stage = open_stage(p["usd"])
             return camera_sample(find_camera(stage, p["camera"] or None), frame).lens()
-        return ThinLens(p["focal_length_mm"], p["f_number"], p["focus_distance_m"], p["sensor_width_mm"], p["blades"])
+        return ThinLens(**{declared.name: p[declared.name] for declared in params.LENS})
 
 
 class Eye(Node):
@@ -46,12 +42,12 @@ class Eye(Node):
         "eye": Plug(str, "aberration_free", "preset name or wavefront file"),
         "usd": Plug(str, "", "USD stage holding an eye prim (overrides 'eye')"),
         "eye_prim": Plug(str, "", "prim with RaysEyeAPI in 'usd'"),
-        "pupil_mm": Plug(float, 5.0, "simulation pupil (mm)"),
-        "focus_distance_m": Plug(float, 2.0, "accommodation distance (m)"),
-        "fov_deg": Plug(float, 46.0, "horizontal field of view of the frame (degrees)"),
-        "method": Plug(str, "ray", "DPSF method: 'ray' or 'wave'"),
-        "wavelengths_nm": Plug(str, "450,550,610", "wavelengths, comma-separated"),
-        "plane_step_d": Plug(float, 0.25, "plane spacing (diopters)"),
+        "pupil_mm": Plug.declared("pupil_mm", default=5.0),
+        "focus_distance_m": Plug.declared("focus_distance_m", default=2.0, doc="accommodation distance (m)"),
+        "fov_deg": Plug.declared("fov_deg", default=46.0),
+        "method": Plug.declared("method"),
+        "wavelengths_nm": Plug.declared("wavelengths_nm"),
+        "plane_step_d": Plug.declared("plane_step_d"),
     }
 
     def depends_on_frame(self) -> bool:  # only a USD eye's accommodation is time-sampled
@@ -59,7 +55,7 @@ class Eye(Node):
 
     def compute(self, inputs: dict[str, Any], frame: int) -> EyeView:
         p = self.params
-        wavelengths = tuple(float(w) for w in p["wavelengths_nm"].split(","))
+        wavelengths = params.wavelengths(p["wavelengths_nm"], "Eye.wavelengths_nm")
         if p["usd"]:
             stage = open_stage(p["usd"])
             seen, wavelengths, method, description = eye_at(stage.GetPrimAtPath(p["eye_prim"]), frame)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from rays_vfx.io.deep import DeepFrame, is_deep, read_deep
@@ -29,12 +30,15 @@ class Read(Node):
         "path": Plug(str, "", "EXR file or frame pattern"),
         "rgba_layer": Plug(str, None, "colour layer prefix; None auto-detects"),
         "depth_channel": Plug(str, None, "depth channel name; None auto-detects"),
-        "depth_kind": Plug(str, "planar", "'planar' Z or 'distance' from the camera"),
-        "depth_unit_m": Plug(float, 1.0, "metres per depth unit"),
+        "depth_kind": Plug.declared("depth_kind"),
+        "depth_unit_m": Plug.declared("depth_unit_m"),
     }
 
     def depends_on_frame(self) -> bool:
         return is_sequence(self.params["path"])
+
+    def reads(self, frame: int) -> list[Path]:
+        return [frame_path(self.params["path"], frame)]
 
     def hash(self, frame: int, input_hashes) -> str:  # the file's identity is part of the output's
         source = frame_path(self.params["path"], frame)

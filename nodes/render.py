@@ -25,8 +25,8 @@ class DPSFBank(Node):
     inputs = ("optics", "plate")
     frame_dependent = False
     plugs = {
-        "coc_step_px": Plug(float, PlaneOptions().coc_step_px, "lens: largest blur step between planes (px)"),
-        "max_planes": Plug(int, 256, "cap on the number of planes"),
+        "coc_step_px": Plug.declared("coc_step_px"),
+        "max_planes": Plug.declared("max_planes"),
     }
 
     def compute(self, inputs: dict[str, Any], frame: int) -> DpsfBank | None:
@@ -37,7 +37,7 @@ class DPSFBank(Node):
         if plate.deep is not None:
             return deep_bank(optics, plate.deep, planes)
         depth = frame_depth_m(plate.frame, optics, plate.depth)
-        return frame_bank(optics, depth, plate.frame.rgba[..., 3], planes)
+        return frame_bank(optics, depth, plate.frame.rgba[..., 3], planes, where=str(plate.frame.path))
 
 
 class Defocus(Node):
@@ -81,8 +81,13 @@ class Write(Node):
     inputs = ("image", "plate", "optics", "bank")
     plugs = {"path": Plug(str, "", "output EXR file or frame pattern")}
 
+    def writes(self, frame: int) -> list[Path]:
+        if not self.params["path"]:
+            raise InputError("Write: 'path' is empty: give the output file or frame pattern")
+        return [frame_path(self.params["path"], frame)]
+
     def compute(self, inputs: dict[str, Any], frame: int) -> Path:
-        target = frame_path(self.params["path"], frame)
+        (target,) = self.writes(frame)
         optics, bank = inputs["optics"], inputs["bank"]
         attributes = optics_attributes(optics, bank) if bank is not None else {"rays:method": "none"}
         plate = inputs["plate"]

@@ -219,6 +219,11 @@ def _configure_logging(quiet: bool, verbose: bool) -> None:
         LOG.addHandler(handler)
         LOG.propagate = False
     LOG.setLevel(logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO)
+    logging.captureWarnings(True)  # a library's warning is a debugging message, not a line of its own on stderr
+    warnings = logging.getLogger("py.warnings")
+    warnings.handlers = [h for h in LOG.handlers if isinstance(h, _StreamHandler)] if verbose else []
+    warnings.propagate = False
+    warnings.setLevel(logging.WARNING if verbose else logging.CRITICAL + 1)
 
 
 #: The signal that stopped the run, if any: checked after imports (a library's import may swallow the interrupt).
@@ -236,6 +241,11 @@ def check_stopped() -> None:
     """Raise KeyboardInterrupt if a stop signal arrived and something swallowed it."""
     if _STOPPED:
         raise KeyboardInterrupt(f"signal {_STOPPED[0]}")
+
+
+def _one_line(message: str) -> str:
+    """A message as one line: a library's multi-line text joined with '; '."""
+    return "; ".join(line.strip() for line in message.strip().splitlines() if line.strip())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -269,14 +279,14 @@ def _main(argv: Sequence[str] | None) -> int:
         commands.run(args.command, args)
         check_stopped()
     except RaysError as error:
-        print(f"rays-vfx: error: {error}", file=sys.stderr)
+        print(f"rays-vfx: error: {_one_line(str(error))}", file=sys.stderr)
         return error.exit_code
     except KeyboardInterrupt:
         raise
     except Exception as error:  # a bug, not bad input: say so in one line unless debugging
         if os.environ.get("RAYS_DEBUG"):
             raise
-        message = " ".join(str(error).split())
+        message = _one_line(str(error))
         print(f"rays-vfx: internal error: {type(error).__name__}: {message} (set RAYS_DEBUG=1 for a traceback)",
               file=sys.stderr)  # fmt: skip
         return EXIT_INTERNAL

@@ -37,6 +37,8 @@ class Param:
     open_minimum: bool = False
     allow_inf: bool = False
     choices: tuple[str, ...] | None = None
+    #: Values inside the range that are still refused (an aperture of 1 or 2 blades).
+    excluded: tuple[float, ...] = ()
     usd: str | None = None
     header: str | None = None
 
@@ -72,7 +74,7 @@ class Param:
             raise InputError(f"{where}: must be a finite number{self._range_text()}, got {value!r}")
         low_ok = self.minimum is None or (number > self.minimum if self.open_minimum else number >= self.minimum)
         high_ok = self.maximum is None or number <= self.maximum or (self.allow_inf and number == math.inf)
-        if not (low_ok and high_ok):
+        if not (low_ok and high_ok) or number in self.excluded:
             raise InputError(f"{where}: must be{self._range_text()}, got {value!r}")
         if self.kind is float and number != 0 and abs(number) < 1e-30:  # denormals and their neighbours
             raise InputError(f"{where}: {value!r} is too small to be meant{self._range_text()}")
@@ -80,6 +82,9 @@ class Param:
 
     def _range_text(self) -> str:
         unit = f" {self.unit}" if self.unit else ""
+        if self.excluded:
+            refused = ", ".join(f"{v:g}" for v in self.excluded)
+            return f" in [{self.minimum:g}, {self.maximum:g}]{unit} but not {refused}"
         if self.minimum is not None and self.maximum is not None:
             low = "(" if self.open_minimum else "["
             return f" in {low}{self.minimum:g}, {self.maximum:g}]{unit}"
@@ -138,7 +143,7 @@ LENS = (
     _p("sensor_width_mm", "--sensor-width-mm", float, 36.0, "mm",
        "film-back width of the camera that rendered the frame", 0.1, 1000, usd="horizontalAperture",
        header="rays:sensorWidthMm"),
-    _p("blades", "--blades", int, 0, "", "aperture blades (0: circular, else 3 or more)", 0, 64,
+    _p("blades", "--blades", int, 0, "", "aperture blades (0: circular, else 3 or more)", 0, 64, excluded=(1, 2),
        usd="rays:lens:apertureBlades", header="rays:apertureBlades"),
     _p("blade_rotation_deg", "--blade-rotation-deg", float, 0.0, "deg",
        "rotation of the polygonal aperture, counter-clockwise", -3600, 3600, usd="rays:lens:bladeRotationDeg",

@@ -126,7 +126,7 @@ class ColorPipeline:
                     self.linear_space, self.display, self.view, OCIO.TRANSFORM_DIR_FORWARD
                 )
                 self.to_display = processor.getDefaultCPUProcessor()
-            except OCIO.Exception as error:
+            except (OCIO.Exception, OCIO.ExceptionMissingFile) as error:
                 message = " ".join(str(error).split())
                 raise InputError(
                     f"OCIO: no transform {self.linear_space} → {self.display}/{self.view}: {message}"
@@ -161,7 +161,7 @@ class ColorPipeline:
     def _processor(self, source: str, target: str):
         try:
             return self.config.getProcessor(source, target).getDefaultCPUProcessor()
-        except OCIO.Exception as error:  # a missing LUT file, a broken transform
+        except (OCIO.Exception, OCIO.ExceptionMissingFile) as error:  # a missing LUT file, a broken transform
             message = " ".join(str(error).split())
             raise InputError(f"OCIO: no transform {source} → {target} in {self.config_name}: {message}") from None
 

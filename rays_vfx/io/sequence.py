@@ -1,5 +1,7 @@
-"""Frame patterns and ranges (fileseq): ``####`` (one digit per #, as Nuke), ``%04d`` and ``$F4``; ranges like
-``1001-1096``, ``1001-1096x2`` or ``1,5,10-12``. A path without a pattern is a still that serves every frame."""
+"""Frame patterns and ranges (fileseq): ``####`` (one digit per #, as Nuke; fileseq's and oiiotool's default is
+four digits per #), ``%04d`` and ``$F4``; ranges like ``1001-1096``, ``1001-1096x2`` (every second frame) or
+``1,5,10-12``. A path without a pattern is a still that serves every frame. Anything else in a range (a space, a
+``:``, letters) is an error rather than a guess."""
 
 from __future__ import annotations
 
@@ -14,6 +16,8 @@ from rays_vfx.errors import InputError
 MAX_FRAMES = 1_000_000
 
 _PLACEHOLDER = re.compile(r"#+|@+|%0?\d*d|\$F\d*")
+_RANGE_ITEM = r"-?\d+(?:--?\d+(?:x[1-9]\d*)?)?"
+_RANGE = re.compile(rf"{_RANGE_ITEM}(?:,{_RANGE_ITEM})*")
 
 
 def is_sequence(pattern: str) -> bool:
@@ -38,6 +42,10 @@ def frame_path(pattern: str, frame: int) -> Path:
 
 def parse_frames(text: str) -> list[int]:
     """Frame numbers of a range expression, in order."""
+    if not _RANGE.fullmatch(str(text).strip()):
+        hint = " (every second frame is 1001-1010x2)" if ":" in str(text) else ""
+        raise InputError(f"bad frame range {text!r}: expected frames like 1001, 1001-1096, 1001-1096x2 or "
+                         f"1,5,10-12{hint}")  # fmt: skip
     try:
         frame_set = fileseq.FrameSet(str(text).strip())
         if len(frame_set) > MAX_FRAMES:

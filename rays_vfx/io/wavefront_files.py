@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from rays_vfx import params
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.presets import presets as all_presets
 from rays_vfx.optics.wavefront import MAX_ZERNIKE_ORDER, Wavefront, fit_slopes
@@ -58,18 +59,28 @@ def load_wavefront(spec: str | Path) -> tuple[Wavefront, str]:
     return _from_entry(entry, str(path)), str(path)
 
 
+#: How each numeric field of a wavefront or Shack-Hartmann file is checked (declarations in rays_vfx.params).
+_FIELDS = {"pupil_diameter_mm": "measured_pupil_mm", "wavelength_nm": "measurement_wavelength_nm"}
+_LENSLET_FOCAL_MM = (0.01, 1000.0)
+
+
 def _number(entry: dict[str, Any], key: str, where: str, *, required: bool = True) -> float | None:
     value = entry.get(key)
     if value is None:
         if required:
             raise InputError(f"{where}: missing '{key}'")
         return None
+    if isinstance(value, bool) or not isinstance(value, int | float | str):
+        raise InputError(f"{where}: '{key}' must be a number, got {value!r}")
+    if key in _FIELDS:
+        return float(params.check(_FIELDS[key], value, f"{where}: '{key}'"))
     try:
         number = float(value)
     except (TypeError, ValueError):
         raise InputError(f"{where}: '{key}' must be a number, got {value!r}") from None
-    if not math.isfinite(number) or number <= 0:
-        raise InputError(f"{where}: '{key}' must be positive and finite, got {value!r}")
+    low, high = _LENSLET_FOCAL_MM
+    if not (math.isfinite(number) and low <= number <= high):
+        raise InputError(f"{where}: '{key}' must be in [{low:g}, {high:g}], got {value!r}")
     return number
 
 

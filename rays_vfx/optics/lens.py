@@ -51,8 +51,6 @@ class ThinLens:
                 f"lens: focus_distance_m={self.focus_distance_m} is inside the focal length "
                 f"({self.focal_length_mm} mm): such a lens cannot focus there"
             )
-        if self.blades in (1, 2):
-            raise InputError(f"lens: blades must be 0 (circular) or >= 3, got {self.blades}")
 
     @property
     def aperture_diameter_mm(self) -> float:

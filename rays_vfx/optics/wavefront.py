@@ -19,6 +19,8 @@ from rays_vfx.optics.zernike import radial_monomial_matrix, weighted_gradient, z
 #: Highest Zernike radial order accepted, and the number of terms up to it.
 MAX_ZERNIKE_ORDER = 20
 MAX_TERMS = (MAX_ZERNIKE_ORDER + 1) * (MAX_ZERNIKE_ORDER + 2) // 2
+#: Largest coefficient accepted, µm (a keratoconic eye's coma is a few µm; 1 mm of wavefront is no eye or lens).
+MAX_COEFFICIENT_UM = 1000.0
 
 
 @dataclass(frozen=True)
@@ -58,8 +60,10 @@ class Wavefront:
                 )
             if n < 0 or abs(m) > n or (n - m) % 2:
                 raise InputError(f"wavefront {self.source}: invalid Zernike (n, m) = ({n}, {m})")
-            if not np.isfinite(value):
-                raise InputError(f"wavefront {self.source}: coefficient ({n}, {m}) is {value}")
+            if not (np.isfinite(value) and abs(value) <= MAX_COEFFICIENT_UM):
+                raise InputError(
+                    f"wavefront {self.source}: coefficient ({n}, {m}) is {value} µm, beyond ±{MAX_COEFFICIENT_UM:g}"
+                )
 
     def __hash__(self) -> int:  # the coefficients are a mapping: hash its items (banks are cached by optics)
         return hash((tuple(sorted(self.coefficients_um.items())), self.pupil_diameter_mm, self.wavelength_nm))

@@ -24,7 +24,7 @@ from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
 from rays_vfx.render.convolve import SpectrumCache
 
 #: Seconds to reach a scheduler (TCP connect and Dask handshake), and to wait for the first worker.
-CONNECT_TIMEOUT_S = 10.0
+CONNECT_TIMEOUT_S = 4.0
 _ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
 
 

@@ -16,6 +16,7 @@ Relative paths in parameters named ``path`` or ``usd`` are resolved against the 
 
 from __future__ import annotations
 
+import graphlib
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -23,9 +24,12 @@ from pathlib import Path
 from typing import Any
 
 from rays_vfx.errors import InputError
+from rays_vfx.io.paths import refuse_overwriting_inputs
 from rays_vfx.pipeline.node import Node, discover_nodes
 
 SCHEMA = "rays_vfx.Graph.1"
+#: Most nodes in one graph.
+MAX_NODES = 10_000
 
 
 @dataclass
@@ -37,31 +41,39 @@ class Graph:
     outputs: list[str]
 
     def order(self) -> list[str]:
-        """Nodes upstream first; a cycle or a dangling input is an error naming the node."""
-        done: list[str] = []
-        visiting: set[str] = set()
-
-        def visit(name: str) -> None:
-            if name in done:
-                return
-            if name in visiting:
-                raise InputError(f"graph: cycle through node '{name}'")
-            if name not in self.nodes:
-                raise InputError(f"graph: unknown node '{name}'")
-            visiting.add(name)
-            for upstream in self.wiring.get(name, {}).values():
-                visit(upstream)
-            visiting.discard(name)
-            done.append(name)
-
+        """Nodes upstream first (graphlib's topological sort); a cycle or a dangling input is an error naming the
+        node."""
+        for name, wiring in self.wiring.items():
+            for plug, upstream in wiring.items():
+                if upstream not in self.nodes:
+                    raise InputError(f"graph: node '{name}' input '{plug}' names unknown node '{upstream}'")
         for name in self.outputs:
-            visit(name)
-        return done
+            if name not in self.nodes:
+                raise InputError(f"graph: unknown output node '{name}'")
+        needed, pending = set(), list(self.outputs)
+        while pending:
+            name = pending.pop()
+            if name not in needed:
+                needed.add(name)
+                pending.extend(self.wiring.get(name, {}).values())
+        sorter = graphlib.TopologicalSorter({n: set(self.wiring.get(n, {}).values()) for n in needed})
+        try:
+            return list(sorter.static_order())
+        except graphlib.CycleError as error:
+            raise InputError(f"graph: cycle through node '{error.args[1][0]}'") from None
+
+    def check_outputs(self, frames: list[int]) -> None:
+        """Refuse a graph whose nodes would write over a file its nodes read (at any of ``frames``)."""
+        order = self.order()
+        reads = [path for name in order for frame in frames for path in self.nodes[name].reads(frame)]
+        writes = [path for name in order for frame in frames for path in self.nodes[name].writes(frame)]
+        refuse_overwriting_inputs(reads, writes)
 
     def run(self, frames: list[int], cache: dict[str, Any] | None = None) -> Iterator[tuple[int, dict[str, Any]]]:
         """Evaluate the graph per frame; a node whose hash was seen before reuses its cached result."""
         cache = {} if cache is None else cache
         order = self.order()
+        self.check_outputs(frames)
         for frame in frames:
             hashes: dict[str, str] = {}
             results: dict[str, Any] = {}
@@ -91,23 +103,39 @@ def load_graph(path: Path | str) -> Graph:
     types = discover_nodes()
     nodes: dict[str, Node] = {}
     wiring: dict[str, dict[str, str]] = {}
-    for name, spec in document.get("nodes", {}).items():
+    specs = document.get("nodes", {})
+    if not isinstance(specs, dict) or not specs:
+        raise InputError(f"{path}: 'nodes' must be an object of node name → node, got {type(specs).__name__}")
+    if len(specs) > MAX_NODES:
+        raise InputError(f"{path}: {len(specs)} nodes, more than {MAX_NODES}")
+    for name, spec in specs.items():
+        if not isinstance(spec, dict):
+            raise InputError(f"{path}: node '{name}' must be an object with 'type', 'params', 'inputs'")
         node_type = types.get(spec.get("type"))
         if node_type is None:
             raise InputError(f"{path}: node '{name}' has unknown type {spec.get('type')!r}; known: {sorted(types)}")
+        given, inputs = spec.get("params", {}), spec.get("inputs", {})
+        if not isinstance(given, dict) or not isinstance(inputs, dict):
+            raise InputError(f"{path}: node '{name}': 'params' and 'inputs' must be objects")
         params = {
             key: str(path.parent / value)
-            if key in ("path", "usd") and value and not Path(value).is_absolute()
+            if key in ("path", "usd") and isinstance(value, str) and value and not Path(value).is_absolute()
             else value
-            for key, value in spec.get("params", {}).items()
+            for key, value in given.items()
         }
-        nodes[name] = node_type(**params)
-        inputs = spec.get("inputs", {})
+        try:
+            nodes[name] = node_type(**params)
+        except InputError as error:
+            raise InputError(f"{path}: node '{name}': {error}") from None
         missing = set(node_type.inputs) - set(inputs)
         if missing:
             raise InputError(f"{path}: node '{name}' ({spec['type']}) needs inputs {sorted(missing)}")
+        if not all(isinstance(v, str) for v in inputs.values()):
+            raise InputError(f"{path}: node '{name}': each input names an upstream node")
         wiring[name] = dict(inputs)
     outputs = document.get("outputs") or list(nodes)[-1:]
+    if not isinstance(outputs, list) or not all(isinstance(o, str) for o in outputs):
+        raise InputError(f"{path}: 'outputs' must be a list of node names")
     graph = Graph(nodes, wiring, list(outputs))
     graph.order()
     return graph

@@ -137,12 +137,13 @@ def frame_bank(
     banks: BankCache | None = None,
     *,
     width: int | None = None,
+    where: str = "frame",
 ) -> DpsfBank:
     """Planes uniform in diopters over the frame's visible depths, anchored on the focus (a lens's focus, an
     eye's accommodation), and their kernels. A lens spaces them by blur steps, an eye by ``plane_step_diopters``.
     ``width`` is the frame's (default: ``depth_m``'s, which for deep samples is just a list of depths)."""
     width = width or depth_m.shape[1]
-    far, near = visible_range_diopters(inverse_depth(depth_m), alpha)
+    far, near = visible_range_diopters(inverse_depth(depth_m), alpha, where)
     if isinstance(optics, ThinLens):
         step = plane_step_diopters(optics, width, planes.coc_step_px)
         anchor = optics.focus_diopters
@@ -257,7 +258,7 @@ def render_file(
     depth_m = frame_depth_m(frame, optics, depth)
     color = color or pipeline_for(ColorOptions(), frame.parts[frame.layout.color[0].part].spec, out_path)
     lap("read")
-    bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks)
+    bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks, where=str(in_path))
     lap("bank")
     result = defocus(color.linearise(frame.rgba), depth_m, bank, settings, cache)
     aovs = defocus_aovs(frame, depth_m, bank, settings, cache) if aov_mode == "defocus" else {}
@@ -276,7 +277,9 @@ def render_file(
 def deep_bank(optics: FrameOptics, deep: DeepFrame, planes: PlaneOptions, banks: BankCache | None = None) -> DpsfBank:
     """The DPSF bank over a deep frame's sample depths."""
     sample_depths = deep.z[None, :]
-    return frame_bank(optics, sample_depths, np.ones_like(sample_depths), planes, banks, width=deep.width)
+    return frame_bank(
+        optics, sample_depths, np.ones_like(sample_depths), planes, banks, width=deep.width, where=str(deep.path)
+    )
 
 
 def nearest_depth(deep: DeepFrame) -> np.ndarray:

@@ -21,6 +21,7 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, ClassVar
 
+from rays_vfx import params
 from rays_vfx.errors import InputError
 
 LOG = logging.getLogger("rays_vfx.nodes")
@@ -29,12 +30,23 @@ ENTRY_POINT_GROUP = "rays_vfx.nodes"
 
 @dataclass(frozen=True)
 class Plug:
-    """A typed parameter: its type, default and documentation. ``per_frame`` plugs make the hash frame-specific."""
+    """A typed parameter: its type, default and documentation; ``check`` (value, where) → value validates it
+    (a declared parameter's range). ``per_frame`` plugs make the hash frame-specific."""
 
     type: type
     default: Any
     doc: str
     per_frame: bool = False
+    check: Callable[[Any, str], Any] | None = None
+
+    @classmethod
+    def declared(cls, name: str, **overrides: Any) -> Plug:
+        """The plug of a parameter declared in :mod:`rays_vfx.params`: its type, default, documentation and
+        range check."""
+        declared = params.param(name)
+        fields = {"type": declared.kind, "default": declared.default, "doc": declared.help_text(),
+                  "check": declared.check} | overrides  # fmt: skip
+        return cls(**fields)
 
 
 class Node:
@@ -51,12 +63,16 @@ class Node:
             raise InputError(f"{type(self).__name__}: unknown parameter(s) {sorted(unknown)}")
         self.params = {name: params.get(name, plug.default) for name, plug in self.plugs.items()}
         for name, value in self.params.items():
-            expected = self.plugs[name].type
-            if value is not None and not isinstance(value, expected):
-                if expected is float and isinstance(value, int):
-                    self.params[name] = float(value)
-                    continue
-                raise InputError(f"{type(self).__name__}.{name}: expected {expected.__name__}, got {value!r}")
+            plug = self.plugs[name]
+            where = f"{type(self).__name__}.{name}"
+            if value is None and plug.default is not None:
+                raise InputError(f"{where}: expected {plug.type.__name__}, got null")
+            if value is not None and not isinstance(value, plug.type):
+                if not (plug.type is float and isinstance(value, int) and not isinstance(value, bool)):
+                    raise InputError(f"{where}: expected {plug.type.__name__}, got {value!r}")
+                value = self.params[name] = float(value)
+            if value is not None and plug.check is not None:
+                self.params[name] = plug.check(value, where)
 
     def hash(self, frame: int, input_hashes: Mapping[str, str]) -> str:
         """Content hash of this node's output at ``frame``: type, parameters and upstream hashes; the frame only
@@ -72,6 +88,14 @@ class Node:
     def depends_on_frame(self) -> bool:
         """Whether the output changes with the frame number (by default ``frame_dependent``)."""
         return self.frame_dependent
+
+    def reads(self, frame: int) -> list[Path]:
+        """Files this node reads at ``frame`` (a graph refuses to write over any of them)."""
+        return []
+
+    def writes(self, frame: int) -> list[Path]:
+        """Files this node writes at ``frame``."""
+        return []
 
     def compute(self, inputs: Mapping[str, Any], frame: int) -> Any:  # pragma: no cover - interface
         raise NotImplementedError

@@ -23,11 +23,12 @@ def inverse_depth(depth_m: np.ndarray) -> np.ndarray:
         return (1.0 / depth_m.astype(np.float32)).astype(np.float32)
 
 
-def visible_range_diopters(diopters: np.ndarray, alpha: np.ndarray) -> tuple[float, float]:
-    """(far, near) inverse depths over the pixels that show something (alpha > 0)."""
+def visible_range_diopters(diopters: np.ndarray, alpha: np.ndarray, where: str = "frame") -> tuple[float, float]:
+    """(far, near) inverse depths over the pixels that show something (alpha > 0); ``where`` names the frame in
+    errors."""
     visible = diopters[alpha > 0]
     if visible.size == 0:
-        raise InputError("frame: every pixel is transparent (alpha = 0); nothing to defocus")
+        raise InputError(f"{where}: every pixel is transparent (alpha = 0); nothing to defocus")
     return float(visible.min()), float(visible.max())
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from rays_vfx.cli import main
+from rays_vfx.errors import RaysError
 from rays_vfx.io.exr import read_parts
 from rays_vfx.pipeline.node import Node, discover_nodes
 from rays_vfx.synthetic import card_scene
@@ -34,7 +35,19 @@ def _other_value(plug):
     if plug.type is bool:
         return not plug.default
     if plug.type in (int, float):
-        return plug.type((plug.default or 0) + 1)
+        for step in (1, 3, 0.5):  # the first different value the plug's declared range accepts
+            candidate = plug.type((plug.default or 0) + step)
+            try:
+                return plug.check(candidate, "test") if plug.check else candidate
+            except RaysError:
+                continue
+    if plug.type is str and plug.check is not None:  # a declared choice or list: another valid value
+        for candidate in ("wave", "ray", "550", "distance", "planar"):
+            try:
+                if candidate != plug.default:
+                    return plug.check(candidate, "test")
+            except RaysError:
+                continue
     return f"{plug.default or ''}-changed"
 
 
