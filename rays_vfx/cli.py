@@ -6,6 +6,7 @@ interrupt at any moment, start-up included, exits 130 cleanly.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import signal
@@ -243,6 +244,20 @@ def check_stopped() -> None:
         raise KeyboardInterrupt(f"signal {_STOPPED[0]}")
 
 
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT and SIGTERM (pending, not lost) while the block runs; they are delivered when it ends."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 def _one_line(message: str) -> str:
     """A message as one line: a library's multi-line text joined with '; '."""
     return "; ".join(line.strip() for line in message.strip().splitlines() if line.strip())
@@ -270,9 +285,11 @@ def _main(argv: Sequence[str] | None) -> int:
         return int(done.code or 0)
     _configure_logging(args.quiet, args.verbose)
     try:
-        from rays_vfx import commands
-        from rays_vfx.io.limits import apply_process_limits, check_environment
+        with _signals_held():  # a stop during the imports waits here for them (pxr's cannot be interrupted cleanly)
+            from rays_vfx import commands
+            from rays_vfx.io.limits import apply_process_limits, check_environment
 
+            commands.preload(args.command)
         check_stopped()
         check_environment()
         apply_process_limits()

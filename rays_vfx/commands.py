@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import logging
 import math
 import sys
@@ -26,6 +27,22 @@ LOG = logging.getLogger("rays_vfx")
 
 def run(command: str, args: argparse.Namespace) -> None:
     COMMANDS[command](args)
+
+
+#: Modules each command needs, imported up front (while the command line holds stop signals).
+_PRELOAD = {
+    "render": ("rays_vfx.pipeline.sequence", "rays_vfx.pipeline.shot", "rays_vfx.render.composite"),
+    "run": ("rays_vfx.pipeline.graph", "rays_vfx.pipeline.sequence", "rays_vfx.io.usd"),
+    "info": ("rays_vfx.io.color", "rays_vfx.io.deep"),
+    "dpsf": ("rays_vfx.dpsf", "rays_vfx.reports"),
+    "contact-sheet": ("rays_vfx.reports", "rays_vfx.io.exr"),
+    "compare-methods": ("rays_vfx.reports",),
+}
+
+
+def preload(command: str) -> None:
+    for module in _PRELOAD.get(command, ()):
+        importlib.import_module(module)
 
 
 def _progress(items: Iterable[Any], total: int) -> Iterator[Any]:

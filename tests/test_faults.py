@@ -92,3 +92,38 @@ def test_rerun_is_byte_identical_and_concurrent_writers_do_not_corrupt(big_frame
     writers = [start(big_frame, shared) for _ in range(2)]
     assert [w.wait(timeout=60) for w in writers] == [0, 0]
     assert shared.read_bytes() == first.read_bytes()  # whichever rename landed last, the frame is whole
+
+
+@pytest.mark.parametrize("delay_s", [0.15, 0.3, 0.5, 0.8])
+@pytest.mark.parametrize("which", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_during_start_up_exits_130_cleanly(big_frame, tmp_path, delay_s, which):
+    out = tmp_path / "out.####.exr"
+    args = [sys.executable, "-m", "rays_vfx", "render", str(big_frame), "-o", str(out), "--frames", "1-3", *LENS]
+    process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    time.sleep(delay_s)
+    process.send_signal(which)
+    code = process.wait(timeout=20)
+    err = process.stderr.read().decode().strip()
+    assert code == 130, (code, err)  # never swallowed (a library's import catching it must not let frames render)
+    assert err == "rays-vfx: interrupted"
+    assert not list(tmp_path.glob(".out*"))
+
+
+def test_a_sequence_stopped_and_rerun_equals_an_uninterrupted_one(tmp_path):
+    from tests.conftest import write_exr_parts
+
+    rgba, depth = card_scene(480, 270)
+    plate = write_exr_parts(tmp_path / "plate.exr", {None: rgbaz(rgba, depth)})
+    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
+    command = [sys.executable, "-m", "rays_vfx", "render", str(plate), "--frames", "1-12", *LENS, "-o"]
+    assert subprocess.run([*command, str(whole / "f.####.exr")], capture_output=True).returncode == 0
+    process = subprocess.Popen([*command, str(resumed / "f.####.exr")], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)  # fmt: skip
+    time.sleep(2.5)
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=20) in (0, 130)
+    assert subprocess.run([*command, str(resumed / "f.####.exr")], capture_output=True).returncode == 0
+    names = sorted(p.name for p in resumed.iterdir())
+    assert names == sorted(p.name for p in whole.iterdir()) and len(names) == 12  # no temporaries either
+    for name in names:
+        assert (resumed / name).read_bytes() == (whole / name).read_bytes()
