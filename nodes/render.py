@@ -37,7 +37,8 @@ class DPSFBank(Node):
         if plate.deep is not None:
             return deep_bank(optics, plate.deep, planes)
         depth = frame_depth_m(plate.frame, optics, plate.depth)
-        return frame_bank(optics, depth, plate.frame.rgba[..., 3], planes, where=str(plate.frame.path))
+        frame = plate.frame
+        return frame_bank(optics, depth, frame.rgba[..., 3], planes, width=frame.film.width_px, where=str(frame.path))
 
 
 class Defocus(Node):

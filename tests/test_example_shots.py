@@ -44,3 +44,12 @@ def test_room_and_chart_have_one_eye_per_patient(shots):
             assert eye.pupil_diameter_mm == pytest.approx(5.0 if patient == "Keratoconus" else 5.7)
         pre, _, _, _ = eye_at(stage.GetPrimAtPath("/Patients/PreLASIK"), 1)
         assert pre.wavefront.power_vector().M == pytest.approx(-6.0)
+
+
+@pytest.mark.parametrize("name", ["tin_toy/shot.usda", "room/room.usda", "snellen/snellen.usda"])
+def test_example_shots_pass_usds_own_validators(shots, name):
+    from pxr import Usd, UsdValidation
+
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    errors = UsdValidation.ValidationContext(validators).Validate(Usd.Stage.Open(str(shots / name)))
+    assert [e.GetMessage() for e in errors] == []

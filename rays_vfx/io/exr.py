@@ -76,13 +76,33 @@ class ChannelLayout:
 
 @dataclass(eq=False)
 class FlatFrame:
-    """A flat frame ready to render: premultiplied RGBA (H, W, 4) float32, raw depth (H, W) float32."""
+    """A flat frame ready to render: premultiplied RGBA (H, W, 4) float32, raw depth (H, W) float32, over the
+    colour part's data window.
+
+    Overscan: the camera's film back spans the *display* window; pixels of a larger data window are real image
+    beyond it. :attr:`film` gives the display window's size and where the data window starts relative to it, so
+    blur sizes (per pixel of the display width) and view directions are those of the camera."""
 
     path: Path
     parts: list[ExrPart]
     layout: ChannelLayout
     rgba: np.ndarray
     depth_raw: np.ndarray
+
+    @property
+    def film(self) -> FilmWindow:
+        spec = self.parts[self.layout.color[0].part].spec
+        return FilmWindow(spec.full_width, spec.full_height, spec.x - spec.full_x, spec.y - spec.full_y)
+
+
+@dataclass(frozen=True)
+class FilmWindow:
+    """The display window (the film back) in pixels, and the data window's origin relative to it."""
+
+    width_px: int
+    height_px: int
+    data_x_px: int = 0
+    data_y_px: int = 0
 
 
 def _open(path: Path) -> oiio.ImageInput:

@@ -78,16 +78,25 @@ class ThinLens:
 
 
 def planar_depth_from_ray_distance(
-    distance_m: np.ndarray, focal_length_mm: float, sensor_width_mm: float
+    distance_m: np.ndarray,
+    focal_length_mm: float,
+    sensor_width_mm: float,
+    *,
+    film_width_px: int | None = None,
+    film_height_px: int | None = None,
+    data_origin_px: tuple[int, int] = (0, 0),
 ) -> np.ndarray:
     """Convert a ray-distance depth pass (distance from the camera centre) to planar Z, both in metres.
 
-    Pixel (i, j) of an H×W frame looks along (x, y, f) with x = (j + ½ − W/2)·s/W on the sensor (square
-    pixels, y likewise), so z = d · f / √(x² + y² + f²).
+    Pixel (i, j) of the film's W×H display window looks along (x, y, f) with x = (j + ½ − W/2)·s/W on the sensor
+    (square pixels, y likewise), so z = d · f / √(x² + y² + f²). A data window larger than the display window
+    (overscan) starts at ``data_origin_px`` (x, y) relative to it; W and H default to the array's own size.
     """
     height, width = distance_m.shape
-    pitch_mm = sensor_width_mm / width
-    x = (np.arange(width) + 0.5 - width / 2.0) * pitch_mm
-    y = (np.arange(height) + 0.5 - height / 2.0) * pitch_mm
+    film_width = film_width_px or width
+    film_height = film_height_px or height
+    pitch_mm = sensor_width_mm / film_width
+    x = (np.arange(width) + data_origin_px[0] + 0.5 - film_width / 2.0) * pitch_mm
+    y = (np.arange(height) + data_origin_px[1] + 0.5 - film_height / 2.0) * pitch_mm
     cos_theta = focal_length_mm / np.sqrt(x[None, :] ** 2 + y[:, None] ** 2 + focal_length_mm**2)
     return (distance_m * cos_theta).astype(np.float32)

@@ -125,7 +125,10 @@ def frame_depth_m(frame: FlatFrame, optics: FrameOptics, depth: DepthOptions) ->
             if isinstance(optics, ThinLens)
             else optics.pinhole_camera_mm
         )
-        metres = planar_depth_from_ray_distance(metres, focal_mm, film_mm)
+        film = frame.film
+        metres = planar_depth_from_ray_distance(metres, focal_mm, film_mm, film_width_px=film.width_px,
+                                                film_height_px=film.height_px,
+                                                data_origin_px=(film.data_x_px, film.data_y_px))  # fmt: skip
     return metres
 
 
@@ -258,7 +261,8 @@ def render_file(
     depth_m = frame_depth_m(frame, optics, depth)
     color = color or pipeline_for(ColorOptions(), frame.parts[frame.layout.color[0].part].spec, out_path)
     lap("read")
-    bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks, where=str(in_path))
+    bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks, width=frame.film.width_px,
+                      where=str(in_path))
     lap("bank")
     result = defocus(color.linearise(frame.rgba), depth_m, bank, settings, cache)
     aovs = defocus_aovs(frame, depth_m, bank, settings, cache) if aov_mode == "defocus" else {}

@@ -153,3 +153,43 @@ def test_oiio_reads_what_we_write_as_exr(write_exr):
     inp = oiio.ImageInput.open(str(path))
     assert inp.format_name() == "openexr"
     inp.close()
+
+
+def test_overscan_blurs_per_display_width_and_keeps_both_windows(tmp_path):
+    """A 960×540 data window over an 864×486 display window: the film back spans the display window, so the
+    render equals the same pixels as a plain frame on a film back 960/864 wider, and, inside the display window,
+    the render of the frame cropped to it."""
+    import OpenImageIO as oiio
+
+    from rays_vfx.cli import main
+    from rays_vfx.io.exr import write_parts
+    from rays_vfx.quality import psnr_srgb
+    from rays_vfx.synthetic import card_scene
+
+    rgba, depth = card_scene(960, 540)
+    pixels = np.concatenate([rgba, depth[..., None]], axis=-1)
+
+    def write(path, data, *, overscan):
+        spec = oiio.ImageSpec(data.shape[1], data.shape[0], 5, oiio.FLOAT)
+        spec.channelnames = ("R", "G", "B", "A", "Z")
+        if overscan:
+            spec.x, spec.y = -48, -27
+            spec.full_x, spec.full_y, spec.full_width, spec.full_height = 0, 0, 864, 486
+        write_parts(path, [spec], [data])
+        return path
+
+    lens = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3"]
+    over = write(tmp_path / "over.exr", pixels, overscan=True)
+    plain = write(tmp_path / "plain.exr", pixels, overscan=False)
+    cropped = write(tmp_path / "cropped.exr", pixels[27:513, 48:912], overscan=False)
+    assert main(["render", str(over), "-o", str(tmp_path / "over_dof.exr"), *lens]) == 0
+    assert main(["render", str(plain), "-o", str(tmp_path / "wide_dof.exr"), *lens,
+                 "--sensor-width-mm", str(36 * 960 / 864)]) == 0  # fmt: skip
+    assert main(["render", str(cropped), "-o", str(tmp_path / "crop_dof.exr"), *lens]) == 0
+    (result,), (wide,), (crop,) = (read_parts(tmp_path / f"{n}_dof.exr") for n in ("over", "wide", "crop"))
+    spec = result.spec
+    assert (spec.x, spec.y, spec.width, spec.height) == (-48, -27, 960, 540)
+    assert (spec.full_x, spec.full_y, spec.full_width, spec.full_height) == (0, 0, 864, 486)
+    assert np.allclose(result.pixels[..., :4], wide.pixels[..., :4], atol=1e-5)
+    inner = (slice(27 + 60, 513 - 60), slice(48 + 60, 912 - 60))  # away from the cropped frame's border
+    assert psnr_srgb(result.pixels[inner], crop.pixels[60:-60, 60:-60]) > 50

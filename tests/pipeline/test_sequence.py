@@ -135,3 +135,65 @@ def test_rerun_resumes_skipping_complete_frames_and_redoing_the_rest(tmp_path, w
     assert [status for _, status, _ in render_sequence(job(2.5, overwrite=True))] == ["rendered"] * 3
     (part,) = read_parts(tmp_path / "out" / "f.0001.exr")
     assert len(part.spec.getattribute("rays:inputHash")) == 40 and part.spec.getattribute("rays:software")
+
+
+def test_a_shot_sublayering_its_camera_from_an_asset_folder_renders(tmp_path, write_exr):
+    """The usual production layout: shots/sq010/sh0010/shot.usda sublayers ../../../assets/cam.usda."""
+    from pxr import Sdf
+
+    assets = tmp_path / "assets"
+    assets.mkdir()
+    camera_stage = Usd.Stage.CreateNew(str(assets / "cam.usda"))
+    author_camera(camera_stage, "/World/Cam", focal_length_mm=50, horizontal_aperture_mm=36,
+                  vertical_aperture_mm=20.25, f_number=2, focus_distance_m={1: 2.0, 3: 4.0})  # fmt: skip
+    camera_stage.GetRootLayer().Save()
+    shot_dir = tmp_path / "shots" / "sq010" / "sh0010"
+    shot_dir.mkdir(parents=True)
+    rgba, depth = card_scene(64, 36)
+    write_exr("plate.exr", rgbaz(rgba, depth))
+    layer = Sdf.Layer.CreateNew(str(shot_dir / "shot.usda"))
+    layer.subLayerPaths.append("../../../assets/cam.usda")
+    layer.Save()
+    out = tmp_path / "out" / "f.####.exr"
+    assert main(["render", "--usd", str(shot_dir / "shot.usda"), str(tmp_path / "plate.exr"), "-o", str(out),
+                 "--frames", "1-3", "--fstop", "4"]) == 0  # fmt: skip
+    (part,) = read_parts(frame_path(str(out), 2))
+    assert part.spec.getattribute("rays:usdStage") == str((shot_dir / "shot.usda").resolve())
+    assert part.spec.getattribute("rays:usdCamera") == "/World/Cam"
+    assert part.spec.getattribute("rays:usdTimeCode") == pytest.approx(2.0)
+    assert part.spec.getattribute("rays:focusDistanceM") == pytest.approx(3.0)
+    assert part.spec.getattribute("rays:fNumber") == pytest.approx(4.0)  # the flag overrides the stage's 2
+    assert part.spec.getattribute("rays:overrides") == "--fstop=4.0"
+
+
+def test_a_sequence_logged_to_a_file_has_one_plain_line_per_frame(tmp_path, write_exr):
+    import subprocess
+    import sys
+
+    rgba, depth = card_scene(64, 36)
+    plate = write_exr("plate.exr", rgbaz(rgba, depth))
+    log = tmp_path / "farm.log"
+    with open(log, "wb") as stream:
+        code = subprocess.run([sys.executable, "-m", "rays_vfx", "render", str(plate), "-o",
+                               str(tmp_path / "o.####.exr"), "--frames", "1-3", "--focal-length-mm", "50", "--fstop",
+                               "2", "--focus-distance-m", "3"], stdout=stream, stderr=stream).returncode  # fmt: skip
+    text = log.read_bytes()
+    assert code == 0 and b"\r" not in text and b"\x1b" not in text
+    assert text.decode().count("planes,") == 3
+    assert subprocess.run([sys.executable, "-m", "rays_vfx", "-q", "render", str(plate), "-o",
+                           str(tmp_path / "q.####.exr"), "--frames", "1-3", "--focal-length-mm", "50", "--fstop", "2",
+                           "--focus-distance-m", "3"], capture_output=True).stdout == b""  # fmt: skip
+
+
+def test_help_is_quick_shows_examples_and_exit_codes():
+    import subprocess
+    import sys
+    import time
+
+    start = time.perf_counter()
+    result = subprocess.run([sys.executable, "-m", "rays_vfx", "render", "--help"], capture_output=True, text=True)
+    elapsed = time.perf_counter() - start
+    assert result.returncode == 0 and "examples:" in result.stdout and "exit codes:" in result.stdout
+    text = " ".join(result.stdout.split())  # argparse wraps lines
+    assert "RAYS_MEMORY_BUDGET_MB" in text and "(default: 1.5)" in text and "--anamorphic-squeeze" in text
+    assert elapsed < 1.0  # about 0.1 s here; the interpreter's own start is most of it
