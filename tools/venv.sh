@@ -1,23 +1,24 @@
 #!/usr/bin/env bash
-# Make (or refresh) the project's virtual environment in .venv with Python 3.11 and the pinned dependencies.
+# Make (or refresh) the project's virtual environment in .venv with Python 3.11 (the version tested; any
+# Python >= 3.11 with PYTHON=...) and the exact versions of constraints.txt.
 # Usage: tools/venv.sh [extra]   e.g. tools/venv.sh test   -> pip install -e '.[test]'
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extra="${1:-}"
 python="${PYTHON:-}"
 if [ -z "$python" ]; then
-  for candidate in python3.11 python3; do
-    if command -v "$candidate" >/dev/null 2>&1 && "$candidate" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+  for candidate in python3.11 python3.12 python3.13 python3; do
+    if command -v "$candidate" >/dev/null 2>&1 && "$candidate" -c 'import sys; sys.exit(sys.version_info[:2] < (3, 11))'; then
       python="$candidate"; break
     fi
   done
 fi
-[ -n "$python" ] || { echo "rays_vfx needs Python 3.11 (set PYTHON=/path/to/python3.11)" >&2; exit 1; }
-stamp=".venv/.installed-$(cat pyproject.toml | sha1sum | cut -c1-12)${extra:+-$extra}"
+[ -n "$python" ] || { echo "rays_vfx needs Python >= 3.11 (set PYTHON=/path/to/python3)" >&2; exit 1; }
+stamp=".venv/.installed-$(cat pyproject.toml constraints.txt | sha1sum | cut -c1-12)${extra:+-$extra}"
 if [ ! -f "$stamp" ]; then
   [ -x .venv/bin/python ] || "$python" -m venv .venv
   .venv/bin/python -m pip install --quiet --upgrade pip
-  .venv/bin/python -m pip install --quiet -e ".${extra:+[$extra]}"
+  .venv/bin/python -m pip install --quiet -c constraints.txt -e ".${extra:+[$extra]}"
   rm -f .venv/.installed-*
   touch "$stamp"
 fi

@@ -38,7 +38,7 @@ from rays_vfx.optics.eye import Eye
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.optics.wavefront import Wavefront
 from rays_vfx.optics.zernike import nm_from_ansi, nm_from_noll
-from usd_schemas import PLUGIN_DIR
+from rays_vfx.usd_schemas import PLUGIN_DIR
 
 RAYS_SCHEMAS = ("RaysEyeAPI", "RaysLensAPI", "RaysShotAPI")
 

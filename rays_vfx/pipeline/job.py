@@ -261,8 +261,7 @@ def render_file(
     depth_m = frame_depth_m(frame, optics, depth)
     color = color or pipeline_for(ColorOptions(), frame.parts[frame.layout.color[0].part].spec, out_path)
     lap("read")
-    bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks, width=frame.film.width_px,
-                      where=str(in_path))
+    bank = frame_bank(optics, depth_m, frame.rgba[..., 3], planes, banks, width=frame.film.width_px, where=str(in_path))
     lap("bank")
     result = defocus(color.linearise(frame.rgba), depth_m, bank, settings, cache)
     aovs = defocus_aovs(frame, depth_m, bank, settings, cache) if aov_mode == "defocus" else {}

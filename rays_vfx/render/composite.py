@@ -22,7 +22,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
@@ -46,6 +45,7 @@ from rays_vfx.render.fused import (
     push_level,
     split_layer,
 )
+from rays_vfx.render.opencv import cv2
 from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
 
 #: Smallest kernel radius kept when a wide kernel is applied at reduced resolution (perf_limits.md §2b: 8 px keeps

@@ -11,12 +11,12 @@ import math
 from collections import OrderedDict
 from collections.abc import Hashable, Sequence
 
-import cv2
 import numpy as np
 import scipy.fft
 
 from rays_vfx.fft import FFT_WORKERS, next_smooth_size
 from rays_vfx.render.fused import multiply_add, pad_planar
+from rays_vfx.render.opencv import cv2
 
 #: Kernels up to this radius are applied directly (cv2.filter2D), larger ones by FFT. Two-term windows measured
 #: here (2026-12-14), direct against FFT at r = 5: 259 against 667 ms at 1856×4096, 26 against 33 ms at 464×960,

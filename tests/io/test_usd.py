@@ -7,7 +7,7 @@ from pxr import Sdf, Usd, UsdGeom
 
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.usd import author_camera, camera_sample, eye_at, find_camera, find_shot, open_stage, shot_settings
-from usd_schemas import PLUGIN_DIR
+from rays_vfx.usd_schemas import PLUGIN_DIR
 
 
 def camera_stage(path, *, meters_per_unit, focal_mm=50.0, aperture_mm=36.0, f_stop=2.8, focus_m=3.0, keys=None):

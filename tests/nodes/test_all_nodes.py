@@ -64,7 +64,7 @@ def test_hash_changes_with_every_plug(name):
 def test_broken_plugins_are_logged_and_skipped(tmp_path, monkeypatch, caplog):
     manifest = tmp_path / "manifest.json"
     manifest.write_text(json.dumps({"nodes": {"Broken": "no_such_module:Node", "NotANode": "json:dumps",
-                                              "Extra": "nodes.read:Read"}}))  # fmt: skip
+                                              "Extra": "rays_vfx.nodes.read:Read"}}))  # fmt: skip
     monkeypatch.setenv("RAYS_NODE_MANIFESTS", f"{manifest}:{tmp_path / 'missing.json'}")
     with caplog.at_level(logging.WARNING, logger="rays_vfx.nodes"):
         found = discover_nodes()

@@ -148,13 +148,28 @@ def test_multiply_add_accumulates_spectra(kernel_channels):
     np.testing.assert_allclose(total, expected, rtol=1e-6)
 
 
-def test_compiles_without_a_writable_cache(monkeypatch):
-    from numba.core import caching
-
-    monkeypatch.setattr(caching.CacheImpl, "_locator_classes", [])  # numba finds nowhere to cache
+def test_compiles_without_a_writable_cache(monkeypatch, tmp_path):
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    monkeypatch.setenv("RAYS_CACHE_DIR", str(blocked))  # a file where the folder should be: nowhere to cache
 
     def add_one(x):
         return x + 1
 
     compiled = fused._compiler(parallel=False)(add_one)
     assert compiled(np.float32(1)) == 2 and compiled._cache.__class__.__name__ == "NullCache"
+
+
+def test_compiled_passes_are_cached_in_the_users_cache_folder_not_the_package(monkeypatch, tmp_path):
+    monkeypatch.setenv("RAYS_CACHE_DIR", str(tmp_path))
+
+    def add_two(x):
+        return x + 2
+
+    compiled = fused._compiler(parallel=False)(add_two)
+    assert compiled(np.float32(1)) == 3
+    assert list((tmp_path / "numba").rglob("*.nbi"))
+    assert fused.cache_folder() == tmp_path / "numba"
+    monkeypatch.delenv("RAYS_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert fused.cache_folder() == tmp_path / "xdg" / "rays_vfx" / "numba"
