@@ -30,7 +30,7 @@ import numpy as np
 
 def _frame(width: int, height: int, f_number: float, planes: int):
     from rays_vfx.optics.lens import ThinLens
-    from rays_vfx.pipeline.job import PlaneOptions, frame_bank
+    from rays_vfx.pipeline.frame import PlaneOptions, frame_bank
     from rays_vfx.synthetic import card_scene
 
     lens = ThinLens(50.0, f_number, 3.0, 36.0)

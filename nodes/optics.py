@@ -1,66 +1,93 @@
-"""Camera and Eye: the optics of a frame, from parameters or a USD stage."""
+"""Camera and Eye: the optics of a frame, from their parameters or a USD stage at the frame's time code."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 from typing import Any
 
 from rays_vfx import params
-from rays_vfx.io.usd import camera_sample, eye_at, find_camera, open_stage
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.eye import Eye as EyeModel
 from rays_vfx.optics.eye import EyeView
 from rays_vfx.optics.lens import ThinLens
+from rays_vfx.pipeline.frame import FrameOptics
 from rays_vfx.pipeline.node import Node, Plug
+from rays_vfx.pipeline.shot import parse_overrides, usd_optics
+
+#: Plugs of a USD-driven optics node.
+USD_PLUGS = {
+    "usd": Plug(str, "", "USD stage holding the camera; empty uses the parameters below"),
+    "camera": Plug(str, "", "camera prim path"),
+    "time_code_offset": Plug(float, 0.0, "USD time code = frame + offset"),
+    "usd_allowed_roots": Plug(str, "", "strict mode: folders USD layers may come from (os.pathsep-separated)"),
+    "overrides": Plug(str, "", "JSON object of parameter → value replacing the stage's on every frame"),
+}
 
 
-class Camera(Node):
-    """A thin lens: from a USD camera at the frame's time code when ``usd`` is set (None for fStop = 0), else from
-    the lens parameters."""
+class _Optics(Node):
+    """Shared behaviour: a USD stage makes the optics time-sampled; the hash is the optics' own value."""
 
-    plugs = {
-        "usd": Plug(str, "", "USD stage holding the camera; empty uses the parameters below"),
-        "camera": Plug(str, "", "camera prim path (empty: the only camera)"),
-    } | {p.name: Plug.declared(p.name) for p in params.LENS}
-
-    def depends_on_frame(self) -> bool:  # only a USD camera is time-sampled
+    def depends_on_frame(self) -> bool:  # only a USD stage is time-sampled
         return bool(self.params["usd"])
 
-    def compute(self, inputs: dict[str, Any], frame: int) -> ThinLens | None:
+    def hash(self, frame: int, input_hashes) -> str:  # the optics by value: a stage edit that changes them counts
+        if not self.params["usd"]:
+            return super().hash(frame, input_hashes)  # the parameters are the optics
+        optics = self.compute({}, frame)
+        identity = f"{optics.optics!r}|{sorted(optics.header.items())}"
+        return f"{super().hash(frame, input_hashes)}:{hashlib.sha1(identity.encode()).hexdigest()}"
+
+    def _from_usd(self, frame: int, eye: str = "") -> FrameOptics:
         p = self.params
-        if p["usd"]:
-            stage = open_stage(p["usd"])
-            return camera_sample(find_camera(stage, p["camera"] or None), frame).lens()
-        return ThinLens(**{declared.name: p[declared.name] for declared in params.LENS})
+        where = f"{type(self).__name__}.overrides"
+        return usd_optics(p["usd"], camera=p["camera"], eye=eye, time_code=frame + p["time_code_offset"],
+                          overrides=parse_overrides(p["overrides"], where),
+                          allowed_roots=p["usd_allowed_roots"] or None)  # fmt: skip
+
+    def reads(self, frame: int):
+        from pathlib import Path
+
+        return [Path(self.params["usd"])] if self.params["usd"] else []
 
 
-class Eye(Node):
-    """A viewer's eye: a preset or wavefront file (or a USD prim with RaysEyeAPI) seeing the frame's field of
-    view."""
+class Camera(_Optics):
+    """A thin lens: from a USD camera at the frame's time code when ``usd`` is set (no optics for fStop = 0),
+    else from the lens parameters."""
 
-    plugs = {
-        "eye": Plug(str, "aberration_free", "preset name or wavefront file"),
-        "usd": Plug(str, "", "USD stage holding an eye prim (overrides 'eye')"),
+    plugs = USD_PLUGS | {p.name: Plug.declared(p.name) for p in params.LENS}
+
+    def compute(self, inputs: dict[str, Any], frame: int) -> FrameOptics:
+        if self.params["usd"]:
+            return self._from_usd(frame)
+        return FrameOptics(ThinLens(**{p.name: self.params[p.name] for p in params.LENS}))
+
+
+class Eye(_Optics):
+    """A viewer's eye: a preset or wavefront file seeing the frame's field of view, or the RaysEyeAPI prim
+    ``eye_prim`` of a USD stage seeing through its camera."""
+
+    plugs = USD_PLUGS | {
         "eye_prim": Plug(str, "", "prim with RaysEyeAPI in 'usd'"),
-        "pupil_mm": Plug.declared("pupil_mm", default=5.0),
+        "eye": Plug(str, "aberration_free", "preset name or wavefront file"),
+        "pupil_mm": Plug(float, None, "simulation pupil (mm); None: the measured one"),
         "focus_distance_m": Plug.declared("focus_distance_m", default=2.0, doc="accommodation distance (m)"),
         "fov_deg": Plug.declared("fov_deg", default=46.0),
         "method": Plug.declared("method"),
         "wavelengths_nm": Plug.declared("wavelengths_nm"),
         "plane_step_d": Plug.declared("plane_step_d"),
+        "no_lca": Plug.declared("no_lca"),
+        "no_sce": Plug.declared("no_sce"),
     }
 
-    def depends_on_frame(self) -> bool:  # only a USD eye's accommodation is time-sampled
-        return bool(self.params["usd"])
-
-    def compute(self, inputs: dict[str, Any], frame: int) -> EyeView:
+    def compute(self, inputs: dict[str, Any], frame: int) -> FrameOptics:
         p = self.params
-        wavelengths = params.wavelengths(p["wavelengths_nm"], "Eye.wavelengths_nm")
         if p["usd"]:
-            stage = open_stage(p["usd"])
-            seen, wavelengths, method, description = eye_at(stage.GetPrimAtPath(p["eye_prim"]), frame)
-            return EyeView(seen, p["fov_deg"], method, wavelengths, p["plane_step_d"], description)
+            return self._from_usd(frame, p["eye_prim"])
         wavefront, description = load_wavefront(p["eye"])
+        pupil = params.check("pupil_mm", p["pupil_mm"], "Eye.pupil_mm") if p["pupil_mm"] else None
         focus = math.inf if p["focus_distance_m"] <= 0 else p["focus_distance_m"]
-        seen = EyeModel(wavefront, p["pupil_mm"], focus, wavefront.wavelength_nm or 555.0)
-        return EyeView(seen, p["fov_deg"], p["method"], wavelengths, p["plane_step_d"], description)
+        seen = EyeModel(wavefront, pupil or wavefront.pupil_diameter_mm, focus, wavefront.wavelength_nm or 555.0,
+                        not p["no_lca"], not p["no_sce"])  # fmt: skip
+        wavelengths = params.wavelengths(p["wavelengths_nm"], "Eye.wavelengths_nm")
+        return FrameOptics(EyeView(seen, p["fov_deg"], p["method"], wavelengths, p["plane_step_d"], description))

@@ -1,35 +1,29 @@
-"""Read: an EXR frame (or a still) with its depth options."""
+"""Read: an EXR frame (or a still), flat or deep, with its channel and depth options."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rays_vfx.io.deep import DeepFrame, is_deep, read_deep
-from rays_vfx.io.exr import FlatFrame, read_flat
+from rays_vfx.errors import InputError
+from rays_vfx.io.deep import is_deep, read_deep
+from rays_vfx.io.exr import header_of, read_flat
+from rays_vfx.io.hashing import file_sha1
 from rays_vfx.io.sequence import frame_path, is_sequence
-from rays_vfx.pipeline.job import DepthOptions
+from rays_vfx.pipeline.frame import DepthOptions, Plate
 from rays_vfx.pipeline.node import Node, Plug
-
-
-@dataclass(frozen=True)
-class Plate:
-    """A read frame (flat, or deep with ``frame`` None) and how to read its depth."""
-
-    frame: FlatFrame | None
-    depth: DepthOptions
-    deep: DeepFrame | None = None
 
 
 class Read(Node):
     """Read a sharp scene-linear EXR with depth, flat or deep; the path may be a frame pattern (####, %04d, $F4)
-    or a still."""
+    or a still. Its hash covers the file's bytes, so a changed input renders again."""
 
     plugs = {
         "path": Plug(str, "", "EXR file or frame pattern"),
         "rgba_layer": Plug(str, None, "colour layer prefix; None auto-detects"),
         "depth_channel": Plug(str, None, "depth channel name; None auto-detects"),
+        "rgba_part": Plug(str, None, "part holding the colour (multi-part EXR); None auto-detects"),
+        "depth_part": Plug(str, None, "part holding the depth (multi-part EXR); None auto-detects"),
         "depth_kind": Plug.declared("depth_kind"),
         "depth_unit_m": Plug.declared("depth_unit_m"),
     }
@@ -40,16 +34,21 @@ class Read(Node):
     def reads(self, frame: int) -> list[Path]:
         return [frame_path(self.params["path"], frame)]
 
-    def hash(self, frame: int, input_hashes) -> str:  # the file's identity is part of the output's
-        source = frame_path(self.params["path"], frame)
-        stamp = source.stat() if source.is_file() else None
-        base = super().hash(frame, input_hashes)
-        return f"{base}:{stamp.st_size}:{stamp.st_mtime_ns}" if stamp else base
+    def hash(self, frame: int, input_hashes) -> str:  # the file's bytes are part of the output's identity
+        return f"{super().hash(frame, input_hashes)}:{file_sha1(frame_path(self.params['path'], frame))}"
 
     def compute(self, inputs: dict[str, Any], frame: int) -> Plate:
-        path = frame_path(self.params["path"], frame)
-        depth = DepthOptions(kind=self.params["depth_kind"], unit_m=self.params["depth_unit_m"])
-        channels = {"rgba_layer": self.params["rgba_layer"], "depth_channel": self.params["depth_channel"]}
+        p = self.params
+        path = frame_path(p["path"], frame)
+        depth = DepthOptions(kind=p["depth_kind"], unit_m=p["depth_unit_m"])
+        channels = {"rgba_layer": p["rgba_layer"], "depth_channel": p["depth_channel"]}
+        digest = file_sha1(path)
         if is_deep(path):
-            return Plate(None, depth, read_deep(path, depth_unit_m=depth.unit_m, **channels))
-        return Plate(read_flat(path, **channels), depth)
+            if p["rgba_part"] or p["depth_part"]:
+                raise InputError(f"{path}: deep input is read from its first part; rgba_part/depth_part do not apply")
+            if depth.kind != "planar":
+                raise InputError(f"{path}: deep input needs planar depth (Z/ZBack), not depth kind {depth.kind}")
+            return Plate(path, depth, digest, header_of(path), deep=read_deep(path, depth_unit_m=depth.unit_m,
+                                                                              **channels))  # fmt: skip
+        flat = read_flat(path, rgba_part=p["rgba_part"], depth_part=p["depth_part"], **channels)
+        return Plate(path, depth, digest, flat.parts[flat.layout.color[0].part].spec, frame=flat)

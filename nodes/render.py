@@ -1,7 +1,10 @@
-"""DPSFBank, Defocus, ColorTransform and Write: the render steps of a graph."""
+"""ColorTransform, DPSFBank, Defocus and Write: the render steps of a graph."""
 
 from __future__ import annotations
 
+import dataclasses
+import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -9,92 +12,181 @@ import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.errors import InputError
-from rays_vfx.io.color import ColorOptions, ColorPipeline
+from rays_vfx.io import hashing
+from rays_vfx.io.color import ColorOptions, config_identity, pipeline_for
 from rays_vfx.io.exr import write_like, write_rgba_z
 from rays_vfx.io.sequence import frame_path
-from rays_vfx.pipeline.job import PlaneOptions, deep_bank, frame_bank, frame_depth_m, nearest_depth, optics_attributes
+from rays_vfx.pipeline.frame import (
+    FrameOptics,
+    FrameReport,
+    PlaneOptions,
+    Plate,
+    Rendered,
+    deep_bank,
+    defocus_aovs,
+    frame_bank,
+    frame_depth_m,
+    nearest_depth,
+    optics_header,
+    refuse_non_finite,
+    shared_banks,
+    shared_spectra,
+)
 from rays_vfx.pipeline.node import Node, Plug
+from rays_vfx.pipeline.writer import deliver
 from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.deep import defocus_deep
 
-
-class DPSFBank(Node):
-    """The DPSF bank of a frame's optics over the frame's depths (reused whenever the optics and depths hash the
-    same)."""
-
-    inputs = ("optics", "plate")
-    frame_dependent = False
-    plugs = {
-        "coc_step_px": Plug.declared("coc_step_px"),
-        "max_planes": Plug.declared("max_planes"),
-    }
-
-    def compute(self, inputs: dict[str, Any], frame: int) -> DpsfBank | None:
-        optics, plate = inputs["optics"], inputs["plate"]
-        if optics is None:
-            return None
-        planes = PlaneOptions(self.params["coc_step_px"], self.params["max_planes"])
-        if plate.deep is not None:
-            return deep_bank(optics, plate.deep, planes)
-        depth = frame_depth_m(plate.frame, optics, plate.depth)
-        frame = plate.frame
-        return frame_bank(optics, depth, frame.rgba[..., 3], planes, width=frame.film.width_px, where=str(frame.path))
+COLOR_PLUGS = {
+    "config": Plug(str, "", "OCIO config (empty: $OCIO, else ocio://studio-config-latest)"),
+    "input_colorspace": Plug(
+        str,
+        "",
+        "colourspace of the input (empty: the file's tag, its chromaticities, else "
+        "linear Rec.709, the OpenEXR default)",
+    ),  # fmt: skip
+}
 
 
-class Defocus(Node):
-    """Defocus the plate through the bank (None passes the plate through: no depth of field)."""
-
-    inputs = ("plate", "bank", "optics")
-    frame_dependent = False
-    plugs = {"fill_occluded": Plug(bool, True, "extend layers under nearer ones (occlusion compensation)")}
-
-    def compute(self, inputs: dict[str, Any], frame: int) -> np.ndarray:
-        plate, bank, optics = inputs["plate"], inputs["bank"], inputs["optics"]
-        settings = RenderSettings(fill_occluded=self.params["fill_occluded"])
-        if plate.deep is not None:
-            if bank is None:
-                raise InputError(f"{plate.deep.path}: a deep plate needs optics to be flattened (no fStop = 0)")
-            return defocus_deep(plate.deep, bank, settings)
-        if bank is None:
-            return plate.frame.rgba
-        depth = frame_depth_m(plate.frame, optics, plate.depth)
-        return defocus(plate.frame.rgba, depth, bank, settings)
+def _color_options(plugs: dict[str, Any], display: str = "", view: str = "") -> ColorOptions:
+    return ColorOptions(plugs["config"] or None, plugs["input_colorspace"] or None, display or None, view or None)
 
 
 class ColorTransform(Node):
-    """Convert premultiplied RGBA between two colorspaces of an OCIO config."""
+    """The plate's colour into scene-linear light (OpenColorIO), where the blur's physics holds: a display-encoded
+    input is converted to the config's scene_linear role; a scene-linear one is kept in its own space."""
 
-    inputs = ("image",)
+    inputs = ("plate",)
+    frame_dependent = False
+    plugs = dict(COLOR_PLUGS)
+
+    def hash(self, frame: int, input_hashes) -> str:  # the config's content, not only its name
+        return f"{super().hash(frame, input_hashes)}:{config_identity(self.params['config'] or None)}"
+
+    def compute(self, inputs: dict[str, Any], frame: int) -> Plate:
+        plate: Plate = inputs["plate"]
+        color = pipeline_for(_color_options(self.params), plate.header, "x.exr")
+        if plate.deep is not None:
+            deep = dataclasses.replace(plate.deep, rgba=color.linearise(plate.deep.rgba[None])[0])
+            return dataclasses.replace(plate, deep=deep, linear_space=color.linear_space)
+        flat = dataclasses.replace(plate.frame, rgba=color.linearise(plate.frame.rgba))
+        return dataclasses.replace(plate, frame=flat, linear_space=color.linear_space)
+
+
+class DPSFBank(Node):
+    """The DPSF bank of a frame's optics over the frame's depths (built once while optics and planes stay the
+    same: banks are cached by value)."""
+
+    inputs = ("optics", "plate")
+    frame_dependent = False
+    plugs = {"coc_step_px": Plug.declared("coc_step_px"), "max_planes": Plug.declared("max_planes")}
+
+    def compute(self, inputs: dict[str, Any], frame: int) -> DpsfBank | None:
+        optics: FrameOptics = inputs["optics"]
+        plate: Plate = inputs["plate"]
+        if optics.optics is None:
+            return None
+        planes = PlaneOptions(self.params["coc_step_px"], self.params["max_planes"])
+        if plate.deep is not None:
+            return deep_bank(optics.optics, plate.deep, planes, shared_banks())
+        depth = frame_depth_m(plate.frame, optics.optics, plate.depth)
+        width = plate.frame.film.width_px
+        return frame_bank(optics.optics, depth, plate.frame.rgba[..., 3], planes, shared_banks(), width=width,
+                          where=str(plate.path))  # fmt: skip
+
+
+class Defocus(Node):
+    """Defocus the plate through the bank (no bank passes the plate through: no depth of field). AOVs are
+    defocused with exactly the beauty's planes, weights, fill and coverage; ID and cryptomatte channels stay."""
+
+    inputs = ("plate", "bank", "optics")
     frame_dependent = False
     plugs = {
-        "config": Plug(str, "", "OCIO config (empty: $OCIO or the built-in studio config)"),
-        "source": Plug(str, "sRGB Encoded Rec.709 (sRGB)", "colorspace of the input"),
+        "fill_occluded": Plug(bool, True, "extend layers under nearer ones (occlusion compensation)"),
+        "aovs": Plug(str, "defocus", "other channels: 'defocus' (IDs/cryptomatte untouched) or 'passthrough'"),
     }
 
-    def compute(self, inputs: dict[str, Any], frame: int) -> np.ndarray:
-        options = ColorOptions(config=self.params["config"] or None, input_colorspace=self.params["source"])
-        return ColorPipeline(options, file_colorspace=None, output_path="x.exr").linearise(inputs["image"])
+    def compute(self, inputs: dict[str, Any], frame: int) -> Rendered:
+        plate: Plate = inputs["plate"]
+        bank: DpsfBank | None = inputs["bank"]
+        optics: FrameOptics = inputs["optics"]
+        if self.params["aovs"] not in ("defocus", "passthrough"):
+            raise InputError(f"Defocus.aovs: must be 'defocus' or 'passthrough', got {self.params['aovs']!r}")
+        settings = RenderSettings(fill_occluded=self.params["fill_occluded"])
+        start = time.perf_counter()
+        if plate.deep is not None:
+            if bank is None:
+                raise InputError(f"{plate.path}: a deep plate needs optics to be flattened (no fStop = 0)")
+            rgba = defocus_deep(plate.deep, bank, settings, shared_spectra())
+            result = Rendered(rgba, z=nearest_depth(plate.deep))
+        elif bank is None:
+            return Rendered(plate.frame.rgba)
+        else:
+            depth = frame_depth_m(plate.frame, optics.optics, plate.depth)
+            rgba = defocus(plate.frame.rgba, depth, bank, settings, shared_spectra())
+            aovs = {}
+            if self.params["aovs"] == "defocus":
+                aovs = defocus_aovs(plate.frame, depth, bank, settings, shared_spectra(), plate.frame.rgba[..., 3])
+            result = Rendered(rgba, aovs)
+        largest = float(max(k.shape[-1] for k in bank.kernels))
+        result.report = FrameReport(len(bank.diopters), bank.step_diopters, largest,
+                                    {"defocus": time.perf_counter() - start})  # fmt: skip
+        return result
+
+
+@dataclasses.dataclass(frozen=True)
+class Written:
+    """What a Write did: the file, whether it rendered or passed the frame through, and the render's report."""
+
+    path: Path
+    status: str
+    report: FrameReport | None
+
+    def __str__(self) -> str:
+        return str(self.path)
 
 
 class Write(Node):
-    """Write the image into the plate's channel layout (atomically), with the optics recorded in the header."""
+    """Write the image into the plate's channel layout (atomically, on the executor's background writer), colour
+    managed: EXR scene-linear and tagged, PNG/JPEG/TIFF/DPX through an OCIO display and view. The header records
+    the optics, the colour, the input's hash and ``rays:jobHash``: this node's hash, over everything upstream."""
 
     inputs = ("image", "plate", "optics", "bank")
-    plugs = {"path": Plug(str, "", "output EXR file or frame pattern")}
+    unhashed = frozenset({"path"})  # a frame moved elsewhere keeps its hash; the frame number is hashed
+    plugs = {
+        "path": Plug(str, "", "output file or frame pattern (.exr scene-linear; .png/.jpg/.tif/.dpx display)"),
+        **COLOR_PLUGS,
+        "display": Plug(str, "", "OCIO display for display-referred outputs (empty: the config's default)"),
+        "view": Plug(str, "", "OCIO view (empty: the display's default)"),
+    }
 
     def writes(self, frame: int) -> list[Path]:
         if not self.params["path"]:
             raise InputError("Write: 'path' is empty: give the output file or frame pattern")
         return [frame_path(self.params["path"], frame)]
 
-    def compute(self, inputs: dict[str, Any], frame: int) -> Path:
+    def hash(self, frame: int, input_hashes) -> str:  # the code and the config's content decide pixels too
+        extra = f"{hashing.code_identity()}:{config_identity(self.params['config'] or None)}"
+        return f"{super().hash(frame, input_hashes)}:{extra}"
+
+    def compute(self, inputs: dict[str, Any], frame: int) -> Written:
         (target,) = self.writes(frame)
-        optics, bank = inputs["optics"], inputs["bank"]
-        attributes = optics_attributes(optics, bank) if bank is not None else {"rays:method": "none"}
-        plate = inputs["plate"]
+        image: Rendered = inputs["image"]
+        plate: Plate = inputs["plate"]
+        optics: FrameOptics = inputs["optics"]
+        color = pipeline_for(_color_options(self.params, self.params["display"], self.params["view"]),
+                             plate.header, target)  # fmt: skip
+        refuse_non_finite(target, {"colour": image.rgba})
+        for ref, values in image.aovs.items():
+            source = plate.frame.parts[ref.part].pixels[..., ref.channel]  # type: ignore[union-attr,index]
+            refuse_non_finite(target, {ref.name: values[np.isfinite(source)]})  # a NaN the input had stays
+        header = optics_header(optics.optics, inputs["bank"]) | optics.header
+        header |= {"rays:color": color.describe(), "rays:inputHash": plate.input_hash}
+        header |= {"rays:jobHash": inputs["__hash__"]} if "__hash__" in inputs else {}
         if plate.deep is not None:
-            attributes["rays:deepSamples"] = len(plate.deep.z)
-            write_rgba_z(target, inputs["image"], nearest_depth(plate.deep), attributes)
+            header["rays:deepSamples"] = len(plate.deep.z)
+            write_exr = partial(write_rgba_z, target, image.rgba, image.z)
         else:
-            write_like(plate.frame, inputs["image"], target, attributes=attributes)
-        return target
+            write_exr = partial(write_like, plate.frame, image.rgba, target, channels=image.aovs)
+        deliver(partial(color.write, target, image.rgba, header, write_exr))
+        return Written(target, "rendered" if image.report else "passed through", image.report)

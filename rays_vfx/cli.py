@@ -126,10 +126,9 @@ def _parser() -> argparse.ArgumentParser:
     shot.add_argument("--frames", help="frame range, e.g. 1001-1096 or 1001-1096x2")
     shot.add_argument("--usd-allowed-roots", help="strict mode: USD layers and assets may only come from these "
                       "folders (os.pathsep-separated), however they are named")  # fmt: skip
-    farm = render.add_argument_group("scale-out (Dask distributed)")
-    farm.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://10.0.0.5:8786: frames become tasks")
-    farm.add_argument("--workers", type=_positive_int("--workers", 256),
-                      help="start a local cluster of N worker processes on loopback")  # fmt: skip
+    _farm_flags(render)
+    render.add_argument("--save-graph", type=Path, help="also write the render's node graph (JSON) here, for "
+                        "'rays-vfx run'")  # fmt: skip
     _declared(render.add_argument_group("lens (a camera)"), params.LENS, default=None)
     _eye_flags(render, required=False, defaults=False)
     params.param("fov_deg").add_to(render)
@@ -162,10 +161,13 @@ def _parser() -> argparse.ArgumentParser:
     _declared(dpsf, (params.param("near_d"), params.param("far_d"), params.param("plane_step_d")))
     dpsf.add_argument("-o", "--output", type=Path, required=True, help="bank EXR; PNGs are written beside it")
 
-    run = command("run", "run a node graph (JSON, schema rays_vfx.Graph.1) frame by frame",
-                  "example:\n  rays-vfx run comp.json --frames 1001-1048\n")  # fmt: skip
+    run = command("run", "run a node graph (JSON, schema rays_vfx.Graph.2) frame by frame, resuming like render",
+                  "example:\n  rays-vfx render shot.usda --save-graph shot.json\n"
+                  "  rays-vfx run shot.json --frames 1001-1048\n")  # fmt: skip
     run.add_argument("graph", type=Path)
-    run.add_argument("--frames", default="1", help="frame range")
+    run.add_argument("--frames", help="frame range (default: the graph's own, else 1)")
+    run.add_argument("--overwrite", action="store_true", help="render every frame (default: skip up-to-date ones)")
+    _farm_flags(run)
 
     sheet = command("contact-sheet", "a PNG of thumbnails of a frame sequence (sRGB preview)",
                     "example:\n  rays-vfx contact-sheet out.####.exr --frames 1001-1048x4 -o sheet.png\n")  # fmt: skip
@@ -186,6 +188,13 @@ def _parser() -> argparse.ArgumentParser:
     params.param("width_px").add_to(compare, default=1280)
     compare.add_argument("-o", "--output", type=Path, required=True, help="PNG")
     return parser
+
+
+def _farm_flags(parser: argparse.ArgumentParser) -> None:
+    farm = parser.add_argument_group("scale-out (Dask distributed)")
+    farm.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://10.0.0.5:8786: frames become tasks")
+    farm.add_argument("--workers", type=_positive_int("--workers", 256),
+                      help="start a local cluster of N worker processes on loopback")  # fmt: skip
 
 
 def _positive_int(flag: str, most: int):

@@ -31,8 +31,21 @@ def run(command: str, args: argparse.Namespace) -> None:
 
 #: Modules each command needs, imported up front (while the command line holds stop signals).
 _PRELOAD = {
-    "render": ("rays_vfx.pipeline.sequence", "rays_vfx.pipeline.shot", "rays_vfx.render.composite"),
-    "run": ("rays_vfx.pipeline.graph", "rays_vfx.pipeline.sequence", "rays_vfx.io.usd"),
+    "render": (
+        "rays_vfx.pipeline.executors",
+        "rays_vfx.pipeline.render_graph",
+        "rays_vfx.pipeline.shot",
+        "rays_vfx.nodes.read",
+        "rays_vfx.nodes.optics",
+        "rays_vfx.nodes.render",
+    ),
+    "run": (
+        "rays_vfx.pipeline.executors",
+        "rays_vfx.pipeline.shot",
+        "rays_vfx.nodes.read",
+        "rays_vfx.nodes.optics",
+        "rays_vfx.nodes.render",
+    ),
     "info": ("rays_vfx.io.color", "rays_vfx.io.deep"),
     "dpsf": ("rays_vfx.dpsf", "rays_vfx.reports"),
     "contact-sheet": ("rays_vfx.reports", "rays_vfx.io.exr"),
@@ -59,7 +72,7 @@ def _progress(items: Iterable[Any], total: int) -> Iterator[Any]:
 
 
 def _channels(args: argparse.Namespace):
-    from rays_vfx.pipeline.job import ChannelOptions
+    from rays_vfx.pipeline.frame import ChannelOptions
 
     return ChannelOptions(args.rgba_layer, args.depth_channel, args.rgba_part, args.depth_part)
 
@@ -120,40 +133,32 @@ def _eye_view(args: argparse.Namespace, focus_distance_m: float, fov_deg: float)
     pupil = args.pupil_mm if args.pupil_mm is not None else wavefront.pupil_diameter_mm
     reference = wavefront.wavelength_nm or 555.0
     eye = Eye(wavefront, pupil, focus_distance_m, reference, not args.no_lca, not args.no_sce)
-    step = (
-        args.plane_step_d if getattr(args, "plane_step_d", None) is not None else params.param("plane_step_d").default
-    )
+    step = getattr(args, "plane_step_d", None)
+    step = params.param("plane_step_d").default if step is None else step
     return EyeView(eye, fov_deg, args.method or "ray", params.wavelengths(args.wavelengths_nm or "450,550,610"),
                    step, description)  # fmt: skip
 
 
-def _optics(args: argparse.Namespace) -> ThinLens | EyeView:
+def _optics_node(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+    """The optics node of a render without USD: (node type, parameters) from the flags."""
     if args.eye is not None:
         if args.fov_deg is None:
             raise InputError("--eye needs --fov-deg (the frame's horizontal field of view)")
-        return _eye_view(args, args.focus_distance_m, args.fov_deg)
+        given = _given(args, params.EYE) | {"plane_step_d": args.plane_step_d}
+        return "Eye", given | {"eye": args.eye, "focus_distance_m": args.focus_distance_m}
     if args.focal_length_mm is None or args.f_number is None:
         raise InputError("render needs a lens (--focal-length-mm and --fstop) or an eye (--eye)")
-    return ThinLens(**_with_defaults(_given(args, params.LENS), params.LENS))
+    ThinLens(**_with_defaults(_given(args, params.LENS), params.LENS))  # every lens check before any file is read
+    return "Camera", _with_defaults(_given(args, params.LENS), params.LENS)
 
 
-def _render(args: argparse.Namespace) -> None:
-    from rays_vfx.io.color import ColorOptions
-    from rays_vfx.pipeline.job import DepthOptions, PlaneOptions
-    from rays_vfx.pipeline.sequence import SequenceJob
-    from rays_vfx.pipeline.shot import usd_sequence_job
-    from rays_vfx.render.composite import RenderSettings
+def _render_graph(args: argparse.Namespace):
+    """The graph ``render`` describes, and its frames."""
+    import json
 
-    planes = _with_defaults(_given(args, params.PLANES), params.PLANES)
-    options = {
-        "depth": DepthOptions(kind=args.depth_kind, unit_m=args.depth_unit_m),
-        "channels": _channels(args),
-        "planes": PlaneOptions(coc_step_px=planes["coc_step_px"], max_planes=planes["max_planes"]),
-        "settings": RenderSettings(fill_occluded=not args.no_fill),
-        "color": ColorOptions(args.ocio, args.input_colorspace, args.display, args.view),
-        "overwrite": args.overwrite,
-        "aov_mode": args.aovs,
-    }
+    from rays_vfx.pipeline.render_graph import render_graph
+    from rays_vfx.pipeline.shot import shot_defaults
+
     usd = args.usd or (Path(args.input) if Path(args.input).suffix in (".usd", ".usda", ".usdc") else None)
     if usd is None:
         if args.output is None:
@@ -163,44 +168,72 @@ def _render(args: argparse.Namespace) -> None:
         for flag in ("camera", "eye_prim", "usd_allowed_roots"):
             if getattr(args, flag):
                 raise InputError(f"--{flag.replace('_', '-')} needs a USD stage (--usd or a .usda input)")
-        optics = _optics(args)
-        frames = parse_frames(args.frames) if args.frames else [0]
-        job = SequenceJob(args.input, args.output, frames, lambda _frame: optics, **options)
+        node, optics = _optics_node(args)
+        source, target, frame_text = args.input, args.output, args.frames or "0"
     else:
+        shot = shot_defaults(usd, camera=args.camera, eye=args.eye_prim, allowed_roots=args.usd_allowed_roots)
+        source = args.input if args.usd is not None else shot.input
+        target, frame_text = args.output or shot.output, args.frames or shot.frames
+        if not source or not target:
+            raise InputError(f"{usd}: no input or output pattern (give them, or author a RaysShotAPI prim)")
         overrides = _given(args, params.LENS + params.EYE) | ({"eye": args.eye} if args.eye else {})
         overrides |= {"plane_step_d": args.plane_step_d} if args.plane_step_d is not None else {}
-        base = SequenceJob("" if args.usd is None else args.input, args.output or "", [], lambda _f: None, **options)
-        job = usd_sequence_job(usd, base, camera=args.camera, eye=args.eye_prim, frames=args.frames,
-                               overrides=overrides, allowed_roots=args.usd_allowed_roots)  # fmt: skip
-    if args.scheduler or args.workers:
-        _render_distributed(job, args.scheduler, args.workers or 0)
-    else:
-        _render_local(job)
+        node = "Eye" if shot.eye else "Camera"
+        optics = {"usd": str(Path(usd).absolute()), "camera": shot.camera,
+                  "time_code_offset": shot.time_code_offset, "usd_allowed_roots": args.usd_allowed_roots,
+                  "overrides": json.dumps(overrides) if overrides else None, "eye_prim": shot.eye or None}  # fmt: skip
+        if node == "Camera":
+            optics.pop("eye_prim")
+    planes = _given(args, params.PLANES)
+    graph = render_graph(
+        input=source, output=target, optics_node=node, optics=optics,
+        read={"rgba_layer": args.rgba_layer, "depth_channel": args.depth_channel, "rgba_part": args.rgba_part,
+              "depth_part": args.depth_part, "depth_kind": args.depth_kind, "depth_unit_m": args.depth_unit_m},
+        bank={k: planes.get(k) for k in ("coc_step_px", "max_planes")},
+        defocus={"fill_occluded": not args.no_fill, "aovs": args.aovs},
+        color={"config": args.ocio, "input_colorspace": args.input_colorspace},
+        display={"display": args.display, "view": args.view},
+    )  # fmt: skip
+    graph.frames = frame_text
+    return graph, parse_frames(frame_text)
 
 
-def _render_distributed(job, scheduler: str | None, workers: int) -> None:
-    from rays_vfx.pipeline.distributed import render_on_cluster
+def _render(args: argparse.Namespace) -> None:
+    graph, frames = _render_graph(args)
+    if args.save_graph:
+        graph.save(args.save_graph)
+        LOG.info(f"{args.save_graph}: graph of {len(graph.nodes)} nodes, frames {graph.frames}")
+    _execute(graph, frames, overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers)
 
-    for frame, status in _progress(render_on_cluster(job, scheduler=scheduler, workers=workers), len(job.frames)):
-        LOG.info(f"{frame_path(job.output_pattern, frame)}: {status}")
 
-
-def _render_local(job) -> None:
+def _execute(graph, frames: list[int], *, overwrite: bool, scheduler: str | None, workers: int | None) -> None:
+    """Hand the graph to an executor: Dask when asked, else the local sequence executor; one line per frame."""
     from rays_vfx.cli import check_stopped
-    from rays_vfx.pipeline.sequence import render_sequence
 
-    for frame, status, report in _progress(render_sequence(job), len(job.frames)):
+    if scheduler or workers:
+        from rays_vfx.pipeline.distributed import render_on_cluster
+
+        done = render_on_cluster(graph, frames, scheduler=scheduler, workers=workers or 0, overwrite=overwrite)
+        for frame, status in _progress(done, len(frames)):
+            LOG.info(f"frame {frame}: {status}")
+        return
+    from rays_vfx.pipeline.executors import run_frames, writers
+    from rays_vfx.pipeline.frame import shared_banks
+
+    builds = shared_banks().builds
+    names = writers(graph)
+    for frame, status, report in _progress(run_frames(graph, frames, overwrite=overwrite), len(frames)):
         check_stopped()
-        target = frame_path(job.output_pattern, frame)
+        target = graph.nodes[names[0]].writes(frame)[0] if names else f"frame {frame}"
         if report is None:
-            reason = "fStop = 0, no depth of field: passed through" if status == "passed through" else "up to date"
+            reason = "fStop = 0, no depth of field: passed through" if status == "passed through" else status
             LOG.info(f"{target}: {reason}")
             continue
         timing = ", ".join(f"{k} {v:.2f}s" for k, v in report.seconds.items())
         LOG.info(f"{target}: {report.planes} planes, {report.step_diopters:.4f} D apart, "
                  f"largest kernel {report.largest_kernel_px:.0f} px ({timing})")  # fmt: skip
-    if job.banks.builds:
-        LOG.info(f"{len(job.frames)} frame(s), {job.banks.builds} DPSF bank(s) built")
+    if shared_banks().builds > builds:
+        LOG.info(f"{len(frames)} frame(s), {shared_banks().builds - builds} DPSF bank(s) built")
 
 
 def _dpsf(args: argparse.Namespace) -> None:
@@ -230,8 +263,8 @@ def _run(args: argparse.Namespace) -> None:
     from rays_vfx.pipeline.graph import load_graph
 
     graph = load_graph(args.graph)
-    for frame, outputs in graph.run(parse_frames(args.frames)):
-        LOG.info(f"frame {frame}: " + ", ".join(f"{name} → {value}" for name, value in outputs.items()))
+    frames = parse_frames(args.frames or graph.frames or "1")
+    _execute(graph, frames, overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers)
 
 
 def _contact_sheet(args: argparse.Namespace) -> None:

@@ -47,3 +47,11 @@ def write_exr(tmp_path: Path) -> Callable[..., Path]:
 def rgbaz(rgba: np.ndarray, depth: np.ndarray) -> dict[str, np.ndarray]:
     """Bare R G B A Z channels of a frame."""
     return {"R": rgba[..., 0], "G": rgba[..., 1], "B": rgba[..., 2], "A": rgba[..., 3], "Z": depth}
+
+
+def lens_graph(source, target, *, usd: str | None = None, **lens):
+    """The render graph of a thin lens (parameters, or a USD camera) from ``source`` to ``target``."""
+    from rays_vfx.pipeline.render_graph import render_graph
+
+    optics = {"usd": usd, "camera": "/World/Cam"} if usd else lens
+    return render_graph(input=str(source), output=str(target), optics_node="Camera", optics=optics)

@@ -95,7 +95,7 @@ def test_output_pattern_equal_to_the_input_pattern_is_refused(write_exr, tmp_pat
 
 
 def test_graph_writing_its_own_read_is_refused(plate, tmp_path, capsys):
-    graph = {"schema": "rays_vfx.Graph.1", "nodes": {
+    graph = {"schema": "rays_vfx.Graph.2", "nodes": {
         "read": {"type": "Read", "params": {"path": "plate.exr"}},
         "lens": {"type": "Camera"},
         "bank": {"type": "DPSFBank", "inputs": {"optics": "lens", "plate": "read"}},
@@ -223,12 +223,12 @@ def test_dpsf_span_and_view_are_checked(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("graph", "culprit"),
     [
-        ({"schema": "rays_vfx.Graph.1", "nodes": []}, "'nodes' must be an object"),
-        ({"schema": "rays_vfx.Graph.1", "nodes": {"a": "Read"}}, "node 'a' must be an object"),
-        ({"schema": "rays_vfx.Graph.1", "nodes": {"w": {"type": "Write", "inputs": {"image": "r", "plate": "r",
+        ({"schema": "rays_vfx.Graph.2", "nodes": []}, "'nodes' must be an object"),
+        ({"schema": "rays_vfx.Graph.2", "nodes": {"a": "Read"}}, "node 'a' must be an object"),
+        ({"schema": "rays_vfx.Graph.2", "nodes": {"w": {"type": "Write", "inputs": {"image": "r", "plate": "r",
           "optics": "r", "bank": "r"}}, "r": {"type": "Read", "params": {"path": "plate.exr"}}}, "outputs": ["w"]},
          "'path' is empty"),
-        ({"schema": "rays_vfx.Graph.1", "nodes": {"r": {"type": "Read", "params": {"depth_unit_m": "x"}}}},
+        ({"schema": "rays_vfx.Graph.2", "nodes": {"r": {"type": "Read", "params": {"depth_unit_m": "x"}}}},
          "depth_unit_m"),
     ],
 )  # fmt: skip
@@ -238,9 +238,9 @@ def test_bad_graphs_are_named(plate, tmp_path, capsys, graph, culprit):
 
 
 def test_a_3000_node_chain_is_a_clear_error_not_a_crash(tmp_path, capsys):
-    nodes = {f"n{i}": {"type": "ColorTransform", "inputs": {"image": f"n{i + 1}"}} for i in range(3000)}
-    nodes["n3000"] = {"type": "ColorTransform", "inputs": {"image": "n0"}}  # and a cycle at its end
-    (tmp_path / "g.json").write_text(json.dumps({"schema": "rays_vfx.Graph.1", "nodes": nodes, "outputs": ["n0"]}))
+    nodes = {f"n{i}": {"type": "ColorTransform", "inputs": {"plate": f"n{i + 1}"}} for i in range(3000)}
+    nodes["n3000"] = {"type": "ColorTransform", "inputs": {"plate": "n0"}}  # and a cycle at its end
+    (tmp_path / "g.json").write_text(json.dumps({"schema": "rays_vfx.Graph.2", "nodes": nodes, "outputs": ["n0"]}))
     refused(capsys, tmp_path, ["run", str(tmp_path / "g.json")], "cycle")
 
 
@@ -413,14 +413,14 @@ def test_stale_temporaries_of_names_with_glob_characters_are_removed(plate, tmp_
 
 
 def test_a_changed_ocio_config_or_code_renders_again(plate, tmp_path, capsys, monkeypatch):
-    from rays_vfx.pipeline import sequence
+    from rays_vfx.io import hashing
 
     out = tmp_path / "o.exr"
     assert main(["render", str(plate), "-o", str(out), *LENS]) == 0
     capsys.readouterr()
     assert main(["render", str(plate), "-o", str(out), *LENS]) == 0
     assert "up to date" in capsys.readouterr().out
-    monkeypatch.setattr(sequence, "code_identity", lambda: "other code")
+    monkeypatch.setattr(hashing, "code_identity", lambda: "other code")
     assert main(["render", str(plate), "-o", str(out), *LENS]) == 0
     assert "up to date" not in capsys.readouterr().out
     assert main(["render", str(plate), "-o", str(out), *LENS, "--ocio", "ocio://cg-config-latest"]) == 0
@@ -524,5 +524,5 @@ def test_fuzz_graph_fields(plate, tmp_path_factory, capsys, key, value):
     }  # fmt: skip
     nodes[node_of[key]].setdefault("params", {})[key] = value
     graph = folder / "g.json"
-    graph.write_text(json.dumps({"schema": "rays_vfx.Graph.1", "nodes": nodes, "outputs": ["write"]}))
+    graph.write_text(json.dumps({"schema": "rays_vfx.Graph.2", "nodes": nodes, "outputs": ["write"]}))
     accepted_or_refused(capsys, folder, ["run", str(graph)], folder / "o.exr")

@@ -24,6 +24,7 @@ view fails at once, naming it.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -239,9 +240,23 @@ def write_display(path: Path | str, straight_rgba: np.ndarray, attributes: dict[
 
 
 def pipeline_for(options: ColorOptions, header, output_path: Path | str) -> ColorPipeline:
-    """The job's colour processors for an input whose (colour part's) header is ``header`` (None: untagged)."""
+    """The colour processors for an input whose (colour part's) header is ``header`` (None: untagged), written to
+    ``output_path`` (its suffix decides scene-linear or display-referred); cached, so every frame of a job shares
+    one set of processors."""
     tag, chromaticities = header_colour(header) if header is not None else (None, None)
-    return ColorPipeline(options, file_colorspace=tag, chromaticities=chromaticities, output_path=output_path)
+    return _pipeline(options, tag, chromaticities, Path(output_path).suffix.lower())
+
+
+@functools.lru_cache(maxsize=32)
+def _pipeline(options: ColorOptions, tag, chromaticities, suffix: str) -> ColorPipeline:
+    return ColorPipeline(options, file_colorspace=tag, chromaticities=chromaticities, output_path=f"x{suffix}")
+
+
+@functools.lru_cache(maxsize=16)
+def config_identity(name: str | None) -> str:
+    """The content identity (OCIO cache ID) of the config ``name`` resolves to (None: $OCIO or the built-in)."""
+    config, source = load_config(name)
+    return f"{source}:{config.getCacheID()}"
 
 
 def describe_input_colorspace(header, config: str | None = None) -> str:

@@ -79,3 +79,18 @@ def remove_stale_temporaries(target: Path) -> list[Path]:
             Path(entry.path).unlink(missing_ok=True)
             removed.append(Path(entry.path))
     return removed
+
+
+def write_text_atomically(target: Path, text: str) -> None:
+    """Write a text file under its temporary name, then rename it into place."""
+    from rays_vfx.errors import OutputError
+
+    tmp = temporary_path(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text)
+        os.replace(tmp, target)
+    except OSError as error:
+        raise OutputError(f"{target}: cannot be written: {error.strerror or error}") from None
+    finally:
+        tmp.unlink(missing_ok=True)

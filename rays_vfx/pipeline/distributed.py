@@ -1,27 +1,29 @@
-"""Scale-out on Dask distributed: frames as tasks on a cluster (``--scheduler tcp://HOST:PORT``) or on a local
-cluster of worker processes bound to loopback (``--workers N``).
+"""Scale-out on Dask distributed: a graph's frames as tasks on a cluster (``--scheduler tcp://HOST:PORT``) or on
+a local cluster of worker processes bound to loopback (``--workers N``).
 
-The client resolves every frame's optics first (a USD stage stays on the client), then submits one task per
-frame carrying plain, picklable parameters. Each worker process keeps its own DPSF-bank and kernel-spectrum
-caches, so a bank is built once per worker and optics, not once per frame. Dask reruns the tasks of a worker
+The client checks the job, then submits one task per frame carrying the graph's document (its JSON: the same
+graph ``--save-graph`` writes) and the frame. Each worker runs the frame with the sequence executor and keeps its
+own DPSF-bank, spectrum and result caches, so a bank is built once per worker and optics, not once per frame.
+Workers read the frames and USD stages themselves (a farm's shared storage). Dask reruns the tasks of a worker
 that dies; frames are written atomically and deterministically, so a rerun task rewrites the same bytes and no
 frame is lost or half-written.
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import logging
 import re
 import socket
 import threading
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from rays_vfx.errors import InputError, MissingFileError, NumericalError, OutputError, RaysError, ServiceError
 from rays_vfx.io.limits import apply_process_limits
-from rays_vfx.pipeline.job import BankCache, FrameOptics
-from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
-from rays_vfx.render.convolve import SpectrumCache
+from rays_vfx.pipeline.executors import check_job, run_frames
+from rays_vfx.pipeline.graph import Graph, graph_from_document
 
 #: Seconds to reach a scheduler (TCP connect and Dask handshake), and to wait for the first worker.
 CONNECT_TIMEOUT_S = 4.0
@@ -30,39 +32,27 @@ _ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://(\[[0-9a-fA-F:]+\]|[A-Za-
 
 @dataclass(frozen=True)
 class FrameTask:
-    """One frame of a job, as sent to a worker, with its header attributes resolved on the client."""
+    """One frame of a graph, as sent to a worker: the graph's document (JSON text) and the frame."""
 
-    job: SequenceJob
+    graph: str
     frame: int
-    optics: FrameOptics | None
-    attributes: dict[str, str | float | int]
+    overwrite: bool
 
 
-_WORKER_BANKS = BankCache(max_entries=16)
-_WORKER_SPECTRA = SpectrumCache()
+@functools.lru_cache(maxsize=4)
+def _graph(document: str) -> Graph:
+    return graph_from_document(json.loads(document), "graph")
 
 
 def _run_frame(task: FrameTask) -> tuple[int, str]:
-    """On a worker: render one frame with the worker's own caches; a rays_vfx error comes back as its message
-    (not a remote traceback) for the client to raise."""
+    """On a worker: run one frame with the worker's own caches; a rays_vfx error comes back as its message (not
+    a remote traceback) for the client to raise."""
     apply_process_limits()
-    job = replace(task.job, frames=[task.frame], optics_at=_Fixed(task.optics), banks=_WORKER_BANKS,
-                  spectra=_WORKER_SPECTRA, attributes_at=_Fixed(task.attributes))  # fmt: skip
     try:
-        ((frame, status, _report),) = list(render_sequence(job))
+        ((frame, status, _report),) = list(run_frames(_graph(task.graph), [task.frame], overwrite=task.overwrite))
     except RaysError as error:
         return task.frame, f"error {type(error).__name__}: {error}"
     return frame, status
-
-
-@dataclass(frozen=True)
-class _Fixed:
-    """Picklable stand-in for a per-frame function: always the same value."""
-
-    value: object
-
-    def __call__(self, _frame: int):
-        return self.value
 
 
 def _errors() -> dict[str, type[RaysError]]:
@@ -107,15 +97,16 @@ def connect(address: str):
     return result[0]
 
 
-def render_on_cluster(job: SequenceJob, *, scheduler: str | None = None, workers: int = 0) -> Iterator[tuple[int, str]]:
-    """Render ``job``'s frames as Dask tasks; yields (frame, status) as frames complete. A frame that fails on a
+def render_on_cluster(
+    graph: Graph, frames: list[int], *, scheduler: str | None = None, workers: int = 0, overwrite: bool = False
+) -> Iterator[tuple[int, str]]:
+    """Run ``graph``'s frames as Dask tasks; yields (frame, status) as frames complete. A frame that fails on a
     worker raises the same rays_vfx error here, in one line."""
     from dask.distributed import LocalCluster, as_completed
 
-    render_sequence(job)  # validates patterns and colour before any task (the returned generator is not run)
-    shipped = replace(job, optics_at=_Fixed(None), attributes_at=None, banks=BankCache(), spectra=SpectrumCache())
-    tasks = [FrameTask(shipped, frame, job.optics_at(frame), job.attributes_at(frame) if job.attributes_at else {})
-             for frame in job.frames]  # fmt: skip
+    check_job(graph, frames)  # every check before any task
+    document = json.dumps(graph.document(), sort_keys=True)
+    tasks = [FrameTask(document, frame, overwrite) for frame in frames]
     cluster = None
     if scheduler:
         client = connect(scheduler)

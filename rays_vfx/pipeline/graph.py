@@ -1,17 +1,21 @@
-"""Graph files: nodes wired by name, run frame by frame, results cached by node hash.
+"""Graphs: nodes wired by name, evaluated frame by frame, results shared by node hash. A graph is the one way
+a frame is computed: ``rays-vfx render`` builds one (:mod:`rays_vfx.pipeline.render_graph`), ``--save-graph``
+writes it, ``rays-vfx run`` reads it back, and the executors (:mod:`rays_vfx.pipeline.executors`) run it.
 
-A graph is JSON (schema label ``rays_vfx.Graph.1``)::
+A graph file is JSON (schema label ``rays_vfx.Graph.2``)::
 
-    {"schema": "rays_vfx.Graph.1",
+    {"schema": "rays_vfx.Graph.2",
      "nodes": {"read":    {"type": "Read", "params": {"path": "in.####.exr"}},
-               "lens":    {"type": "Camera", "params": {"usd": "shot.usda"}},
-               "bank":    {"type": "DPSFBank", "inputs": {"optics": "lens", "frame": "read"}},
-               "defocus": {"type": "Defocus", "inputs": {"frame": "read", "bank": "bank"}},
+               "colour":  {"type": "ColorTransform", "inputs": {"plate": "read"}},
+               "lens":    {"type": "Camera", "params": {"usd": "shot.usda", "camera": "/World/Cam"}},
+               "bank":    {"type": "DPSFBank", "inputs": {"optics": "lens", "plate": "colour"}},
+               "defocus": {"type": "Defocus", "inputs": {"plate": "colour", "bank": "bank", "optics": "lens"}},
                "write":   {"type": "Write", "params": {"path": "out.####.exr"},
-                           "inputs": {"image": "defocus", "frame": "read", "optics": "lens"}}},
+                           "inputs": {"image": "defocus", "plate": "colour", "optics": "lens", "bank": "bank"}}},
      "outputs": ["write"]}
 
-Relative paths in parameters named ``path`` or ``usd`` are resolved against the graph file's folder.
+Relative paths in parameters named ``path`` or ``usd`` are resolved against the graph file's folder. Every
+node's compute also receives its own hash as the input ``__hash__`` (a Write records it as ``rays:jobHash``).
 """
 
 from __future__ import annotations
@@ -19,15 +23,16 @@ from __future__ import annotations
 import graphlib
 import json
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rays_vfx.cache import ByteCache
 from rays_vfx.errors import InputError
-from rays_vfx.io.paths import refuse_overwriting_inputs
+from rays_vfx.io.paths import refuse_overwriting_inputs, write_text_atomically
 from rays_vfx.pipeline.node import Node, discover_nodes
 
-SCHEMA = "rays_vfx.Graph.1"
+SCHEMA = "rays_vfx.Graph.2"
 #: Most nodes in one graph.
 MAX_NODES = 10_000
 
@@ -39,6 +44,10 @@ class Graph:
     nodes: dict[str, Node]
     wiring: dict[str, dict[str, str]]
     outputs: list[str]
+    #: Each node's registered type name (how it is written back to a file).
+    types: dict[str, str] = field(default_factory=dict)
+    #: The frames the graph was made for (a USD shot's range), as range text; empty if it does not say.
+    frames: str = ""
 
     def order(self) -> list[str]:
         """Nodes upstream first (graphlib's topological sort); a cycle or a dangling input is an error naming the
@@ -69,23 +78,97 @@ class Graph:
         writes = [path for name in order for frame in frames for path in self.nodes[name].writes(frame)]
         refuse_overwriting_inputs(reads, writes)
 
-    def run(self, frames: list[int], cache: dict[str, Any] | None = None) -> Iterator[tuple[int, dict[str, Any]]]:
-        """Evaluate the graph per frame; a node whose hash was seen before reuses its cached result."""
-        cache = {} if cache is None else cache
-        order = self.order()
+    def frame_dependent(self) -> set[str]:
+        """Nodes whose result changes with the frame: their own, or through anything upstream."""
+        dependent: set[str] = set()
+        for name in self.order():
+            upstream = self.wiring.get(name, {}).values()
+            if self.nodes[name].depends_on_frame() or any(u in dependent for u in upstream):
+                dependent.add(name)
+        return dependent
+
+    def hashes(self, frame: int) -> dict[str, str]:
+        """Every needed node's hash at ``frame``, upstream first."""
+        hashes: dict[str, str] = {}
+        for name in self.order():
+            wiring = self.wiring.get(name, {})
+            hashes[name] = self.nodes[name].hash(frame, {plug: hashes[up] for plug, up in wiring.items()})
+        return hashes
+
+    def evaluate(self, frame: int, hashes: dict[str, str], cache: ByteCache | None = None) -> dict[str, Any]:
+        """Every needed node's result at ``frame``; results of frame-independent nodes are kept in ``cache`` for
+        the next frames (results that change each frame are not, so memory does not grow with a sequence)."""
+        results: dict[str, Any] = {}
+        keep = set(self.order()) - self.frame_dependent() if cache is not None else set()
+        for name in self.order():
+            key = hashes[name]
+            wiring = self.wiring.get(name, {})
+            inputs = {plug: results[up] for plug, up in wiring.items()} | {"__hash__": key}
+
+            def compute(node=self.nodes[name], inputs=inputs) -> Any:
+                return node.compute(inputs, frame)
+
+            results[name] = cache.get(key, compute) if name in keep and cache is not None else compute()
+        return results
+
+    def run(self, frames: list[int], cache: ByteCache | None = None) -> Iterator[tuple[int, dict[str, Any]]]:
+        """Evaluate the graph per frame (no resume, writes done at once): (frame, {output node: result})."""
         self.check_outputs(frames)
         for frame in frames:
-            hashes: dict[str, str] = {}
-            results: dict[str, Any] = {}
-            for name in order:
-                node = self.nodes[name]
-                wiring = self.wiring.get(name, {})
-                key = node.hash(frame, {plug: hashes[up] for plug, up in wiring.items()})
-                hashes[name] = key
-                if key not in cache:
-                    cache[key] = node.compute({plug: results[up] for plug, up in wiring.items()}, frame)
-                results[name] = cache[key]
+            results = self.evaluate(frame, self.hashes(frame), cache)
             yield frame, {name: results[name] for name in self.outputs}
+
+    def document(self) -> dict[str, Any]:
+        """The graph as a JSON-ready document (schema :data:`SCHEMA`); paths are written absolute."""
+        nodes = {}
+        for name, node in self.nodes.items():
+            changed = {k: v for k, v in node.params.items() if v != node.plugs[k].default}
+            for key in ("path", "usd"):
+                if changed.get(key):
+                    changed[key] = str(Path(changed[key]).absolute())
+            entry: dict[str, Any] = {"type": self.types[name]}
+            entry |= {"params": changed} if changed else {}
+            entry |= {"inputs": dict(self.wiring[name])} if self.wiring.get(name) else {}
+            nodes[name] = entry
+        return {"schema": SCHEMA, "nodes": nodes, "outputs": list(self.outputs)} | (
+            {"frames": self.frames} if self.frames else {}
+        )
+
+    def save(self, path: Path | str) -> None:
+        """Write :meth:`document` as JSON (atomically)."""
+        write_text_atomically(Path(path), json.dumps(self.document(), indent=2) + "\n")
+
+
+def build_graph(spec: dict[str, dict[str, Any]], outputs: list[str], where: str = "graph") -> Graph:
+    """A graph from node specs {name: {"type", "params", "inputs"}}, constructing nodes from the discovered
+    types; ``where`` names the graph in errors."""
+    types = discover_nodes()
+    nodes: dict[str, Node] = {}
+    wiring: dict[str, dict[str, str]] = {}
+    type_names: dict[str, str] = {}
+    for name, entry in spec.items():
+        if not isinstance(entry, dict):
+            raise InputError(f"{where}: node '{name}' must be an object with 'type', 'params', 'inputs'")
+        node_type = types.get(entry.get("type"))
+        if node_type is None:
+            raise InputError(f"{where}: node '{name}' has unknown type {entry.get('type')!r}; known: {sorted(types)}")
+        given, inputs = entry.get("params", {}), entry.get("inputs", {})
+        if not isinstance(given, dict) or not isinstance(inputs, dict):
+            raise InputError(f"{where}: node '{name}': 'params' and 'inputs' must be objects")
+        try:
+            nodes[name] = node_type(**given)
+        except InputError as error:
+            raise InputError(f"{where}: node '{name}': {error}") from None
+        missing = set(node_type.inputs) - set(inputs)
+        if missing:
+            raise InputError(f"{where}: node '{name}' ({entry['type']}) needs inputs {sorted(missing)}")
+        if not all(isinstance(v, str) for v in inputs.values()):
+            raise InputError(f"{where}: node '{name}': each input names an upstream node")
+        wiring[name] = dict(inputs)
+        type_names[name] = str(entry["type"])
+    graph = Graph(nodes, wiring, list(outputs), type_names)
+    graph.order()
+    return graph
 
 
 def load_graph(path: Path | str) -> Graph:
@@ -95,47 +178,41 @@ def load_graph(path: Path | str) -> Graph:
         document = json.loads(path.read_text())
     except FileNotFoundError:
         raise InputError(f"{path}: no such graph file") from None
-    except ValueError as error:
+    except (ValueError, UnicodeDecodeError) as error:
         raise InputError(f"{path}: not a JSON graph: {error}") from None
+    except OSError as error:
+        raise InputError(f"{path}: cannot be read: {error.strerror or error}") from None
+    return graph_from_document(document, str(path), path.parent)
+
+
+def graph_from_document(document: Any, where: str, base: Path | None = None) -> Graph:
+    """A graph from its JSON document; relative ``path``/``usd`` parameters are resolved against ``base``."""
     if not isinstance(document, dict) or document.get("schema") != SCHEMA:
         found = document.get("schema") if isinstance(document, dict) else document
-        raise InputError(f"{path}: expected schema {SCHEMA!r}, got {found!r}")
-    types = discover_nodes()
-    nodes: dict[str, Node] = {}
-    wiring: dict[str, dict[str, str]] = {}
+        hint = " (save it again with rays-vfx render --save-graph)" if found == "rays_vfx.Graph.1" else ""
+        raise InputError(f"{where}: expected schema {SCHEMA!r}, got {found!r}{hint}")
     specs = document.get("nodes", {})
     if not isinstance(specs, dict) or not specs:
-        raise InputError(f"{path}: 'nodes' must be an object of node name → node, got {type(specs).__name__}")
+        raise InputError(f"{where}: 'nodes' must be an object of node name → node, got {type(specs).__name__}")
     if len(specs) > MAX_NODES:
-        raise InputError(f"{path}: {len(specs)} nodes, more than {MAX_NODES}")
-    for name, spec in specs.items():
-        if not isinstance(spec, dict):
-            raise InputError(f"{path}: node '{name}' must be an object with 'type', 'params', 'inputs'")
-        node_type = types.get(spec.get("type"))
-        if node_type is None:
-            raise InputError(f"{path}: node '{name}' has unknown type {spec.get('type')!r}; known: {sorted(types)}")
-        given, inputs = spec.get("params", {}), spec.get("inputs", {})
-        if not isinstance(given, dict) or not isinstance(inputs, dict):
-            raise InputError(f"{path}: node '{name}': 'params' and 'inputs' must be objects")
-        params = {
-            key: str(path.parent / value)
-            if key in ("path", "usd") and isinstance(value, str) and value and not Path(value).is_absolute()
-            else value
-            for key, value in given.items()
-        }
-        try:
-            nodes[name] = node_type(**params)
-        except InputError as error:
-            raise InputError(f"{path}: node '{name}': {error}") from None
-        missing = set(node_type.inputs) - set(inputs)
-        if missing:
-            raise InputError(f"{path}: node '{name}' ({spec['type']}) needs inputs {sorted(missing)}")
-        if not all(isinstance(v, str) for v in inputs.values()):
-            raise InputError(f"{path}: node '{name}': each input names an upstream node")
-        wiring[name] = dict(inputs)
-    outputs = document.get("outputs") or list(nodes)[-1:]
+        raise InputError(f"{where}: {len(specs)} nodes, more than {MAX_NODES}")
+    resolved = {}
+    for name, entry in specs.items():
+        if base is not None and isinstance(entry, dict) and isinstance(entry.get("params", {}), dict):
+            given = entry.get("params", {})
+            entry = entry | {"params": {
+                key: str(base / value)
+                if key in ("path", "usd") and isinstance(value, str) and value and not Path(value).is_absolute()
+                else value
+                for key, value in given.items()
+            }}  # fmt: skip
+        resolved[name] = entry
+    outputs = document.get("outputs") or list(specs)[-1:]
     if not isinstance(outputs, list) or not all(isinstance(o, str) for o in outputs):
-        raise InputError(f"{path}: 'outputs' must be a list of node names")
-    graph = Graph(nodes, wiring, list(outputs))
-    graph.order()
+        raise InputError(f"{where}: 'outputs' must be a list of node names")
+    frames = document.get("frames", "")
+    if not isinstance(frames, str):
+        raise InputError(f"{where}: 'frames' must be a frame range text, got {frames!r}")
+    graph = build_graph(resolved, outputs, where)
+    graph.frames = frames
     return graph

@@ -56,6 +56,8 @@ class Node:
     inputs: ClassVar[tuple[str, ...]] = ()
     #: Whether the output depends on the frame number itself (Read of a sequence, Write, time-sampled optics).
     frame_dependent: ClassVar[bool] = True
+    #: Plugs that do not change the output's content (a Write's path says where, not what).
+    unhashed: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, **params: Any) -> None:
         unknown = set(params) - set(self.plugs)
@@ -78,7 +80,8 @@ class Node:
         """Content hash of this node's output at ``frame``: type, parameters and upstream hashes; the frame only
         if the output depends on it."""
         digest = hashlib.sha1(type(self).__qualname__.encode())
-        digest.update(json.dumps(self.params, sort_keys=True, default=str).encode())
+        hashed = {k: v for k, v in self.params.items() if k not in self.unhashed}
+        digest.update(json.dumps(hashed, sort_keys=True, default=str).encode())
         for name in sorted(input_hashes):
             digest.update(f"{name}={input_hashes[name]}".encode())
         if self.depends_on_frame():

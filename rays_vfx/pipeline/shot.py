@@ -1,4 +1,4 @@
-"""A shot from USD: the camera's time-sampled lens (and an eye's accommodation) drive a frame sequence.
+"""A shot from USD: the camera's time-sampled lens (and an eye's accommodation) give each frame's optics.
 
 Settings come from the stage's RaysShotAPI prim where it has one; every one can be overridden by the caller
 (the command line). A lens or eye parameter given by the caller overrides the stage's value on every frame, and
@@ -10,26 +10,129 @@ the output header lists the overrides (``rays:overrides``) beside the stage, cam
 from __future__ import annotations
 
 import dataclasses
+import functools
+import json
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from rays_vfx import params
 from rays_vfx.errors import InputError
-from rays_vfx.io.sequence import parse_frames
 from rays_vfx.io.usd import camera_sample, eye_at, find_camera, find_shot, has_api, open_stage, shot_settings
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.eye import EyeView
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.job import FrameOptics
-from rays_vfx.pipeline.sequence import SequenceJob
+from rays_vfx.pipeline.frame import FrameOptics
 
 _LENS_FIELDS = {p.name for p in params.LENS}
 
 
-def apply_overrides(optics: FrameOptics | None, overrides: Mapping[str, Any]) -> FrameOptics | None:
+def stage_at(path: Path | str, allowed_roots: str | None = None):
+    """The stage at ``path``, opened (and folder-checked) once while the file is unchanged."""
+    resolved = Path(path).resolve()
+    stamp = resolved.stat() if resolved.is_file() else None
+    return _open((str(resolved) if stamp else str(path)), allowed_roots or "",
+                 (stamp.st_mtime_ns, stamp.st_size) if stamp else None)  # fmt: skip
+
+
+@functools.lru_cache(maxsize=8)
+def _open(path: str, allowed_roots: str, _stamp):
+    return open_stage(path, allowed_roots or None)
+
+
+@dataclass(frozen=True)
+class ShotDefaults:
+    """What a stage says about its job: patterns (absolute), frames, camera and eye prims, time-code offset."""
+
+    input: str
+    output: str
+    frames: str
+    camera: str
+    eye: str
+    time_code_offset: float
+
+
+def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str | None = None,
+                  allowed_roots: str | None = None) -> ShotDefaults:  # fmt: skip
+    """The shot's settings (``camera`` and ``eye`` override the shot prim's), with the camera and eye prims
+    resolved and checked."""
+    stage = stage_at(usd_path, allowed_roots)
+    shot = find_shot(stage)
+    settings = shot_settings(shot) if shot else None
+    camera_prim = find_camera(stage, camera or (settings.camera if settings else None))
+    eye_path = eye or (settings.eye if settings else None)
+    if eye_path is None and has_api(camera_prim, "RaysEyeAPI"):
+        eye_path = str(camera_prim.GetPath())
+    if eye_path and not stage.GetPrimAtPath(eye_path):
+        raise InputError(f"{usd_path}: no eye prim at {eye_path}")
+    offset = settings.time_code_offset if settings else 0.0
+    frames = settings.frames if settings else ""
+    if not frames:
+        frames = f"{int(stage.GetStartTimeCode() - offset)}-{int(stage.GetEndTimeCode() - offset)}"
+    return ShotDefaults(settings.input if settings else "", settings.output if settings else "", frames,
+                        str(camera_prim.GetPath()), eye_path or "", offset)  # fmt: skip
+
+
+def usd_optics(
+    usd_path: Path | str,
+    *,
+    camera: str,
+    eye: str = "",
+    time_code: float,
+    overrides: Mapping[str, Any] | None = None,
+    allowed_roots: str | None = None,
+) -> FrameOptics:
+    """The optics at ``time_code``: the camera's lens (None for fStop = 0), or the eye prim's eye seeing through
+    the camera's field of view; the caller's ``overrides`` applied; the header says where they came from."""
+    stage = stage_at(usd_path, allowed_roots)
+    sample = camera_sample(find_camera(stage, camera), time_code)
+    optics: Any
+    if eye:
+        prim = stage.GetPrimAtPath(eye)
+        if not prim:
+            raise InputError(f"{usd_path}: no eye prim at {eye}")
+        seen_by, wavelengths, method, description = eye_at(prim, time_code)
+        step = params.param("plane_step_d").default
+        optics = EyeView(seen_by, sample.fov_deg, method, wavelengths, step, description)
+    else:
+        optics = sample.lens()
+    overrides = dict(overrides or {})
+    header: dict[str, str | float | int] = {"rays:usdStage": str(Path(usd_path).resolve()), "rays:usdCamera": camera,
+                                            "rays:usdTimeCode": float(time_code)}  # fmt: skip
+    header |= {"rays:usdEye": eye} if eye else {}
+    if overrides:
+        header["rays:overrides"] = ", ".join(
+            f"{params.param(k).flag if k in params.BY_NAME else '--' + k.replace('_', '-')}={v}"
+            for k, v in sorted(overrides.items())
+        )
+    return FrameOptics(apply_overrides(optics, overrides), header)
+
+
+def parse_overrides(text: str, where: str) -> dict[str, Any]:
+    """A JSON object of parameter name → value (a node's ``overrides`` plug), each checked."""
+    if not text:
+        return {}
+    try:
+        values = json.loads(text)
+    except ValueError as error:
+        raise InputError(f"{where}: not a JSON object: {error}") from None
+    if not isinstance(values, dict):
+        raise InputError(f"{where}: expected a JSON object of parameter → value")
+    checked = {}
+    for key, value in values.items():
+        if key == "eye":
+            checked[key] = str(value)
+        elif key in params.BY_NAME:
+            checked[key] = params.check(key, value, f"{where}: {key}")
+        else:
+            raise InputError(f"{where}: unknown parameter {key!r}")
+    return checked
+
+
+def apply_overrides(optics: Any, overrides: Mapping[str, Any]) -> Any:
     """``optics`` with the caller's parameter values in place of the stage's (names as in
-    :mod:`rays_vfx.params`; ``eye`` a preset or file, ``plane_step_d`` the eye's plane spacing)."""
+    :mod:`rays_vfx.params`; ``eye`` a preset or file)."""
     if optics is None or not overrides:
         return optics
     if isinstance(optics, ThinLens):
@@ -48,62 +151,3 @@ def apply_overrides(optics: FrameOptics | None, overrides: Mapping[str, Any]) ->
     if "wavelengths_nm" in overrides:
         changes["wavelengths_nm"] = params.wavelengths(overrides["wavelengths_nm"])
     return dataclasses.replace(optics, eye=eye, **changes)
-
-
-def usd_sequence_job(
-    usd_path: Path | str,
-    base: SequenceJob,
-    *,
-    camera: str | None = None,
-    eye: str | None = None,
-    frames: str | None = None,
-    overrides: Mapping[str, Any] | None = None,
-    allowed_roots: str | None = None,
-) -> SequenceJob:
-    """``base`` with the shot's patterns and frames (where ``base`` leaves them empty) and per-frame optics."""
-    overrides = dict(overrides or {})
-    stage = open_stage(usd_path, allowed_roots)
-    shot = find_shot(stage)
-    settings = shot_settings(shot) if shot else None
-    camera_prim = find_camera(stage, camera or (settings.camera if settings else None))
-    eye_path = eye or (settings.eye if settings else None)
-    if eye_path is None and has_api(camera_prim, "RaysEyeAPI"):
-        eye_path = str(camera_prim.GetPath())
-    eye_prim = stage.GetPrimAtPath(eye_path) if eye_path else None
-    if eye_path and not eye_prim:
-        raise InputError(f"{usd_path}: no eye prim at {eye_path}")
-    offset = settings.time_code_offset if settings else 0.0
-    frame_text = frames or (settings.frames if settings else "")
-    if not frame_text:
-        start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
-        frame_text = f"{int(start - offset)}-{int(end - offset)}"
-
-    camera_path = camera_prim.GetPath()
-
-    def optics_at(frame: int) -> FrameOptics | None:  # holds the stage: prims expire with it
-        sample = camera_sample(stage.GetPrimAtPath(camera_path), frame + offset)
-        if eye_path is not None:
-            seen_by, wavelengths, method, description = eye_at(stage.GetPrimAtPath(eye_path), frame + offset)
-            step = params.param("plane_step_d").default
-            optics: FrameOptics | None = EyeView(seen_by, sample.fov_deg, method, wavelengths, step, description)
-        else:
-            optics = sample.lens()
-        return apply_overrides(optics, overrides)
-
-    given = ", ".join(f"{params.param(k).flag if k in params.BY_NAME else '--' + k}={v}"
-                      for k, v in sorted(overrides.items()))  # fmt: skip
-    header = {"rays:usdStage": str(Path(usd_path).resolve()), "rays:usdCamera": str(camera_path)}
-    header |= {"rays:usdEye": eye_path} if eye_path else {}
-    header |= {"rays:overrides": given} if given else {}
-
-    def attributes_at(frame: int) -> dict[str, str | float | int]:
-        return header | {"rays:usdTimeCode": float(frame + offset)}
-
-    input_pattern = base.input_pattern or (settings.input if settings else "")
-    output_pattern = base.output_pattern or (settings.output if settings else "")
-    if not input_pattern or not output_pattern:
-        raise InputError(f"{usd_path}: no input or output pattern (give them, or author a RaysShotAPI prim)")
-    return dataclasses.replace(
-        base, input_pattern=input_pattern, output_pattern=output_pattern, frames=parse_frames(frame_text),
-        optics_at=optics_at, attributes_at=attributes_at, other_inputs=(*base.other_inputs, Path(usd_path)),
-    )  # fmt: skip

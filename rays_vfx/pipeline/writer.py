@@ -9,7 +9,9 @@ failed write is raised (with its file named by the writer) before anything else 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import contextvars
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from types import TracebackType
 
@@ -20,6 +22,25 @@ Deliver = Callable[[Callable[[], object]], None]
 def run_now(write: Callable[[], object]) -> None:
     """Perform ``write`` at once, on the calling thread."""
     write()
+
+
+_DELIVER: contextvars.ContextVar[Deliver] = contextvars.ContextVar("rays_vfx_deliver", default=run_now)
+
+
+def deliver(write: Callable[[], object]) -> None:
+    """Perform a Write node's ``write`` the way the running executor chose (now, unless inside
+    :func:`delivering`)."""
+    _DELIVER.get()(write)
+
+
+@contextlib.contextmanager
+def delivering(how: Deliver) -> Iterator[None]:
+    """Writes inside the block go through ``how`` (a :class:`BackgroundWriter`'s ``submit``, say)."""
+    token = _DELIVER.set(how)
+    try:
+        yield
+    finally:
+        _DELIVER.reset(token)
 
 
 class BackgroundWriter:

@@ -8,12 +8,12 @@ border, zeros elsewhere), convolved, and cropped back to its own window.
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from collections.abc import Hashable, Sequence
 
 import numpy as np
 import scipy.fft
 
+from rays_vfx.cache import ByteCache
 from rays_vfx.fft import FFT_WORKERS, next_smooth_size
 from rays_vfx.render.fused import multiply_add, pad_planar
 from rays_vfx.render.opencv import cv2
@@ -24,26 +24,14 @@ from rays_vfx.render.opencv import cv2
 DIRECT_MAX_RADIUS_PX = 5
 
 
-class SpectrumCache:
-    """Bounded LRU cache of kernel spectra keyed by (kernel identity, FFT shape)."""
+class SpectrumCache(ByteCache):
+    """Kernel spectra keyed by (kernel identity, FFT shape), bounded by bytes (see :mod:`rays_vfx.cache`)."""
 
-    def __init__(self, max_entries: int = 256) -> None:
-        self._entries: OrderedDict[Hashable, np.ndarray] = OrderedDict()
-        self.max_entries = max_entries
-        self.misses = 0
+    def __init__(self, budget_bytes: int = 512 * 2**20) -> None:
+        super().__init__(budget_bytes)
 
     def spectrum(self, key: Hashable, kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-        full_key = (key, shape)
-        cached = self._entries.get(full_key)
-        if cached is not None:
-            self._entries.move_to_end(full_key)
-            return cached
-        self.misses += 1
-        spectrum = kernel_spectrum(kernel, shape)
-        self._entries[full_key] = spectrum
-        if len(self._entries) > self.max_entries:
-            self._entries.popitem(last=False)
-        return spectrum
+        return self.get((key, shape), lambda: kernel_spectrum(kernel, shape))
 
 
 def kernel_spectrum(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

@@ -52,13 +52,20 @@ def _other_value(plug):
 
 
 @pytest.mark.parametrize("name", BUILT_INS)
-def test_hash_changes_with_every_plug(name):
+def test_hash_changes_with_every_plug(name, write_exr):
     node_type = NODES[name]
-    base = node_type().hash(1, {"x": "upstream"})
+    rgba, depth = card_scene(8, 8)
+    defaults = {"path": str(write_exr("in.exr", rgbaz(rgba, depth)))} if name == "Read" else {}
+    base = node_type(**defaults).hash(1, {"x": "upstream"})
     for plug_name, plug in node_type.plugs.items():
-        changed = node_type(**{plug_name: _other_value(plug)})
-        assert changed.hash(1, {"x": "upstream"}) != base, f"{name}.{plug_name} does not reach the hash"
-    assert node_type().hash(1, {"x": "other upstream"}) != base
+        if plug_name in node_type.unhashed:
+            continue
+        changed = node_type(**(defaults | {plug_name: _other_value(plug)}))
+        try:
+            assert changed.hash(1, {"x": "upstream"}) != base, f"{name}.{plug_name} does not reach the hash"
+        except RaysError:  # the hash read the changed value (a stage or file that is not there): it reaches it
+            continue
+    assert node_type(**defaults).hash(1, {"x": "other upstream"}) != base
 
 
 def test_broken_plugins_are_logged_and_skipped(tmp_path, monkeypatch, caplog):
@@ -77,7 +84,7 @@ def test_a_graph_renders_like_the_command_line(write_exr, tmp_path, capsys):
     rgba, depth = card_scene(96, 54)
     still = write_exr("still.exr", rgbaz(rgba, depth))
     graph = {
-        "schema": "rays_vfx.Graph.1",
+        "schema": "rays_vfx.Graph.2",
         "nodes": {
             "read": {"type": "Read", "params": {"path": "still.exr"}},
             "lens": {"type": "Camera", "params": {"focal_length_mm": 50, "f_number": 1.4, "focus_distance_m": 3}},
@@ -90,7 +97,7 @@ def test_a_graph_renders_like_the_command_line(write_exr, tmp_path, capsys):
     }  # fmt: skip
     (tmp_path / "graph.json").write_text(json.dumps(graph))
     assert main(["run", str(tmp_path / "graph.json"), "--frames", "1-2"]) == 0
-    assert "frame 2: write →" in capsys.readouterr().out
+    assert "graph.0002.exr: " in capsys.readouterr().out
     flags = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3"]
     assert main(["render", str(still), "-o", str(tmp_path / "cli.exr"), *flags]) == 0
     ours, cli = read_parts(tmp_path / "graph.0002.exr")[0], read_parts(tmp_path / "cli.exr")[0]
@@ -107,7 +114,7 @@ def test_a_graph_flattens_a_deep_frame_like_the_command_line(tmp_path):
             samples[index].insert(0, (*colour, z, z))
     write_deep(tmp_path / "deep.exr", 27, 48, samples)
     graph = {
-        "schema": "rays_vfx.Graph.1",
+        "schema": "rays_vfx.Graph.2",
         "nodes": {
             "read": {"type": "Read", "params": {"path": str(tmp_path / "deep.exr")}},
             "lens": {"type": "Camera", "params": {"focal_length_mm": 50, "f_number": 1.4, "focus_distance_m": 3}},
@@ -130,10 +137,10 @@ def test_a_graph_flattens_a_deep_frame_like_the_command_line(tmp_path):
 
 def test_bad_graphs_name_the_problem(tmp_path, capsys):
     bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"schema": "rays_vfx.Graph.1", "nodes": {"x": {"type": "Nope"}}}))
+    bad.write_text(json.dumps({"schema": "rays_vfx.Graph.2", "nodes": {"x": {"type": "Nope"}}}))
     assert main(["run", str(bad)]) == 2
     assert "node 'x' has unknown type 'Nope'" in capsys.readouterr().err
-    bad.write_text(json.dumps({"schema": "rays_vfx.Graph.1", "nodes": {"d": {"type": "Defocus", "inputs": {}}}}))
+    bad.write_text(json.dumps({"schema": "rays_vfx.Graph.2", "nodes": {"d": {"type": "Defocus", "inputs": {}}}}))
     assert main(["run", str(bad)]) == 2
     assert "needs inputs" in capsys.readouterr().err
     bad.write_text(json.dumps({"schema": "other"}))

@@ -10,17 +10,25 @@ import pytest
 from dask.distributed import LocalCluster
 
 from rays_vfx.cli import main
-from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.distributed import render_on_cluster
-from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
+from rays_vfx.pipeline.executors import run_frames
 from rays_vfx.synthetic import card_scene
-from tests.conftest import rgbaz
+from tests.conftest import lens_graph, rgbaz
 
 FRAMES = list(range(1001, 1013))
 
 
-def lens_at(frame: int) -> ThinLens:
-    return ThinLens(50.0, 1.4, 1.5 + 0.2 * (frame - 1001), 36.0)
+def rack_focus_stage(folder) -> str:
+    """A metre stage whose 50 mm f/1.4 camera pulls focus 1.5 → 3.7 m over the frames."""
+    from pxr import Usd
+
+    from rays_vfx.io.usd import author_camera
+
+    stage = Usd.Stage.CreateNew(str(folder / "rack.usda"))
+    author_camera(stage, "/World/Cam", focal_length_mm=50.0, horizontal_aperture_mm=36.0, vertical_aperture_mm=20.25,
+                  f_number=1.4, focus_distance_m={f: 1.5 + 0.2 * (f - 1001) for f in FRAMES})  # fmt: skip
+    stage.GetRootLayer().Save()
+    return str(folder / "rack.usda")
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +42,9 @@ def test_frames_once_and_identical_with_a_worker_killed_mid_job(cluster, write_e
     local = cluster
     rgba, depth = card_scene(480, 270)
     still = write_exr("still.exr", rgbaz(rgba, depth))
-    single = SequenceJob(str(still), str(tmp_path / "single" / "f.####.exr"), FRAMES, lens_at)
-    assert [s for _, s, _ in render_sequence(single)] == ["rendered"] * len(FRAMES)
+    usd = rack_focus_stage(tmp_path)
+    single = lens_graph(still, tmp_path / "single" / "f.####.exr", usd=usd)
+    assert [s for _, s, _ in run_frames(single, FRAMES)] == ["rendered"] * len(FRAMES)
 
     pids = [nanny.process.pid for nanny in local.workers.values()]  # the worker processes under the nannies
     killed = []
@@ -49,8 +58,8 @@ def test_frames_once_and_identical_with_a_worker_killed_mid_job(cluster, write_e
 
     killer = threading.Thread(target=kill_one_worker)
     killer.start()
-    job = SequenceJob(str(still), str(tmp_path / "dask" / "f.####.exr"), FRAMES, lens_at)
-    finished = list(render_on_cluster(job, scheduler=local.scheduler_address))
+    graph = lens_graph(still, tmp_path / "dask" / "f.####.exr", usd=usd)
+    finished = list(render_on_cluster(graph, FRAMES, scheduler=local.scheduler_address))
     killer.join()
     assert killed
     assert sorted(frame for frame, _ in finished) == FRAMES  # every frame reported exactly once

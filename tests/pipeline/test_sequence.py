@@ -7,10 +7,10 @@ from rays_vfx.errors import InputError
 from rays_vfx.io.exr import read_parts
 from rays_vfx.io.sequence import frame_path, is_sequence, parse_frames
 from rays_vfx.io.usd import author_camera
-from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.sequence import SequenceJob, render_sequence
+from rays_vfx.pipeline.executors import run_frames
+from rays_vfx.pipeline.frame import shared_banks
 from rays_vfx.synthetic import Card, card_scene
-from tests.conftest import rgbaz
+from tests.conftest import lens_graph, rgbaz
 
 NEAR_M, FAR_M = 1.5, 4.0
 CARDS = (Card(NEAR_M, (0.3, 0.5), (0.25, 0.5), (0.9, 0.4, 0.2), round=False),
@@ -84,10 +84,11 @@ def test_command_line_overrides_and_bank_reuse(rack_focus_shot, tmp_path, capsys
     shot, still = rack_focus_shot
     args = ["render", "--usd", str(shot), str(still), "-o", str(tmp_path / "o.%04d.exr"), "--frames", "1003-1003"]
     assert main(args) == 0 and (tmp_path / "o.1003.exr").exists()
-    lens = ThinLens(100.0, 2.8, 2.0, 37.7)
-    job = SequenceJob(str(still), str(tmp_path / "same.$F4.exr"), [1, 2, 3], lambda _frame: lens)
-    reports = list(render_sequence(job))
-    assert len(reports) == 3 and job.banks.builds == 1  # the optics did not change: one bank for all frames
+    lens = {"focal_length_mm": 100.0, "f_number": 2.8, "focus_distance_m": 2.0, "sensor_width_mm": 37.7}
+    graph = lens_graph(still, tmp_path / "same.$F4.exr", **lens)
+    builds = shared_banks().builds
+    reports = list(run_frames(graph, [1, 2, 3]))
+    assert len(reports) == 3 and shared_banks().builds == builds + 1  # the optics did not change: one bank
     capsys.readouterr()
 
 
@@ -119,20 +120,21 @@ def test_rerun_resumes_skipping_complete_frames_and_redoing_the_rest(tmp_path, w
     still = write_exr("scene.exr", rgbaz(rgba, depth))
     out = str(tmp_path / "out" / "f.####.exr")
 
-    def job(focus_m: float, **options) -> SequenceJob:
-        return SequenceJob(str(still), out, [1, 2, 3], lambda _f: ThinLens(50, 2.0, focus_m, 36), **options)
+    def job(focus_m: float, overwrite: bool = False) -> list[str]:
+        graph = lens_graph(still, out, focal_length_mm=50, f_number=2.0, focus_distance_m=focus_m)
+        return [status for _, status, _ in run_frames(graph, [1, 2, 3], overwrite=overwrite)]
 
-    assert [status for _, status, _ in render_sequence(job(2.0))] == ["rendered"] * 3
+    assert job(2.0) == ["rendered"] * 3
     first = (tmp_path / "out" / "f.0002.exr").read_bytes()
-    assert [status for _, status, _ in render_sequence(job(2.0))] == ["up to date"] * 3
+    assert job(2.0) == ["up to date"] * 3
     (tmp_path / "out" / "f.0003.exr").write_bytes(first[:100])  # a damaged frame is rendered again
     stale = tmp_path / "out" / ".f.0001.tmp999999999.exr"  # left by a killed writer
     stale.write_bytes(b"partial")
-    assert [status for _, status, _ in render_sequence(job(2.0))] == ["up to date", "up to date", "rendered"]
+    assert job(2.0) == ["up to date", "up to date", "rendered"]
     assert not stale.exists()
     assert (tmp_path / "out" / "f.0002.exr").read_bytes() == first  # untouched
-    assert [status for _, status, _ in render_sequence(job(2.5))] == ["rendered"] * 3  # the optics changed
-    assert [status for _, status, _ in render_sequence(job(2.5, overwrite=True))] == ["rendered"] * 3
+    assert job(2.5) == ["rendered"] * 3  # the optics changed
+    assert job(2.5, overwrite=True) == ["rendered"] * 3
     (part,) = read_parts(tmp_path / "out" / "f.0001.exr")
     assert len(part.spec.getattribute("rays:inputHash")) == 40 and part.spec.getattribute("rays:software")
 

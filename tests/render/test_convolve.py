@@ -49,12 +49,15 @@ def test_direct_filtering_of_layers_that_arrive_grown(edges):
 
 def test_smooth_sizes_and_spectrum_cache():
     assert [next_smooth_size(n) for n in (1, 11, 1381, 2221)] == [1, 12, 1400, 2240]
-    cache = SpectrumCache(max_entries=2)
+    cache = SpectrumCache(budget_bytes=40_000)
     kernel = aperture_kernel(5.0)
     layer = np.zeros((30, 30, 1), np.float32)
     for _ in range(3):
         convolve_fft([layer], [kernel], ["k"], ALL_EDGES, cache)
-    assert cache.misses == 1
+    assert cache.misses == 1 and 0 < cache.held_bytes <= 40_000
+    for key in "abcdefgh":  # more spectra than fit: the oldest go, the total stays within the budget
+        convolve_fft([layer], [kernel], [key], ALL_EDGES, cache)
+    assert cache.held_bytes <= 40_000 and "k" not in {k for k, _ in cache._entries}
 
 
 @pytest.mark.parametrize("factor", [2, 4, 8])

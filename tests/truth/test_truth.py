@@ -10,7 +10,7 @@ import pytest
 
 from rays_vfx.io.exr import read_flat, read_parts
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.job import DepthOptions, PlaneOptions, frame_bank, frame_depth_m
+from rays_vfx.pipeline.frame import DepthOptions, PlaneOptions, frame_bank, frame_depth_m
 from rays_vfx.quality import occlusion_edge_mask, psnr_srgb
 from rays_vfx.render.composite import RenderSettings, defocus
 

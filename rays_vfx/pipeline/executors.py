@@ -1,0 +1,82 @@
+"""Executors: a graph evaluated over frames. The sequence executor resumes, writes on a background thread while
+the next frame renders, and keeps caches across frames; the Dask executor (:mod:`rays_vfx.pipeline.distributed`)
+runs it frame by frame on workers.
+
+Resume: every Write records ``rays:jobHash``, its node hash: the input's bytes, every parameter of every node
+upstream, the OCIO config's content and the code's identity. A rerun skips a frame whose outputs carry that hash
+and whose pixels all decode (a frame truncated after it was written is rendered again); a killed run leaves at
+most a hidden temporary file, removed on the next run (found by its exact name). ``overwrite`` renders all.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from rays_vfx.cache import ByteCache, share_bytes
+from rays_vfx.errors import InputError
+from rays_vfx.io.exr import is_complete, recorded_attribute
+from rays_vfx.io.paths import remove_stale_temporaries
+from rays_vfx.io.sequence import is_sequence
+from rays_vfx.pipeline.frame import FrameReport, shared_spectra
+from rays_vfx.pipeline.graph import Graph
+from rays_vfx.pipeline.node import Node
+from rays_vfx.pipeline.writer import BackgroundWriter, delivering
+
+FrameStatus = tuple[int, str, FrameReport | None]
+_RESULTS: list[ByteCache] = []
+
+
+def shared_results() -> ByteCache:
+    """The process's cache of frame-independent node results (a still's Read, a constant lens's bank)."""
+    if not _RESULTS:
+        _RESULTS.append(ByteCache(share_bytes("results")))
+    return _RESULTS[0]
+
+
+def writers(graph: Graph) -> list[str]:
+    """The graph's nodes that write files (those that say which), upstream first."""
+    return [name for name in graph.order() if type(graph.nodes[name]).writes is not Node.writes]
+
+
+def check_job(graph: Graph, frames: list[int]) -> None:
+    """Before any frame: no output is an input, and several frames need a frame pattern in every output."""
+    graph.check_outputs(frames)
+    for name in writers(graph):
+        path = str(graph.nodes[name].params.get("path", ""))
+        if len(frames) > 1 and not is_sequence(path):
+            raise InputError(f"output {path!r} has no frame pattern (####, %04d or $F4) but {len(frames)} frames "
+                             "are rendered")  # fmt: skip
+
+
+def run_frames(graph: Graph, frames: list[int], *, overwrite: bool = False) -> Iterator[FrameStatus]:
+    """Evaluate ``graph`` frame by frame, yielding (frame, status, report): status "rendered", "passed through"
+    (no depth of field) or "up to date" (resumed; no report). Every check runs before the first frame."""
+    check_job(graph, frames)
+    return _frames(graph, frames, overwrite)
+
+
+def _frames(graph: Graph, frames: list[int], overwrite: bool) -> Iterator[FrameStatus]:
+    names = writers(graph)
+    with BackgroundWriter() as writer, delivering(writer.submit):  # frame N is written while N + 1 renders
+        for frame in frames:
+            targets = {name: graph.nodes[name].writes(frame)[0] for name in names}
+            for target in targets.values():
+                remove_stale_temporaries(target)
+            start = time.perf_counter()
+            hashes = graph.hashes(frame)
+            if not overwrite and targets and all(_done(t, hashes[n]) for n, t in targets.items()):
+                yield frame, "up to date", None
+                continue
+            results = graph.evaluate(frame, hashes, shared_results())
+            shared_spectra().end_generation()  # spectra this frame did not use are not kept for the next
+            written = [results[name] for name in names]
+            report = getattr(written[0], "report", None) if written else None
+            if report is not None:
+                report.seconds["frame"] = time.perf_counter() - start
+            yield frame, getattr(written[0], "status", "evaluated") if written else "evaluated", report
+
+
+def _done(target: Path, key: str) -> bool:
+    return recorded_attribute(target, "rays:jobHash") == key and is_complete(target)

@@ -1,0 +1,227 @@
+"""One frame's steps, as the nodes run them: depth in metres, planes and their bank, AOVs, the header and the
+last check before a write. Every kind of optics goes through :mod:`rays_vfx.dpsf.sources`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from rays_vfx import __version__, cache
+from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
+from rays_vfx.dpsf.cache import BankCache
+from rays_vfx.dpsf.sources import source_for
+from rays_vfx.errors import InputError, NumericalError
+from rays_vfx.io.deep import DeepFrame
+from rays_vfx.io.exr import COLOR_LIMIT, ChannelRef, FlatFrame, aov_channels, depth_to_metres
+from rays_vfx.optics.lens import planar_depth_from_ray_distance
+from rays_vfx.render.composite import RenderSettings, defocus
+from rays_vfx.render.convolve import SpectrumCache
+from rays_vfx.render.planes import inverse_depth, visible_range_diopters
+
+DepthKind = Literal["planar", "distance"]
+#: What happens to channels other than colour, alpha and depth: "defocus" (ID and cryptomatte channels are still
+#: passed through) or "passthrough" (all untouched).
+AovMode = Literal["defocus", "passthrough"]
+Header = dict[str, str | float | int]
+
+
+@dataclass(frozen=True)
+class DepthOptions:
+    """How to read the depth pass: planar Z or ray distance, and the file's unit in metres."""
+
+    kind: DepthKind = "planar"
+    unit_m: float = 1.0
+
+
+@dataclass(frozen=True)
+class ChannelOptions:
+    """Explicit channel choices; None means auto-detect (see :mod:`rays_vfx.io.exr`)."""
+
+    rgba_layer: str | None = None
+    depth_channel: str | None = None
+    rgba_part: str | None = None
+    depth_part: str | None = None
+
+
+@dataclass(frozen=True)
+class PlaneOptions:
+    """Depth-plane spacing: blur-diameter step between neighbouring planes, and a cap on their number.
+
+    The 1.5 px default: against the Cycles truth suite (tests/truth) it scores as 1 px does (occluder 42.9/40.0 dB
+    against 43.1/39.9 overall/edges, near_focus 46.3/43.4 against 46.2/43.4) with a third fewer planes; 2 px
+    loses 0.5-2 dB. Between planes a pixel's blur is interpolated linearly (see rays_vfx.render.planes)."""
+
+    coc_step_px: float = 1.5
+    max_planes: int = 256
+
+
+@dataclass
+class FrameReport:
+    """What a render did: planes used, the bank, and seconds spent per stage."""
+
+    planes: int
+    step_diopters: float
+    largest_kernel_px: float
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FrameOptics:
+    """A frame's optics (a thin lens, an eye's view, any registered source; None: no depth of field) and what
+    the output header should say about where they came from (a USD stage, camera and time code)."""
+
+    optics: Any
+    header: Header = field(default_factory=dict)
+
+
+@dataclass(eq=False)
+class Plate:
+    """A read frame, flat (``frame``) or deep (``deep``), with how to read its depth, the SHA-1 of its file's
+    bytes and its colour part's header. Once through a ColorTransform its colour is scene-linear in
+    ``linear_space``."""
+
+    path: Path
+    depth: DepthOptions
+    input_hash: str
+    header: Any
+    frame: FlatFrame | None = None
+    deep: DeepFrame | None = None
+    linear_space: str | None = None
+
+
+@dataclass(eq=False)
+class Rendered:
+    """A defocused frame: premultiplied RGBA (H, W, 4), the defocused AOVs, the flat output's Z for a deep input
+    (None: the input's own), and what the render did (None: passed through, no depth of field)."""
+
+    rgba: np.ndarray
+    aovs: dict[ChannelRef, np.ndarray] = field(default_factory=dict)
+    z: np.ndarray | None = None
+    report: FrameReport | None = None
+
+
+_SHARED: dict[str, Any] = {}
+
+
+def shared_banks() -> BankCache:
+    """The process's DPSF-bank cache (its share of $RAYS_CACHE_MB), shared by every graph run."""
+    if "banks" not in _SHARED:
+        _SHARED["banks"] = BankCache(cache.share_bytes("banks"))
+    return _SHARED["banks"]
+
+
+def shared_spectra() -> SpectrumCache:
+    """The process's kernel-spectrum cache (its share of $RAYS_CACHE_MB), shared by every graph run."""
+    if "spectra" not in _SHARED:
+        _SHARED["spectra"] = SpectrumCache(cache.share_bytes("spectra"))
+    return _SHARED["spectra"]
+
+
+def frame_depth_m(frame: FlatFrame, optics: Any, depth: DepthOptions) -> np.ndarray:
+    """The frame's planar depth in metres (inf = far), validated."""
+    metres = depth_to_metres(frame.depth_raw, frame.rgba[..., 3], unit_m=depth.unit_m, path=frame.path)
+    if depth.kind == "distance":
+        focal_mm, film_mm = source_for(optics).pinhole_camera_mm(optics)
+        film = frame.film
+        metres = planar_depth_from_ray_distance(metres, focal_mm, film_mm, film_width_px=film.width_px,
+                                                film_height_px=film.height_px,
+                                                data_origin_px=(film.data_x_px, film.data_y_px))  # fmt: skip
+    return metres
+
+
+def frame_bank(
+    optics: Any,
+    depth_m: np.ndarray,
+    alpha: np.ndarray,
+    planes: PlaneOptions,
+    banks: BankCache | None = None,
+    *,
+    width: int | None = None,
+    where: str = "frame",
+) -> DpsfBank:
+    """Planes uniform in diopters over the frame's visible depths, anchored on the focus (a lens's focus, an
+    eye's accommodation), and their kernels; the source decides the spacing (a lens by blur steps, an eye by its
+    ``plane_step_diopters``). ``width`` is the film's (default: ``depth_m``'s)."""
+    width = width or depth_m.shape[1]
+    source = source_for(optics)
+    far, near = visible_range_diopters(inverse_depth(depth_m), alpha, where)
+    step = source.plane_step_diopters(optics, width, planes.coc_step_px)
+    diopters = uniform_planes(far, near, step, anchor_diopters=source.focus_diopters(optics),
+                              max_planes=planes.max_planes)  # fmt: skip
+    banks = banks if banks is not None else BankCache()
+    return banks.bank(source.identity(optics), width, diopters, lambda: source.build_bank(optics, diopters, width))
+
+
+def deep_bank(optics: Any, deep: DeepFrame, planes: PlaneOptions, banks: BankCache | None = None) -> DpsfBank:
+    """The DPSF bank over a deep frame's sample depths."""
+    sample_depths = deep.z[None, :]
+    return frame_bank(optics, sample_depths, np.ones_like(sample_depths), planes, banks, width=deep.width,
+                      where=str(deep.path))  # fmt: skip
+
+
+def nearest_depth(deep: DeepFrame) -> np.ndarray:
+    """Per pixel, the depth of the nearest sample (H, W; inf where there is none): the flat output's Z."""
+    nearest = np.full(deep.height * deep.width, np.inf, dtype=np.float32)
+    np.minimum.at(nearest, deep.pixel, deep.z)
+    return nearest.reshape(deep.height, deep.width)
+
+
+def optics_header(optics: Any, bank: DpsfBank | None) -> Header:
+    """EXR header attributes recording the software and the optics of a render (no optics: none)."""
+    common: Header = {"rays:software": f"rays_vfx {__version__}"}
+    if optics is None or bank is None:
+        return common | {"rays:method": "none (fStop = 0: no depth of field)"}
+    return (
+        common
+        | {
+            "rays:method": bank.method,
+            "rays:planes": len(bank.diopters),
+            "rays:planeStepDiopters": float(bank.step_diopters),
+        }
+        | source_for(optics).header(optics)
+    )
+
+
+def defocus_aovs(
+    frame: FlatFrame,
+    depth_m: np.ndarray,
+    bank: DpsfBank,
+    settings: RenderSettings,
+    spectra: SpectrumCache | None,
+    alpha: np.ndarray,
+) -> dict[ChannelRef, np.ndarray]:
+    """Defocus the frame's AOVs with exactly the beauty's planes, weights, fill and coverage (``alpha``): three
+    channels at a time ride in the colour slots. Non-finite AOV values are blurred as 0 and stay where they were;
+    values beyond ±COLOR_LIMIT are refused."""
+    refs = aov_channels(frame)
+    out: dict[ChannelRef, np.ndarray] = {}
+    for start in range(0, len(refs), 3):
+        group = refs[start : start + 3]
+        stack = np.zeros((*alpha.shape, 4), np.float32)
+        sources = [frame.parts[ref.part].pixels[..., ref.channel] for ref in group]  # type: ignore[index]
+        for k, (ref, values) in enumerate(zip(group, sources, strict=True)):
+            finite = np.isfinite(values)
+            huge = np.count_nonzero(np.abs(values[finite]) > COLOR_LIMIT)
+            if huge:
+                raise InputError(f"{frame.path}: AOV {ref.name} has {huge} value(s) beyond ±{COLOR_LIMIT:g}")
+            stack[..., k] = np.where(finite, values, 0.0)
+        stack[..., 3] = alpha
+        blurred = defocus(stack, depth_m, bank, settings, spectra)
+        for k, (ref, values) in enumerate(zip(group, sources, strict=True)):
+            out[ref] = np.where(np.isfinite(values), blurred[..., k], values)  # a NaN stays where it was
+    return out
+
+
+def refuse_non_finite(target: Any, images: dict[str, np.ndarray]) -> None:
+    """The last check before a rendered frame is written: every value finite (inputs were checked, so a
+    non-finite value here is a bug, reported instead of written)."""
+    for name, values in images.items():
+        bad = int(np.count_nonzero(~np.isfinite(values)))
+        if bad:
+            raise NumericalError(
+                f"{target}: the render produced {bad} non-finite value(s) in {name} from finite input; nothing "
+                "was written (a bug: please report it with the input)"
+            )
