@@ -6,6 +6,7 @@ RAYS §1; thin lens: Potmesil & Chakravarty 1981). A lens and an eye are two way
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 from dataclasses import dataclass
@@ -64,6 +65,21 @@ class DpsfBank:
     def radius_px(self, plane: int) -> int:
         """Half-size of plane ``plane``'s kernel in pixels (0 for the identity kernel)."""
         return self.kernels[plane].shape[-1] // 2
+
+    def narrow_radius_px(self, plane: int) -> int:
+        """Half-size in pixels of the kernel's support along its narrower axis (an anamorphic or a cat-eye
+        kernel is narrower one way): how far the kernel may be reduced in resolution without losing its shape."""
+        return self._narrow_radii[plane]
+
+    @functools.cached_property
+    def _narrow_radii(self) -> tuple[int, ...]:
+        radii = []
+        for kernel in self.kernels:
+            support = (kernel.reshape(-1, *kernel.shape[-2:]).max(axis=0)) > 0
+            rows, cols = np.flatnonzero(support.any(axis=1)), np.flatnonzero(support.any(axis=0))
+            half = kernel.shape[-1] // 2
+            radii.append(int(min(max(half - rows[0], rows[-1] - half), max(half - cols[0], cols[-1] - half))))
+        return tuple(radii)
 
     @property
     def max_radius_px(self) -> int:

@@ -234,7 +234,7 @@ def blur_interval(
     height, width = layer.shape[:2]
     radius = max(bank.radius_px(lo), bank.radius_px(hi))
     # both kernels run at one resolution, so the smaller one decides how far it may drop
-    factor = settings.reduction(min(bank.radius_px(lo), bank.radius_px(hi)))
+    factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = _reduce(layer, factor, edges), _reduce(near_share, factor, edges)
         known = None if known is None else _reduce(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
