@@ -7,7 +7,8 @@ from typing import Any
 
 from rays_vfx.errors import InputError
 from rays_vfx.io.deep import is_deep, read_deep
-from rays_vfx.io.exr import header_of, read_flat
+from rays_vfx.io.exr import header_of
+from rays_vfx.io.flat import read_flat
 from rays_vfx.io.hashing import file_sha1
 from rays_vfx.io.sequence import frame_path, is_sequence
 from rays_vfx.pipeline.frame import DepthOptions, Plate

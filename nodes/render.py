@@ -14,7 +14,8 @@ from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.errors import InputError
 from rays_vfx.io import hashing
 from rays_vfx.io.color import ColorOptions, config_identity, pipeline_for
-from rays_vfx.io.exr import write_like, write_rgba_z
+from rays_vfx.io.exr import write_rgba_z
+from rays_vfx.io.flat import write_like
 from rays_vfx.io.sequence import frame_path
 from rays_vfx.pipeline.frame import (
     FrameOptics,

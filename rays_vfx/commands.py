@@ -48,7 +48,7 @@ _PRELOAD = {
     ),
     "info": ("rays_vfx.io.color", "rays_vfx.io.deep"),
     "dpsf": ("rays_vfx.dpsf", "rays_vfx.reports"),
-    "contact-sheet": ("rays_vfx.reports", "rays_vfx.io.exr"),
+    "contact-sheet": ("rays_vfx.reports", "rays_vfx.io.flat"),
     "compare-methods": ("rays_vfx.reports",),
 }
 
@@ -80,7 +80,9 @@ def _channels(args: argparse.Namespace):
 def _info(args: argparse.Namespace) -> None:
     from rays_vfx.io.color import describe_input_colorspace
     from rays_vfx.io.deep import is_deep, read_deep
-    from rays_vfx.io.exr import FAR_DEPTH_THRESHOLD, detect_layout, read_parts
+    from rays_vfx.io.exr import read_parts
+    from rays_vfx.io.layout import detect_layout
+    from rays_vfx.io.values import FAR_DEPTH_THRESHOLD
 
     if is_deep(args.file):
         deep = read_deep(args.file, rgba_layer=args.rgba_layer, depth_channel=args.depth_channel)
@@ -268,7 +270,7 @@ def _run(args: argparse.Namespace) -> None:
 
 
 def _contact_sheet(args: argparse.Namespace) -> None:
-    from rays_vfx.io.exr import read_flat
+    from rays_vfx.io.flat import read_flat
     from rays_vfx.io.paths import refuse_overwriting_inputs
     from rays_vfx.reports import frames_contact_sheet
 

@@ -1,5 +1,6 @@
 """Pictures for people: a DPSF bank's contact sheet, an eye's wavefront map and MTF, and the ray-versus-wave
-comparison the RAYS paper leaves as future work (§2). Written as PNG with matplotlib (Agg, no display)."""
+comparison the RAYS paper leaves as future work (§2). Written as PNG with matplotlib, each plot a Figure of its
+own: no pyplot state and no backend switched in the host process."""
 
 from __future__ import annotations
 
@@ -8,19 +9,16 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from rays_vfx.dpsf import eye_bank  # noqa: E402
-from rays_vfx.dpsf.bank import DpsfBank  # noqa: E402
-from rays_vfx.dpsf.ray import ray_kernels  # noqa: E402
-from rays_vfx.dpsf.wave import wave_kernels  # noqa: E402
-from rays_vfx.optics.eye import Eye  # noqa: E402
-from rays_vfx.optics.wavefront import Wavefront  # noqa: E402
-from rays_vfx.quality import srgb_encode  # noqa: E402
+from rays_vfx.dpsf import eye_bank
+from rays_vfx.dpsf.bank import DpsfBank
+from rays_vfx.dpsf.ray import ray_kernels
+from rays_vfx.dpsf.wave import wave_kernels
+from rays_vfx.optics.eye import Eye
+from rays_vfx.optics.wavefront import Wavefront
+from rays_vfx.quality import srgb_encode
 
 _ARCMIN_PER_RAD = 180 * 60 / math.pi
 
@@ -31,7 +29,8 @@ def contact_sheet(bank: DpsfBank, path: Path, title: str = "") -> None:
     cols = min(count, 6)
     rows = math.ceil(count / cols)
     size = max(k.shape[-1] for k in bank.kernels)
-    fig, axes = plt.subplots(rows, cols, figsize=(2.0 * cols, 2.2 * rows), squeeze=False)
+    fig = Figure(figsize=(2.0 * cols, 2.2 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
     for ax, plane, kernel in zip(axes.ravel(), bank.diopters, bank.kernels, strict=False):
@@ -44,7 +43,6 @@ def contact_sheet(bank: DpsfBank, path: Path, title: str = "") -> None:
     fig.suptitle(f"{title} DPSF bank ({bank.method}{pitch}); defocus from the focus".strip(), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def wavefront_and_mtf(eye: Eye, path: Path, title: str = "", wavelength_nm: float = 555.0) -> None:
@@ -59,7 +57,8 @@ def wavefront_and_mtf(eye: Eye, path: Path, title: str = "", wavelength_nm: floa
     ideal = replace(eye, wavefront=Wavefront({}, eye.pupil_diameter_mm), chromatic_aberration=False)
     ideal_profile = _radial_mtf(ideal, wavelength_nm, edges)
 
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    fig = Figure(figsize=(10, 4))
+    (left, right) = fig.subplots(1, 2)
     image = left.imshow(w, extent=(-r, r, -r, r), origin="lower", cmap="RdBu_r")
     fig.colorbar(image, ax=left, label="wavefront error (µm)")
     pv = wavefront.power_vector()
@@ -77,7 +76,6 @@ def wavefront_and_mtf(eye: Eye, path: Path, title: str = "", wavelength_nm: floa
     right.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _radial_mtf(eye: Eye, wavelength_nm: float, edges: np.ndarray) -> list[float]:
@@ -114,7 +112,8 @@ def ray_versus_wave(
 ) -> dict[float, list[float]]:
     """Plot (and return) the ray/wave similarity against defocus for each pupil (monochromatic)."""
     results: dict[float, list[float]] = {}
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
     for pupil in pupils_mm:
         seen = replace(eye, pupil_diameter_mm=pupil, chromatic_aberration=False)
         planes = [seen.accommodation_diopters + d for d in defocus_diopters]
@@ -131,7 +130,6 @@ def ray_versus_wave(
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return results
 
 
@@ -140,8 +138,8 @@ def frames_contact_sheet(images: Sequence[tuple[str, np.ndarray]], path: Path, c
     management: OCIO display transforms are the output stage's job)."""
     rows = math.ceil(len(images) / columns)
     height, width = images[0][1].shape[:2]
-    fig, axes = plt.subplots(rows, columns, figsize=(2.0 * columns, 2.0 * rows * height / width + 0.3 * rows),
-                             squeeze=False)  # fmt: skip
+    fig = Figure(figsize=(2.0 * columns, 2.0 * rows * height / width + 0.3 * rows))
+    axes = fig.subplots(rows, columns, squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
     for ax, (label, image) in zip(axes.ravel(), images, strict=False):
@@ -149,4 +147,3 @@ def frames_contact_sheet(images: Sequence[tuple[str, np.ndarray]], path: Path, c
         ax.set_title(label, fontsize=7)
     fig.tight_layout(pad=0.3)
     fig.savefig(path, dpi=100)
-    plt.close(fig)

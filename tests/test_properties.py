@@ -8,7 +8,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rays_vfx.errors import RaysError
-from rays_vfx.io.exr import ExrPart, detect_layout
+from rays_vfx.io.exr import ExrPart
+from rays_vfx.io.layout import detect_layout
 from rays_vfx.io.sequence import frame_path, parse_frames
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.zernike import ansi_from_nm, nm_from_ansi, nm_from_noll, noll_from_nm

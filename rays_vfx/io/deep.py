@@ -16,14 +16,10 @@ import OpenEXR
 import OpenImageIO as oiio
 
 from rays_vfx.errors import InputError, MissingFileError
-from rays_vfx.io.exr import (
-    FAR_DEPTH_THRESHOLD,
-    check_rgba,
-    find_color_channels,
-    find_depth_channel,
-    library_error,
-)
+from rays_vfx.io.exr import library_error
+from rays_vfx.io.layout import find_color_channels, find_depth_channel
 from rays_vfx.io.limits import max_deep_samples
+from rays_vfx.io.values import FAR_DEPTH_THRESHOLD, check_rgba
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,9 @@ from rays_vfx.dpsf.cache import BankCache
 from rays_vfx.dpsf.sources import source_for
 from rays_vfx.errors import InputError, NumericalError
 from rays_vfx.io.deep import DeepFrame
-from rays_vfx.io.exr import COLOR_LIMIT, ChannelRef, FlatFrame, aov_channels, depth_to_metres
+from rays_vfx.io.flat import FlatFrame, aov_channels
+from rays_vfx.io.layout import ChannelRef
+from rays_vfx.io.values import COLOR_LIMIT, depth_to_metres
 from rays_vfx.optics.lens import planar_depth_from_ray_distance
 from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.convolve import SpectrumCache
@@ -38,7 +40,7 @@ class DepthOptions:
 
 @dataclass(frozen=True)
 class ChannelOptions:
-    """Explicit channel choices; None means auto-detect (see :mod:`rays_vfx.io.exr`)."""
+    """Explicit channel choices; None means auto-detect (see :mod:`rays_vfx.io.layout`)."""
 
     rgba_layer: str | None = None
     depth_channel: str | None = None

@@ -26,6 +26,7 @@ import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.fft import next_smooth_size
+from rays_vfx.render.compiled import EPS
 from rays_vfx.render.convolve import (
     DIRECT_MAX_RADIUS_PX,
     SpectrumCache,
@@ -35,17 +36,8 @@ from rays_vfx.render.convolve import (
     reduced_kernel,
     rgba_kernel,
 )
-from rays_vfx.render.fused import (
-    EPS,
-    extract_interval,
-    interval_boxes,
-    normalise_coverage,
-    over_in_place,
-    pull_level,
-    push_level,
-    split_layer,
-)
-from rays_vfx.render.opencv import cv2
+from rays_vfx.render.fill import enlarge, pull_push_fill, reduce_area
+from rays_vfx.render.layers import extract_interval, interval_boxes, normalise_coverage, over_in_place, split_layer
 from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
 
 #: Smallest kernel radius kept when a wide kernel is applied at reduced resolution (perf_limits.md §2b: 8 px keeps
@@ -82,53 +74,6 @@ class RenderSettings:
         ):
             factor *= 2
         return factor
-
-
-def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:
-    """Fill the unknown share of every pixel of ``values`` from its nearest known pixels.
-
-    ``values`` are (H, W, ≤4) or (H, W) arrays already weighted by ``known`` ∈ [0, 1] (premultiplied by
-    confidence). Pull (Gortler et al. 1996, "The Lumigraph" §3.4.2): sum 2×2 blocks of values and confidence; a
-    block with more than one pixel's worth of confidence is renormalised to confidence 1, so the fill at any spot
-    comes from the finest scale that has data near it rather than from a wide average. Push: from the coarsest
-    level down, each level's estimate is its own values plus (1 − confidence) × the bilinearly enlarged coarser
-    estimate. Known pixels (confidence 1) are unchanged.
-    """
-    shapes = [x.shape for x in values]
-    level = ([x.reshape(*x.shape[:2], -1) for x in values], np.ascontiguousarray(known, dtype=np.float32))
-    pyramid = [level]
-    while max(pyramid[-1][1].shape) > 1:
-        pyramid.append(pull_level(*pyramid[-1]))
-    v_top, w_top = pyramid[-1]
-    inverse = np.where(w_top > EPS, 1 / np.maximum(w_top, EPS), 0).astype(np.float32)
-    estimate = [x * inverse[..., None] for x in v_top]
-    for v, w in reversed(pyramid[:-1]):
-        estimate = push_level([_enlarge(e, 2, x.shape) for e, x in zip(estimate, v, strict=True)], v, w)
-    return [e.reshape(shape) for e, shape in zip(estimate, shapes, strict=True)]
-
-
-def _reduce(image: np.ndarray, factor: int, edge_sides: tuple[bool, bool, bool, bool]) -> np.ndarray:
-    """Area-average (H, W[, C ≤ 4]) by ``factor``, after padding the bottom/right to a multiple of it (edge
-    replication on frame borders, zeros inside the frame)."""
-    bottom = -image.shape[0] % factor
-    right = -image.shape[1] % factor
-    if bottom or right:
-        mode = cv2.BORDER_REPLICATE if edge_sides[1] or edge_sides[3] else cv2.BORDER_CONSTANT
-        image = cv2.copyMakeBorder(np.ascontiguousarray(image), 0, bottom, 0, right, mode, value=0)
-    size = (image.shape[1] // factor, image.shape[0] // factor)
-    return cv2.resize(np.ascontiguousarray(image), size, interpolation=cv2.INTER_AREA)
-
-
-def _enlarge(image: np.ndarray, factor: int, shape: tuple[int, ...]) -> np.ndarray:
-    """Bilinear enlargement of (h, w[, C ≤ 4]) by ``factor`` onto the first (H, W) of ``shape``, pixel centres
-    aligned to :func:`_reduce`'s blocks (source x = (X + ½)/factor − ½, edges clamped). An affine warp writes just
-    the pixels kept, with no enlarged intermediate to crop."""
-    offset = 0.5 / factor - 0.5
-    matrix = np.array([[1 / factor, 0, offset], [0, 1 / factor, offset]], dtype=np.float64)
-    size = (shape[1], shape[0])
-    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    enlarged = cv2.warpAffine(np.ascontiguousarray(image), matrix, size, flags=flags, borderMode=cv2.BORDER_REPLICATE)
-    return enlarged.reshape(shape[0], shape[1], *image.shape[2:])
 
 
 def window(box: tuple[slice, slice], margin: int, height: int, width: int) -> tuple[slice, slice]:
@@ -236,8 +181,8 @@ def blur_interval(
     # both kernels run at one resolution, so the smaller one decides how far it may drop
     factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
-        layer, near_share = _reduce(layer, factor, edges), _reduce(near_share, factor, edges)
-        known = None if known is None else _reduce(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
+        layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
+        known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
     if known is not None and (known < 1).any():
         layer, near_share = pull_push_fill([layer, near_share], known)
     kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
@@ -254,5 +199,5 @@ def blur_interval(
     else:
         blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad_to if factor == 1 else None)
     if factor > 1:
-        blurred = _enlarge(blurred, factor, (height, width))
+        blurred = enlarge(blurred, factor, (height, width))
     return blurred

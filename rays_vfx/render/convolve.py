@@ -10,12 +10,13 @@ from __future__ import annotations
 import math
 from collections.abc import Hashable, Sequence
 
+import numba
 import numpy as np
 import scipy.fft
 
 from rays_vfx.cache import ByteCache
 from rays_vfx.fft import FFT_WORKERS, next_smooth_size
-from rays_vfx.render.fused import multiply_add, pad_planar
+from rays_vfx.render.compiled import _ZERO, _jit
 from rays_vfx.render.opencv import cv2
 
 #: Kernels up to this radius are applied directly (cv2.filter2D), larger ones by FFT. Two-term windows measured
@@ -157,3 +158,55 @@ def convolve_direct(
     for term in terms[2:]:
         total = cv2.add(total, term)
     return np.ascontiguousarray(total).reshape(height, width, channels)
+
+
+@_jit
+def _pad_planar(layer, radius, top, bottom, left, right, out):  # pragma: no cover - compiled
+    height, width, channels = layer.shape
+    padded_width = out.shape[2]
+    for y in numba.prange(out.shape[1]):
+        source_y = min(max(y - radius, 0), height - 1)
+        inside = (
+            radius <= y < radius + height
+            or (top and y < radius)
+            or (bottom and radius + height <= y < 2 * radius + height)
+        )
+        for c in range(channels):
+            row = out[c, y]
+            if not inside:
+                row[:] = _ZERO
+                continue
+            for x in range(radius):
+                row[x] = layer[source_y, 0, c] if left else _ZERO
+            for x in range(width):
+                row[radius + x] = layer[source_y, x, c]
+            for x in range(radius + width, padded_width):
+                row[x] = layer[source_y, width - 1, c] if right and x < 2 * radius + width else _ZERO
+
+
+def pad_planar(
+    layer: np.ndarray, radius: int, edge_sides: tuple[bool, bool, bool, bool], shape: tuple[int, int]
+) -> np.ndarray:
+    """``layer`` (h, w, C) as a planar (C, *shape) array, placed at offset ``radius`` with zeros around it, its
+    edge replicated ``radius`` pixels out on the (top, bottom, left, right) sides flagged (the frame border
+    continues); shape ≥ (h + 2·radius, w + 2·radius). Every element is written once."""
+    out = np.empty((layer.shape[2], *shape), np.float32)
+    _pad_planar(np.ascontiguousarray(layer, dtype=np.float32), radius, *edge_sides, out)
+    return out
+
+
+@_jit
+def _multiply_add(total, spectrum, kernel):  # pragma: no cover - compiled
+    channels, rows, cols = spectrum.shape
+    kernel_channels = kernel.shape[0]
+    for y in numba.prange(rows):
+        for c in range(channels):
+            k = kernel[min(c, kernel_channels - 1), y]
+            for x in range(cols):
+                total[c, y, x] += spectrum[c, y, x] * k[x]
+
+
+def multiply_add(total: np.ndarray, spectrum: np.ndarray, kernel: np.ndarray) -> None:
+    """total += spectrum · kernel, in place, for (C, h, w) complex64 spectra and a (h, w) kernel spectrum shared by
+    every channel or a (C, h, w) one per channel."""
+    _multiply_add(total, spectrum, kernel.reshape(-1, *kernel.shape[-2:]))

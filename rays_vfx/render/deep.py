@@ -24,7 +24,7 @@ from rays_vfx.render.composite import (
     window,
 )
 from rays_vfx.render.convolve import SpectrumCache
-from rays_vfx.render.fused import normalise_coverage
+from rays_vfx.render.layers import normalise_coverage
 from rays_vfx.render.planes import assign_intervals, interval_count
 
 #: Most slices a volumetric sample is cut into.

@@ -8,10 +8,11 @@ occlusion between intervals is unambiguous: a surface never occludes itself.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from rays_vfx.errors import InputError
-from rays_vfx.render.fused import assign_positions
+from rays_vfx.render.compiled import _ZERO, _jit
 
 #: Snapping distance to a plane, in plane steps (1e-3 of a 1.5 px blur step is 0.0015 px of blur).
 SNAP_STEPS = 1e-3
@@ -48,3 +49,30 @@ def assign_intervals(diopters: np.ndarray, plane_diopters: np.ndarray) -> tuple[
     if len(planes) == 1:
         return np.zeros(diopters.shape, np.int32), np.zeros(diopters.shape, np.float32)
     return assign_positions(diopters, planes[0], planes[1] - planes[0], len(planes), SNAP_STEPS)
+
+
+@_jit
+def _assign(diopters, first, step, planes, snap, index, fraction):  # pragma: no cover - compiled
+    last = planes - 1
+    for j in numba.prange(diopters.size):
+        position = (diopters[j] - first) / step
+        nearest = np.float32(np.floor(position + np.float32(0.5)))
+        if abs(position - nearest) < snap:
+            position = nearest
+        position = min(max(position, _ZERO), np.float32(last))
+        k = min(np.int32(position), np.int32(last - 1))
+        index[j] = k
+        fraction[j] = position - np.float32(k)
+
+
+def assign_positions(
+    diopters: np.ndarray, first: float, step: float, planes: int, snap: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Interval index (int32) and fraction (float32) of each inverse depth among ``planes`` ≥ 2 planes at
+    ``first + k·step`` diopters: position p = (D − first)/step, snapped to the nearest integer when within
+    ``snap``, clamped to [0, planes − 1]; index ⌊p⌋ (at most planes − 2), fraction p − index."""
+    flat = np.ascontiguousarray(diopters, dtype=np.float32).reshape(-1)
+    index = np.empty(flat.size, np.int32)
+    fraction = np.empty(flat.size, np.float32)
+    _assign(flat, np.float32(first), np.float32(step), planes, np.float32(snap), index, fraction)
+    return index.reshape(np.shape(diopters)), fraction.reshape(np.shape(diopters))

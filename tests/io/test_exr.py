@@ -3,7 +3,9 @@ import OpenImageIO as oiio
 import pytest
 
 from rays_vfx.errors import InputError, MissingFileError, OutputError
-from rays_vfx.io.exr import depth_to_metres, read_flat, read_parts, write_like
+from rays_vfx.io.exr import read_parts
+from rays_vfx.io.flat import read_flat, write_like
+from rays_vfx.io.values import depth_to_metres
 
 H, W = 6, 8
 RNG = np.random.default_rng(3)

@@ -9,7 +9,8 @@ from scipy import ndimage
 from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.thin_lens import aperture_kernel, plane_step_diopters, thin_lens_bank
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.render.composite import RenderSettings, defocus, pull_push_fill
+from rays_vfx.render.composite import RenderSettings, defocus
+from rays_vfx.render.fill import pull_push_fill
 
 LENS = ThinLens(focal_length_mm=50.0, f_number=1.4, focus_distance_m=3.0, sensor_width_mm=36.0)
 W, H = 160, 120

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rays_vfx.io.exr import read_flat, read_parts
+from rays_vfx.io.exr import read_parts
+from rays_vfx.io.flat import read_flat
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.frame import DepthOptions, PlaneOptions, frame_bank, frame_depth_m
 from rays_vfx.quality import occlusion_edge_mask, psnr_srgb
@@ -57,7 +58,7 @@ def test_rack_focus_from_blenders_own_usd_export(tmp_path):
     """A real DCC export: Blender 5.0.1's USD exporter (metre stage, focalLength 0.5, Bezier-eased focusDistance
     samples) driving a still Blender-style multilayer EXR, against Cycles at the start, middle and end."""
     from rays_vfx.cli import main
-    from rays_vfx.io.exr import depth_to_metres
+    from rays_vfx.io.values import depth_to_metres
 
     frames = ",".join(str(f) for f in RACK["frames"])
     out = tmp_path / "rack.####.exr"

@@ -1,10 +1,11 @@
-"""The fused per-pixel passes against the plain numpy expressions they stand for."""
+"""The compiled per-pixel passes against the plain numpy expressions they stand for."""
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
-from rays_vfx.render import fused
+from rays_vfx.render import compiled, convolve, fill, layers
+from rays_vfx.render import planes as plane_passes
 
 RNG = np.random.default_rng(7)
 
@@ -19,7 +20,7 @@ def test_assign_positions_matches_the_numpy_formula_with_snapping_and_clamping()
     diopters = np.concatenate(
         [RNG.uniform(-0.5, 1.5, 1000), planes + 1e-5, planes - 4e-4 * step, [0.0, np.inf]]
     ).astype(np.float32)
-    index, fraction = fused.assign_positions(diopters, planes[0], step, len(planes), 1e-3)
+    index, fraction = plane_passes.assign_positions(diopters, planes[0], step, len(planes), 1e-3)
     position = (diopters - np.float32(planes[0])) / np.float32(step)
     nearest = np.rint(position)
     with np.errstate(invalid="ignore"):  # inf − inf
@@ -36,7 +37,7 @@ def test_interval_boxes_match_find_objects():
     index[20, 7] = 2
     index[30:, :10] = 1
     index[0, 52] = 2
-    boxes = fused.interval_boxes(index, 4)
+    boxes = layers.interval_boxes(index, 4)
     assert boxes == ndimage.find_objects(index + 1, max_label=4)
     assert boxes[3] is None
 
@@ -47,7 +48,7 @@ def test_extract_interval_matches_masking(fill):
     index = RNG.integers(0, 4, (40, 50)).astype(np.int32)
     fraction = RNG.random((40, 50), dtype=np.float32)
     region = (slice(5, 33), slice(12, 50))
-    layer, near_share, known = fused.extract_interval(rgba, index, fraction, 2, region, fill)
+    layer, near_share, known = layers.extract_interval(rgba, index, fraction, 2, region, fill)
     inside = (index == 2)[region]
     expected = np.where(inside[..., None], rgba[region], 0)
     assert np.array_equal(layer, expected)
@@ -56,7 +57,7 @@ def test_extract_interval_matches_masking(fill):
         assert np.array_equal(known, 1 - rgba[region][..., 3] * (index[region] > 2))
     else:
         assert known is None
-    _, _, nothing_hidden = fused.extract_interval(rgba, index, fraction, 3, region, True)
+    _, _, nothing_hidden = layers.extract_interval(rgba, index, fraction, 3, region, True)
     assert nothing_hidden is None  # no nearer interval: nothing to fill
 
 
@@ -64,8 +65,8 @@ def test_split_layer_parts_sum_to_the_layer():
     layer = rgba_frame(17, 23)
     layer[0, 0] = 0  # empty pixel: no division by zero
     near_share = layer[..., 3] * RNG.random((17, 23), dtype=np.float32)
-    far, near = fused.split_layer(layer, near_share)
-    t = near_share / np.maximum(layer[..., 3], fused.EPS)
+    far, near = layers.split_layer(layer, near_share)
+    t = near_share / np.maximum(layer[..., 3], compiled.EPS)
     assert np.array_equal(far, layer * (1 - t)[..., None])
     assert np.array_equal(near, layer - far)
     assert np.all(np.isfinite(far)) and np.all(far[0, 0] == 0)
@@ -74,8 +75,8 @@ def test_split_layer_parts_sum_to_the_layer():
 def test_split_layer_margins_repeat_the_edge():
     layer = rgba_frame(9, 13)
     near_share = layer[..., 3] * 0.3
-    far, near = fused.split_layer(layer, near_share)
-    grown_far, grown_near = fused.split_layer(layer, near_share, (2, 0, 3, 1))
+    far, near = layers.split_layer(layer, near_share)
+    grown_far, grown_near = layers.split_layer(layer, near_share, (2, 0, 3, 1))
     assert np.array_equal(grown_far, np.pad(far, ((2, 0), (3, 1), (0, 0)), mode="edge"))
     assert np.array_equal(grown_near, np.pad(near, ((2, 0), (3, 1), (0, 0)), mode="edge"))
 
@@ -85,7 +86,7 @@ def test_over_in_place_on_a_strided_view():
     frame = rgba_frame(30, 30)
     expected = frame.copy()
     expected[5:15, 8:20] = frame[5:15, 8:20] * (1 - front[..., 3:]) + front
-    fused.over_in_place(front, frame[5:15, 8:20])
+    layers.over_in_place(front, frame[5:15, 8:20])
     np.testing.assert_allclose(frame, expected, rtol=1e-6, atol=1e-7)
     assert np.array_equal(frame[:5], expected[:5])
 
@@ -93,8 +94,8 @@ def test_over_in_place_on_a_strided_view():
 def test_normalise_coverage_divides_by_alpha_and_sets_it_to_one():
     image = rgba_frame(9, 11)
     image[0, 0] = (0.1, 0.2, 0.3, 0.0)
-    expected = image[..., :3] / np.maximum(image[..., 3:], fused.EPS)
-    fused.normalise_coverage(image)
+    expected = image[..., :3] / np.maximum(image[..., 3:], compiled.EPS)
+    layers.normalise_coverage(image)
     np.testing.assert_allclose(image[..., :3], expected, rtol=1e-6)
     assert np.all(image[..., 3] == 1)
 
@@ -103,7 +104,7 @@ def test_normalise_coverage_divides_by_alpha_and_sets_it_to_one():
 def test_pull_level_is_a_renormalised_block_mean(shape):
     values = RNG.random((*shape, 3), dtype=np.float32)
     known = RNG.random(shape, dtype=np.float32) * (RNG.random(shape) > 0.3)
-    (coarse,), coarse_known = fused.pull_level([values], known)
+    (coarse,), coarse_known = fill.pull_level([values], known)
     padded = np.zeros((-(-shape[0] // 2) * 2, -(-shape[1] // 2) * 2, 4), np.float32)
     padded[: shape[0], : shape[1], :3] = values
     padded[: shape[0], : shape[1], 3] = known
@@ -119,7 +120,7 @@ def test_push_level_blends_by_the_unknown_share():
     values = RNG.random((12, 14, 4), dtype=np.float32)
     known = RNG.random((12, 14), dtype=np.float32)
     expected = enlarged * (1 - known[..., None]) + values
-    (out,) = fused.push_level([enlarged], [values], known)
+    (out,) = fill.push_level([enlarged], [values], known)
     np.testing.assert_allclose(out, expected, rtol=1e-6)
 
 
@@ -127,7 +128,7 @@ def test_push_level_blends_by_the_unknown_share():
 def test_pad_planar_matches_numpy_padding(edges):
     layer = rgba_frame(13, 19)
     radius, shape = 3, (21, 28)
-    out = fused.pad_planar(layer, radius, edges, shape)
+    out = convolve.pad_planar(layer, radius, edges, shape)
     top, bottom, left, right = (radius if side else 0 for side in edges)
     grown = np.pad(layer, ((top, bottom), (left, right), (0, 0)), mode="edge")
     expected = np.zeros((4, *shape), np.float32)
@@ -144,7 +145,7 @@ def test_multiply_add_accumulates_spectra(kernel_channels):
     kernel = (RNG.random((kernel_channels, 6, 9)) + 1j * RNG.random((kernel_channels, 6, 9))).astype(np.complex64)
     kernel = kernel[0] if kernel_channels == 1 else kernel
     expected = total + spectrum * kernel
-    fused.multiply_add(total, spectrum, kernel)
+    convolve.multiply_add(total, spectrum, kernel)
     np.testing.assert_allclose(total, expected, rtol=1e-6)
 
 
@@ -156,8 +157,8 @@ def test_compiles_without_a_writable_cache(monkeypatch, tmp_path):
     def add_one(x):
         return x + 1
 
-    compiled = fused._compiler(parallel=False)(add_one)
-    assert compiled(np.float32(1)) == 2 and compiled._cache.__class__.__name__ == "NullCache"
+    function = compiled._compiler(parallel=False)(add_one)
+    assert function(np.float32(1)) == 2 and function._cache.__class__.__name__ == "NullCache"
 
 
 def test_compiled_passes_are_cached_in_the_users_cache_folder_not_the_package(monkeypatch, tmp_path):
@@ -166,10 +167,10 @@ def test_compiled_passes_are_cached_in_the_users_cache_folder_not_the_package(mo
     def add_two(x):
         return x + 2
 
-    compiled = fused._compiler(parallel=False)(add_two)
-    assert compiled(np.float32(1)) == 3
+    function = compiled._compiler(parallel=False)(add_two)
+    assert function(np.float32(1)) == 3
     assert list((tmp_path / "numba").rglob("*.nbi"))
-    assert fused.cache_folder() == tmp_path / "numba"
+    assert compiled.cache_folder() == tmp_path / "numba"
     monkeypatch.delenv("RAYS_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert fused.cache_folder() == tmp_path / "xdg" / "rays_vfx" / "numba"
+    assert compiled.cache_folder() == tmp_path / "xdg" / "rays_vfx" / "numba"

@@ -1,0 +1,160 @@
+"""Hidden-surface fill: a pull-push pyramid (normalised convolution at every scale) extends a layer under the
+nearer layers that hide it, and the area-reduce / bilinear-enlarge pair that moves layers between resolutions.
+The pyramid's steps are single passes compiled with numba, small levels on one thread."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numba
+import numpy as np
+
+from rays_vfx.render.compiled import _ONE, _QUARTER, _ZERO, EPS, _jit, _jit_serial
+from rays_vfx.render.opencv import cv2
+
+
+def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:
+    """Fill the unknown share of every pixel of ``values`` from its nearest known pixels.
+
+    ``values`` are (H, W, ≤4) or (H, W) arrays already weighted by ``known`` ∈ [0, 1] (premultiplied by
+    confidence). Pull (Gortler et al. 1996, "The Lumigraph" §3.4.2): sum 2×2 blocks of values and confidence; a
+    block with more than one pixel's worth of confidence is renormalised to confidence 1, so the fill at any spot
+    comes from the finest scale that has data near it rather than from a wide average. Push: from the coarsest
+    level down, each level's estimate is its own values plus (1 − confidence) × the bilinearly enlarged coarser
+    estimate. Known pixels (confidence 1) are unchanged.
+    """
+    shapes = [x.shape for x in values]
+    level = ([x.reshape(*x.shape[:2], -1) for x in values], np.ascontiguousarray(known, dtype=np.float32))
+    pyramid = [level]
+    while max(pyramid[-1][1].shape) > 1:
+        pyramid.append(pull_level(*pyramid[-1]))
+    v_top, w_top = pyramid[-1]
+    inverse = np.where(w_top > EPS, 1 / np.maximum(w_top, EPS), 0).astype(np.float32)
+    estimate = [x * inverse[..., None] for x in v_top]
+    for v, w in reversed(pyramid[:-1]):
+        estimate = push_level([enlarge(e, 2, x.shape) for e, x in zip(estimate, v, strict=True)], v, w)
+    return [e.reshape(shape) for e, shape in zip(estimate, shapes, strict=True)]
+
+
+def reduce_area(image: np.ndarray, factor: int, edge_sides: tuple[bool, bool, bool, bool]) -> np.ndarray:
+    """Area-average (H, W[, C ≤ 4]) by ``factor``, after padding the bottom/right to a multiple of it (edge
+    replication on frame borders, zeros inside the frame)."""
+    bottom = -image.shape[0] % factor
+    right = -image.shape[1] % factor
+    if bottom or right:
+        mode = cv2.BORDER_REPLICATE if edge_sides[1] or edge_sides[3] else cv2.BORDER_CONSTANT
+        image = cv2.copyMakeBorder(np.ascontiguousarray(image), 0, bottom, 0, right, mode, value=0)
+    size = (image.shape[1] // factor, image.shape[0] // factor)
+    return cv2.resize(np.ascontiguousarray(image), size, interpolation=cv2.INTER_AREA)
+
+
+def enlarge(image: np.ndarray, factor: int, shape: tuple[int, ...]) -> np.ndarray:
+    """Bilinear enlargement of (h, w[, C ≤ 4]) by ``factor`` onto the first (H, W) of ``shape``, pixel centres
+    aligned to :func:`reduce_area`'s blocks (source x = (X + ½)/factor − ½, edges clamped). An affine warp writes just
+    the pixels kept, with no enlarged intermediate to crop."""
+    offset = 0.5 / factor - 0.5
+    matrix = np.array([[1 / factor, 0, offset], [0, 1 / factor, offset]], dtype=np.float64)
+    size = (shape[1], shape[0])
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    enlarged = cv2.warpAffine(np.ascontiguousarray(image), matrix, size, flags=flags, borderMode=cv2.BORDER_REPLICATE)
+    return enlarged.reshape(shape[0], shape[1], *image.shape[2:])
+
+
+#: Pyramid levels smaller than this (pixels) run on one thread: starting the threads costs more there.
+PARALLEL_MIN_PIXELS = 1 << 16
+
+
+@_jit_serial
+def _chunk(k, chunks, rows):  # pragma: no cover - compiled
+    return k * rows // chunks, (k + 1) * rows // chunks
+
+
+@_jit_serial
+def _pull_known_rows(known, coarse, gain, first, stop):  # pragma: no cover - compiled
+    height, width = known.shape
+    for y in range(first, stop):
+        y0, y1 = 2 * y, min(2 * y + 1, height - 1)
+        row_weight = _ONE if 2 * y + 1 < height else _ZERO  # an odd last row is averaged with zeros
+        for x in range(coarse.shape[1]):
+            x0, x1 = 2 * x, min(2 * x + 1, width - 1)
+            col_weight = _ONE if 2 * x + 1 < width else _ZERO
+            top = known[y0, x0] + known[y0, x1] * col_weight
+            bottom = known[y1, x0] + known[y1, x1] * col_weight
+            mean = (top + bottom * row_weight) * _QUARTER
+            g = np.float32(4) / max(np.float32(4) * mean, _ONE)
+            gain[y, x] = g
+            coarse[y, x] = mean * g
+
+
+@_jit
+def _pull_known_parallel(known, coarse, gain, chunks):  # pragma: no cover - compiled
+    for k in numba.prange(chunks):
+        _pull_known_rows(known, coarse, gain, *_chunk(k, chunks, coarse.shape[0]))
+
+
+@_jit_serial
+def _pull_values_rows(values, gain, coarse, first, stop):  # pragma: no cover - compiled
+    height, width, channels = values.shape
+    for y in range(first, stop):
+        y0, y1 = 2 * y, min(2 * y + 1, height - 1)
+        row_weight = _ONE if 2 * y + 1 < height else _ZERO
+        for x in range(coarse.shape[1]):
+            x0, x1 = 2 * x, min(2 * x + 1, width - 1)
+            col_weight = _ONE if 2 * x + 1 < width else _ZERO
+            scale = gain[y, x] * _QUARTER
+            for c in range(channels):
+                top = values[y0, x0, c] + values[y0, x1, c] * col_weight
+                bottom = values[y1, x0, c] + values[y1, x1, c] * col_weight
+                coarse[y, x, c] = (top + bottom * row_weight) * scale
+
+
+@_jit
+def _pull_values_parallel(values, gain, coarse, chunks):  # pragma: no cover - compiled
+    for k in numba.prange(chunks):
+        _pull_values_rows(values, gain, coarse, *_chunk(k, chunks, coarse.shape[0]))
+
+
+@_jit_serial
+def _push_rows(enlarged, values, known, first, stop):  # pragma: no cover - compiled
+    width, channels = values.shape[1:]
+    for y in range(first, stop):
+        for x in range(width):
+            unknown = _ONE - known[y, x]
+            for c in range(channels):
+                enlarged[y, x, c] = enlarged[y, x, c] * unknown + values[y, x, c]
+
+
+@_jit
+def _push_parallel(enlarged, values, known, chunks):  # pragma: no cover - compiled
+    for k in numba.prange(chunks):
+        _push_rows(enlarged, values, known, *_chunk(k, chunks, values.shape[0]))
+
+
+def _by_rows(serial: Callable, parallel: Callable, rows: int, pixels: int, *arrays: np.ndarray) -> None:
+    """Run a row-range kernel over ``rows``: on one thread for small images, else in chunks on every core."""
+    if pixels < PARALLEL_MIN_PIXELS:
+        serial(*arrays, 0, rows)
+    else:
+        parallel(*arrays, min(rows, 4 * numba.get_num_threads()))
+
+
+def pull_level(values: list[np.ndarray], known: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """One pull step of the pull-push fill: 2×2 block means of ``values`` ((h, w, C) arrays) and ``known``
+    (h, w) (an odd last row or column averaged with zeros), every block renormalised by
+    gain = 4 / max(4·mean(known), 1) so its confidence is at most 1. Returns the (⌈h/2⌉, ⌈w/2⌉) level."""
+    shape = (-(-known.shape[0] // 2), -(-known.shape[1] // 2))
+    coarse_known = np.empty(shape, np.float32)
+    gain = np.empty(shape, np.float32)
+    _by_rows(_pull_known_rows, _pull_known_parallel, shape[0], known.size, known, coarse_known, gain)
+    coarse = [np.empty((*shape, v.shape[2]), np.float32) for v in values]
+    for v, c in zip(values, coarse, strict=True):
+        _by_rows(_pull_values_rows, _pull_values_parallel, shape[0], known.size, v, gain, c)
+    return coarse, coarse_known
+
+
+def push_level(enlarged: list[np.ndarray], values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:
+    """One push step of the pull-push fill, in place: enlarged ← enlarged·(1 − known) + values, for the
+    coarser estimates already enlarged to the (h, w, C) shape of ``values``."""
+    for e, v in zip(enlarged, values, strict=True):
+        _by_rows(_push_rows, _push_parallel, known.shape[0], known.size, e, v, known)
+    return enlarged
