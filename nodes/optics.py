@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from pathlib import Path
 from typing import Any
 
 from rays_vfx import params
@@ -13,7 +14,7 @@ from rays_vfx.optics.eye import EyeView
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.frame import FrameOptics
 from rays_vfx.pipeline.node import Node, Plug
-from rays_vfx.pipeline.shot import parse_overrides, usd_optics
+from rays_vfx.pipeline.shot import parse_overrides, real_lens, usd_optics
 
 #: Plugs of a USD-driven optics node.
 USD_PLUGS = {
@@ -45,9 +46,7 @@ class _Optics(Node):
                           overrides=parse_overrides(p["overrides"], where),
                           allowed_roots=p["usd_allowed_roots"] or None)  # fmt: skip
 
-    def reads(self, frame: int):
-        from pathlib import Path
-
+    def reads(self, frame: int) -> list[Path]:
         return [Path(self.params["usd"])] if self.params["usd"] else []
 
 
@@ -55,12 +54,17 @@ class Camera(_Optics):
     """A thin lens: from a USD camera at the frame's time code when ``usd`` is set (no optics for fStop = 0),
     else from the lens parameters."""
 
-    plugs = USD_PLUGS | {p.name: Plug.declared(p.name) for p in params.LENS}
+    plugs = USD_PLUGS | {p.name: Plug.declared(p.name) for p in params.LENS + params.REAL_LENS}
+
+    def reads(self, frame: int) -> list[Path]:
+        extra = [Path(self.params[k]) for k in ("lens_wavefront", "aperture_image") if self.params[k]]
+        return super().reads(frame) + extra
 
     def compute(self, inputs: dict[str, Any], frame: int) -> FrameOptics:
         if self.params["usd"]:
             return self._from_usd(frame)
-        return FrameOptics(ThinLens(**{p.name: self.params[p.name] for p in params.LENS}))
+        lens = ThinLens(**{p.name: self.params[p.name] for p in params.LENS})
+        return FrameOptics(real_lens(lens, **{p.name: self.params[p.name] for p in params.REAL_LENS}))
 
 
 class Eye(_Optics):

@@ -37,6 +37,7 @@ from rays_vfx.pipeline.node import Node, Plug
 from rays_vfx.pipeline.writer import deliver
 from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.deep import defocus_deep
+from rays_vfx.render.field import FieldBank, defocus_across_field
 
 COLOR_PLUGS = {
     "config": Plug(str, "", "OCIO config (empty: $OCIO, else ocio://studio-config-latest)"),
@@ -89,7 +90,7 @@ class DPSFBank(Node):
             return None
         planes = PlaneOptions(self.params["coc_step_px"], self.params["max_planes"])
         if plate.deep is not None:
-            return deep_bank(optics.optics, plate.deep, planes, shared_banks())
+            return deep_bank(optics.optics, plate.deep, planes, shared_banks())  # FieldBank: refused by Defocus
         depth = frame_depth_m(plate.frame, optics.optics, plate.depth)
         width = plate.frame.film.width_px
         return frame_bank(optics.optics, depth, plate.frame.rgba[..., 3], planes, shared_banks(), width=width,
@@ -118,16 +119,25 @@ class Defocus(Node):
         if plate.deep is not None:
             if bank is None:
                 raise InputError(f"{plate.path}: a deep plate needs optics to be flattened (no fStop = 0)")
+            if isinstance(bank, FieldBank):
+                raise InputError(f"{plate.path}: kernels that vary across the frame (cat-eye) need flat input")
             rgba = defocus_deep(plate.deep, bank, settings, shared_spectra())
             result = Rendered(rgba, z=nearest_depth(plate.deep))
         elif bank is None:
             return Rendered(plate.frame.rgba)
         else:
             depth = frame_depth_m(plate.frame, optics.optics, plate.depth)
-            rgba = defocus(plate.frame.rgba, depth, bank, settings, shared_spectra())
-            aovs = {}
-            if self.params["aovs"] == "defocus":
-                aovs = defocus_aovs(plate.frame, depth, bank, settings, shared_spectra(), plate.frame.rgba[..., 3])
+
+            def blur(image: np.ndarray) -> np.ndarray:
+                def constant(pixels: np.ndarray, depth_m: np.ndarray, kernels: DpsfBank) -> np.ndarray:
+                    return defocus(pixels, depth_m, kernels, settings, shared_spectra())
+
+                if isinstance(bank, FieldBank):
+                    return defocus_across_field(image, depth, bank, constant)
+                return constant(image, depth, bank)
+
+            rgba = blur(plate.frame.rgba)
+            aovs = defocus_aovs(plate.frame, blur, plate.frame.rgba[..., 3]) if self.params["aovs"] == "defocus" else {}
             result = Rendered(rgba, aovs)
         largest = float(max(k.shape[-1] for k in bank.kernels))
         result.report = FrameReport(len(bank.diopters), bank.step_diopters, largest,

@@ -129,7 +129,7 @@ def _parser() -> argparse.ArgumentParser:
     _farm_flags(render)
     render.add_argument("--save-graph", type=Path, help="also write the render's node graph (JSON) here, for "
                         "'rays-vfx run'")  # fmt: skip
-    _declared(render.add_argument_group("lens (a camera)"), params.LENS, default=None)
+    _declared(render.add_argument_group("lens (a camera)"), params.LENS + params.REAL_LENS, default=None)
     _eye_flags(render, required=False, defaults=False)
     params.param("fov_deg").add_to(render)
     _declared(render.add_argument_group("depth"), params.DEPTH)

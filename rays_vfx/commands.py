@@ -121,7 +121,11 @@ def _info(args: argparse.Namespace) -> None:
 
 def _given(args: argparse.Namespace, declarations: Iterable[params.Param]) -> dict[str, Any]:
     """The flags among ``declarations`` that were given on the command line (not left at None)."""
-    return {p.name: getattr(args, p.name) for p in declarations if getattr(args, p.name, None) not in (None, False)}
+    given = {p.name: getattr(args, p.name, None) for p in declarations}
+    files = {"lens_wavefront", "aperture_image"}  # paths a saved graph must still find from anywhere
+    return {
+        k: str(Path(v).absolute()) if k in files else v for k, v in given.items() if v is not None and v is not False
+    }
 
 
 def _with_defaults(given: dict[str, Any], declarations: Iterable[params.Param]) -> dict[str, Any]:
@@ -151,7 +155,7 @@ def _optics_node(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     if args.focal_length_mm is None or args.f_number is None:
         raise InputError("render needs a lens (--focal-length-mm and --fstop) or an eye (--eye)")
     ThinLens(**_with_defaults(_given(args, params.LENS), params.LENS))  # every lens check before any file is read
-    return "Camera", _with_defaults(_given(args, params.LENS), params.LENS)
+    return "Camera", _with_defaults(_given(args, params.LENS), params.LENS) | _given(args, params.REAL_LENS)
 
 
 def _render_graph(args: argparse.Namespace):
@@ -178,7 +182,7 @@ def _render_graph(args: argparse.Namespace):
         target, frame_text = args.output or shot.output, args.frames or shot.frames
         if not source or not target:
             raise InputError(f"{usd}: no input or output pattern (give them, or author a RaysShotAPI prim)")
-        overrides = _given(args, params.LENS + params.EYE) | ({"eye": args.eye} if args.eye else {})
+        overrides = _given(args, params.LENS + params.REAL_LENS + params.EYE) | ({"eye": args.eye} if args.eye else {})
         overrides |= {"plane_step_d": args.plane_step_d} if args.plane_step_d is not None else {}
         node = "Eye" if shot.eye else "Camera"
         optics = {"usd": str(Path(usd).absolute()), "camera": shot.camera,

@@ -153,6 +153,19 @@ LENS = (
        usd="rays:lens:anamorphicSqueeze", header="rays:anamorphicSqueeze"),
 )  # fmt: skip
 
+#: What a real lens adds to the thin lens (rays_vfx.optics.real_lens).
+REAL_LENS = (
+    _p("lens_wavefront", "--lens-wavefront", str, None, "",
+       "the lens's wavefront aberration: a wavefront file (Zernike µm over a stated pupil, as for eyes)",
+       usd="rays:lens:wavefront", header="rays:lensWavefront"),
+    _p("aperture_image", "--aperture-image", str, None, "",
+       "an image of the aperture (EXR or PNG, grey or colour): the bokeh's shape", usd="rays:lens:bokehKernel",
+       header="rays:apertureImage"),
+    _p("cat_eye", "--cat-eye", float, 0.0, "",
+       "optical vignetting: the barrel's disc moves this many pupil radii at the frame's corner (0: none)", 0, 1,
+       usd="rays:lens:catEye", header="rays:catEye"),
+)  # fmt: skip
+
 #: An eye seeing the frame (rays_vfx.optics.eye and the RaysEyeAPI schema).
 EYE = (
     _p("pupil_mm", "--pupil-mm", float, None, "mm", "simulation pupil diameter (default: the measured one)", 0.1,
@@ -172,6 +185,18 @@ EYE = (
 WAVELENGTH_NM = _p("wavelength_nm", "--wavelengths-nm", float, 555.0, "nm", "a wavelength", 380, 780)
 #: Most wavelengths in one bank.
 MAX_WAVELENGTHS = 31
+
+#: The pupil a wavefront file's coefficients are stated over (an eye's, or a lens's entrance pupil).
+WAVEFRONT_PUPIL_MM = _p(
+    "wavefront_pupil_mm",
+    "--wavefront-pupil-mm",
+    float,
+    6.0,
+    "mm",
+    "pupil diameter the coefficients are stated over",
+    0.1,
+    1000,
+)
 
 #: Eye attributes read from USD beside EYE's.
 EYE_USD = (
@@ -211,7 +236,7 @@ BANK = (
 #: The contact-sheet command.
 SHEET = (_p("columns", "--columns", int, 8, "", "thumbnails per row", 1, 64),)
 
-ALL = LENS + EYE + EYE_USD + DEPTH + PLANES + BANK + SHEET
+ALL = LENS + REAL_LENS + EYE + (WAVEFRONT_PUPIL_MM,) + EYE_USD + DEPTH + PLANES + BANK + SHEET
 BY_NAME: dict[str, Param] = {p.name: p for p in ALL}
 
 

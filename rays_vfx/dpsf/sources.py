@@ -17,12 +17,16 @@ import numpy as np
 from rays_vfx import params
 from rays_vfx.dpsf import eye_bank
 from rays_vfx.dpsf.bank import DpsfBank
+from rays_vfx.dpsf.real_lens import real_lens_bank
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
 from rays_vfx.errors import InputError
 from rays_vfx.optics.eye import EyeView, pixel_pitch_rad
 from rays_vfx.optics.lens import ThinLens
+from rays_vfx.optics.real_lens import RealLens
 
 Header = dict[str, str | float | int]
+#: Field positions per axis for kernels that vary across the frame (5 × 5 banks; rays_vfx.render.field).
+FIELD_GRID = 5
 
 
 @dataclass(frozen=True)
@@ -37,10 +41,13 @@ class OpticsSource:
     plane_step_diopters: Callable[[Any, int, float], float]
     #: (focal length, film width) in mm of the pinhole camera that made the frame.
     pinhole_camera_mm: Callable[[Any], tuple[float, float]]
-    #: (optics, plane diopters, frame width px) → the bank.
-    build_bank: Callable[[Any, np.ndarray, int], DpsfBank]
+    #: (optics, plane diopters, frame width px, field position) → the bank for points at that position
+    #: (x right, y up, from the frame's centre in units of its half-diagonal).
+    build_bank: Callable[[Any, np.ndarray, int, tuple[float, float]], DpsfBank]
     #: EXR header attributes recording the optics.
     header: Callable[[Any], Header]
+    #: Field positions per axis the kernels are sampled at (1: the same kernels across the frame).
+    field_grid: Callable[[Any], int] = lambda _optics: 1
 
     def identity(self, optics: Any) -> str:
         """What the optics are, for caches and hashes: every field, by value."""
@@ -62,7 +69,7 @@ def _eye_header(view: EyeView) -> Header:
     }
 
 
-def _eye_bank(view: EyeView, diopters: np.ndarray, width_px: int) -> DpsfBank:
+def _eye_bank(view: EyeView, diopters: np.ndarray, width_px: int, _at=(0.0, 0.0)) -> DpsfBank:
     pitch = pixel_pitch_rad(view.fov_deg, width_px)
     return eye_bank(view.eye, diopters, pitch, view.wavelengths_nm, method=view.method)
 
@@ -73,8 +80,19 @@ SOURCES: dict[str, OpticsSource] = {
         focus_diopters=lambda lens: lens.focus_diopters,
         plane_step_diopters=plane_step_diopters,
         pinhole_camera_mm=lambda lens: (lens.focal_length_mm, lens.sensor_width_mm),
-        build_bank=lambda lens, diopters, width: thin_lens_bank(lens, width, diopters),
+        build_bank=lambda lens, diopters, width, _at=(0.0, 0.0): thin_lens_bank(lens, width, diopters),
         header=_lens_header,
+    ),
+    "real_lens": OpticsSource(
+        "real_lens", RealLens,
+        focus_diopters=lambda real: real.lens.focus_diopters,
+        plane_step_diopters=lambda real, width, step: plane_step_diopters(real.lens, width, step),
+        pinhole_camera_mm=lambda real: (real.lens.focal_length_mm, real.lens.sensor_width_mm),
+        build_bank=real_lens_bank,
+        header=lambda real: _lens_header(real.lens) | {
+            "rays:lensWavefront": real.wavefront.source if real.wavefront else "",
+            "rays:apertureImage": real.aperture_name, "rays:catEye": float(real.cat_eye)},
+        field_grid=lambda real: FIELD_GRID if real.field_dependent else 1,
     ),
     "eye": OpticsSource(
         "eye", EyeView,

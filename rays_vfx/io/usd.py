@@ -90,6 +90,14 @@ class CameraSample:
     blades: int = 0
     blade_rotation_deg: float = 0.0
     anamorphic_squeeze: float = 1.0
+    #: What a real lens adds (rays_vfx.optics.real_lens): cat-eye amount, aperture image and wavefront files.
+    cat_eye: float = 0.0
+    aperture_image: str | None = None
+    lens_wavefront: str | None = None
+
+    @property
+    def real_lens_extras(self) -> dict[str, str | float | None]:
+        return {"cat_eye": self.cat_eye, "aperture_image": self.aperture_image, "lens_wavefront": self.lens_wavefront}
 
     @property
     def fov_deg(self) -> float:
@@ -287,16 +295,36 @@ def camera_sample(prim: Usd.Prim, time_code: float) -> CameraSample:
 
 
 def _lens_extras(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> dict:
-    if float(_get(prim, "rays:lens:catEye", time, where)) != 0:
-        raise InputError(f"{where}: {prim.GetPath()}.rays:lens:catEye is not supported yet; set it to 0")
-    bokeh = prim.GetAttribute("rays:lens:bokehKernel")
-    if bokeh and bokeh.Get(time):
-        raise InputError(f"{where}: {prim.GetPath()}.rays:lens:bokehKernel is not supported yet")
     return {
         "blades": _checked(prim, "rays:lens:apertureBlades", time, where, "blades"),
         "blade_rotation_deg": _checked(prim, "rays:lens:bladeRotationDeg", time, where, "blade_rotation_deg"),
         "anamorphic_squeeze": _checked(prim, "rays:lens:anamorphicSqueeze", time, where, "anamorphic_squeeze"),
+        "cat_eye": _checked(prim, "rays:lens:catEye", time, where, "cat_eye"),
+        "aperture_image": _asset(prim, "rays:lens:bokehKernel", time, where),
+        "lens_wavefront": _asset(prim, "rays:lens:wavefront", time, where),
     }
+
+
+def _asset(prim: Usd.Prim, name: str, time: Usd.TimeCode, where: str) -> str | None:
+    """An asset attribute's file, resolved as USD resolves it and held to the stage's folder rules (its own
+    folder tree, an explicit relative path, $RAYS_USD_ALLOWED_ROOTS); None where it is empty."""
+    attribute = prim.GetAttribute(name)
+    value = attribute.Get(time) if attribute else None
+    if not value or not value.path:
+        return None
+    authored = value.path
+    resolved = Path(value.resolvedPath or authored)
+    root = Path(prim.GetStage().GetRootLayer().realPath).resolve().parent
+    extra = _roots(os.environ.get("RAYS_USD_ALLOWED_ROOTS"))
+    target = resolved.resolve()
+    if ":" in authored.split("/")[0] and not (len(authored) > 1 and authored[1] == ":"):
+        raise InputError(f"{where}: {prim.GetPath()}.{name} = @{authored}@: URLs and schemes are not read")
+    if not (authored.startswith(("./", "../")) or any(target.is_relative_to(r) for r in [root, *extra])):
+        raise InputError(f"{where}: {prim.GetPath()}.{name} = @{authored}@ ({target}) is outside the allowed "
+                         f"folders ({root}; extend with RAYS_USD_ALLOWED_ROOTS)")  # fmt: skip
+    if not target.is_file():
+        raise InputError(f"{where}: {prim.GetPath()}.{name} = @{authored}@: no such file ({target})")
+    return str(target)
 
 
 def eye_at(prim: Usd.Prim, time_code: float) -> tuple[Eye, tuple[float, ...], str, str]:

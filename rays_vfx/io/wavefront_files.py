@@ -60,7 +60,7 @@ def load_wavefront(spec: str | Path) -> tuple[Wavefront, str]:
 
 
 #: How each numeric field of a wavefront or Shack-Hartmann file is checked (declarations in rays_vfx.params).
-_FIELDS = {"pupil_diameter_mm": "measured_pupil_mm", "wavelength_nm": "measurement_wavelength_nm"}
+_FIELDS = {"pupil_diameter_mm": "wavefront_pupil_mm", "wavelength_nm": "measurement_wavelength_nm"}
 _LENSLET_FOCAL_MM = (0.01, 1000.0)
 
 

@@ -3,6 +3,8 @@ last check before a write. Every kind of optics goes through :mod:`rays_vfx.dpsf
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -19,8 +21,8 @@ from rays_vfx.io.flat import FlatFrame, aov_channels
 from rays_vfx.io.layout import ChannelRef
 from rays_vfx.io.values import COLOR_LIMIT, depth_to_metres
 from rays_vfx.optics.lens import planar_depth_from_ray_distance
-from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.convolve import SpectrumCache
+from rays_vfx.render.field import FieldBank, field_positions
 from rays_vfx.render.planes import inverse_depth, visible_range_diopters
 
 DepthKind = Literal["planar", "distance"]
@@ -143,7 +145,7 @@ def frame_bank(
     *,
     width: int | None = None,
     where: str = "frame",
-) -> DpsfBank:
+) -> DpsfBank | FieldBank:
     """Planes uniform in diopters over the frame's visible depths, anchored on the focus (a lens's focus, an
     eye's accommodation), and their kernels; the source decides the spacing (a lens by blur steps, an eye by its
     ``plane_step_diopters``). ``width`` is the film's (default: ``depth_m``'s)."""
@@ -154,7 +156,20 @@ def frame_bank(
     diopters = uniform_planes(far, near, step, anchor_diopters=source.focus_diopters(optics),
                               max_planes=planes.max_planes)  # fmt: skip
     banks = banks if banks is not None else BankCache()
-    return banks.bank(source.identity(optics), width, diopters, lambda: source.build_bank(optics, diopters, width))
+    grid = source.field_grid(optics)
+    identity = source.identity(optics)
+    if grid == 1:
+        return banks.bank(identity, width, diopters, lambda: source.build_bank(optics, diopters, width, (0.0, 0.0)))
+    nodes = field_positions(grid)
+    height = depth_m.shape[0] * width / depth_m.shape[1]  # the film's, at the data window's aspect
+    half_diagonal = math.hypot(width, height)
+
+    def at(x: float, y: float) -> DpsfBank:  # grid coordinates (−1 … 1 per axis) → units of the half-diagonal
+        position = (x * width / half_diagonal, y * height / half_diagonal)
+        return banks.bank((identity, position), width, diopters,
+                          lambda: source.build_bank(optics, diopters, width, position))  # fmt: skip
+
+    return FieldBank(grid, tuple(tuple(at(float(x), float(y)) for x in nodes) for y in nodes))
 
 
 def deep_bank(optics: Any, deep: DeepFrame, planes: PlaneOptions, banks: BankCache | None = None) -> DpsfBank:
@@ -188,16 +203,11 @@ def optics_header(optics: Any, bank: DpsfBank | None) -> Header:
 
 
 def defocus_aovs(
-    frame: FlatFrame,
-    depth_m: np.ndarray,
-    bank: DpsfBank,
-    settings: RenderSettings,
-    spectra: SpectrumCache | None,
-    alpha: np.ndarray,
+    frame: FlatFrame, blur: Callable[[np.ndarray], np.ndarray], alpha: np.ndarray
 ) -> dict[ChannelRef, np.ndarray]:
-    """Defocus the frame's AOVs with exactly the beauty's planes, weights, fill and coverage (``alpha``): three
-    channels at a time ride in the colour slots. Non-finite AOV values are blurred as 0 and stay where they were;
-    values beyond ±COLOR_LIMIT are refused."""
+    """Defocus the frame's AOVs with exactly the beauty's planes, weights, fill and coverage (``alpha``; ``blur``
+    is the beauty's render of an RGBA stack): three channels at a time ride in the colour slots. Non-finite AOV
+    values are blurred as 0 and stay where they were; values beyond ±COLOR_LIMIT are refused."""
     refs = aov_channels(frame)
     out: dict[ChannelRef, np.ndarray] = {}
     for start in range(0, len(refs), 3):
@@ -211,7 +221,7 @@ def defocus_aovs(
                 raise InputError(f"{frame.path}: AOV {ref.name} has {huge} value(s) beyond ±{COLOR_LIMIT:g}")
             stack[..., k] = np.where(finite, values, 0.0)
         stack[..., 3] = alpha
-        blurred = defocus(stack, depth_m, bank, settings, spectra)
+        blurred = blur(stack)
         for k, (ref, values) in enumerate(zip(group, sources, strict=True)):
             out[ref] = np.where(np.isfinite(values), blurred[..., k], values)  # a NaN stays where it was
     return out

@@ -19,13 +19,16 @@ from typing import Any
 
 from rays_vfx import params
 from rays_vfx.errors import InputError
+from rays_vfx.io.aperture import read_aperture
 from rays_vfx.io.usd import camera_sample, eye_at, find_camera, find_shot, has_api, open_stage, shot_settings
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.eye import EyeView
 from rays_vfx.optics.lens import ThinLens
+from rays_vfx.optics.real_lens import RealLens
 from rays_vfx.pipeline.frame import FrameOptics
 
 _LENS_FIELDS = {p.name for p in params.LENS}
+_REAL_FIELDS = {p.name for p in params.REAL_LENS}
 
 
 def stage_at(path: Path | str, allowed_roots: str | None = None):
@@ -96,7 +99,7 @@ def usd_optics(
         step = params.param("plane_step_d").default
         optics = EyeView(seen_by, sample.fov_deg, method, wavelengths, step, description)
     else:
-        optics = sample.lens()
+        optics = real_lens(sample.lens(), **sample.real_lens_extras)
     overrides = dict(overrides or {})
     header: dict[str, str | float | int] = {"rays:usdStage": str(Path(usd_path).resolve()), "rays:usdCamera": camera,
                                             "rays:usdTimeCode": float(time_code)}  # fmt: skip
@@ -136,7 +139,19 @@ def apply_overrides(optics: Any, overrides: Mapping[str, Any]) -> Any:
     if optics is None or not overrides:
         return optics
     if isinstance(optics, ThinLens):
-        return dataclasses.replace(optics, **{k: v for k, v in overrides.items() if k in _LENS_FIELDS})
+        lens = dataclasses.replace(optics, **{k: v for k, v in overrides.items() if k in _LENS_FIELDS})
+        return real_lens(lens, **{k: overrides[k] for k in _REAL_FIELDS if k in overrides})
+    if isinstance(optics, RealLens):
+        lens = dataclasses.replace(optics.lens, **{k: v for k, v in overrides.items() if k in _LENS_FIELDS})
+        extras = {"lens_wavefront": optics.wavefront.source if optics.wavefront else None,
+                  "cat_eye": optics.cat_eye} | {k: overrides[k] for k in _REAL_FIELDS if k in overrides}  # fmt: skip
+        if "aperture_image" in overrides:
+            return real_lens(lens, **extras)
+        updated = real_lens(lens, **(extras | {"aperture_image": None}))
+        if optics.aperture is not None:  # keep the stage's aperture image
+            base = updated if isinstance(updated, RealLens) else RealLens(lens)
+            updated = dataclasses.replace(base, aperture=optics.aperture, aperture_name=optics.aperture_name)
+        return updated
     eye = optics.eye
     if "eye" in overrides:
         eye = dataclasses.replace(eye, wavefront=load_wavefront(overrides["eye"])[0])
@@ -151,3 +166,19 @@ def apply_overrides(optics: Any, overrides: Mapping[str, Any]) -> Any:
     if "wavelengths_nm" in overrides:
         changes["wavelengths_nm"] = params.wavelengths(overrides["wavelengths_nm"])
     return dataclasses.replace(optics, eye=eye, **changes)
+
+
+def real_lens(
+    lens: ThinLens | None,
+    *,
+    lens_wavefront: str | None = None,
+    aperture_image: str | None = None,
+    cat_eye: float = 0.0,
+) -> ThinLens | RealLens | None:
+    """``lens`` as a :class:`RealLens` when it has a wavefront file, an aperture image or cat-eye vignetting;
+    else the thin lens itself (None stays None: no depth of field)."""
+    if lens is None or not (lens_wavefront or aperture_image or cat_eye):
+        return lens
+    wavefront = load_wavefront(lens_wavefront)[0] if lens_wavefront else None
+    aperture, name = read_aperture(aperture_image) if aperture_image else (None, "")
+    return RealLens(lens, wavefront, aperture, name, cat_eye)
