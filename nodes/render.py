@@ -17,6 +17,7 @@ from rays_vfx.io.color import ColorOptions, config_identity, pipeline_for
 from rays_vfx.io.exr import write_rgba_z
 from rays_vfx.io.flat import write_like
 from rays_vfx.io.sequence import frame_path
+from rays_vfx.optics.real_lens import RealLens
 from rays_vfx.pipeline.frame import (
     FrameOptics,
     FrameReport,
@@ -38,6 +39,7 @@ from rays_vfx.pipeline.writer import deliver
 from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.deep import defocus_deep
 from rays_vfx.render.field import FieldBank, defocus_across_field
+from rays_vfx.render.lateral import scale_channels
 
 COLOR_PLUGS = {
     "config": Plug(str, "", "OCIO config (empty: $OCIO, else ocio://studio-config-latest)"),
@@ -137,6 +139,10 @@ class Defocus(Node):
                 return constant(image, depth, bank)
 
             rgba = blur(plate.frame.rgba)
+            if isinstance(optics.optics, RealLens) and optics.optics.lateral_ca:
+                film = plate.frame.film  # the optical centre: the display window's, wherever the data window is
+                centre = (film.width_px / 2 - film.data_x_px, film.height_px / 2 - film.data_y_px)
+                rgba = scale_channels(rgba, optics.optics.channel_scales(), centre)
             aovs = defocus_aovs(plate.frame, blur, plate.frame.rgba[..., 3]) if self.params["aovs"] == "defocus" else {}
             result = Rendered(rgba, aovs)
         largest = float(max(k.shape[-1] for k in bank.kernels))

@@ -162,8 +162,14 @@ REAL_LENS = (
        "an image of the aperture (EXR or PNG, grey or colour): the bokeh's shape", usd="rays:lens:bokehKernel",
        header="rays:apertureImage"),
     _p("cat_eye", "--cat-eye", float, 0.0, "",
-       "optical vignetting: the barrel's disc moves this many pupil radii at the frame's corner (0: none)", 0, 1,
-       usd="rays:lens:catEye", header="rays:catEye"),
+       "optical vignetting: the barrel's disc moves this many pupil diameters at the frame's corner (0: none)",
+       0, 1, usd="rays:lens:catEye", header="rays:catEye"),
+    _p("lens_lca_d", "--lens-lca-d", float, 0.0, "D",
+       "longitudinal chromatic aberration: blue focuses this much nearer than red (object space; green between)",
+       -20, 20, usd="rays:lens:longitudinalCaDiopters", header="rays:lensLcaDiopters"),
+    _p("lateral_ca", "--lateral-ca", float, 0.0, "",
+       "lateral chromatic aberration: red's image scale over blue's, minus 1 (0.002: red 0.2 % larger)",
+       -0.1, 0.1, usd="rays:lens:lateralCa", header="rays:lateralCa"),
 )  # fmt: skip
 
 #: An eye seeing the frame (rays_vfx.optics.eye and the RaysEyeAPI schema).

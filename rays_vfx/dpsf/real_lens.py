@@ -38,8 +38,8 @@ def _rays_for(diameter_px: float) -> int:
 def real_lens_kernels(
     lens: RealLens, plane_diopters: Sequence[float], width_px: int, at: tuple[float, float] = (0.0, 0.0)
 ) -> list[np.ndarray]:
-    """One kernel per plane for a point at frame position ``at`` (−1 … 1 from the centre to the edges): (k, k),
-    or (3, k, k) for a colour aperture image; unit energy per channel."""
+    """One kernel per plane for a point at frame position ``at`` (from the centre, in half-diagonals): (k, k), or
+    (3, k, k) for a colour aperture image or longitudinal chromatic aberration; unit energy per channel."""
     pupil = lens.pupil_diameter_mm
     wavefront = lens.pupil_wavefront
     to_px = lens.pixels_per_mrad(width_px)
@@ -49,22 +49,25 @@ def real_lens_kernels(
     if wavefront is not None:
         gx, gy = wavefront.slope(*_spiral(pupil, MIN_RAYS))
         slope_limit = float(np.max(np.hypot(gx, gy)))
-    worst = max(abs(p - focus) for p in plane_diopters)
+    worst = max(abs(p - focus) for p in plane_diopters) + abs(lens.lca_diopters)
     check_kernel_diameter(2 * (0.5 * pupil * worst + slope_limit) * to_px + 1, "--fstop, --lens-wavefront or the depth")
+    shifts = lens.channel_focus_shift_diopters()
     kernels = []
     for plane in plane_diopters:
-        defocus = plane - focus
-        diameter = (pupil * abs(defocus) + 2 * slope_limit) * to_px
+        defocus = [plane - focus + shift for shift in shifts]
+        diameter = (pupil * max(abs(d) for d in defocus) + 2 * slope_limit) * to_px
         x, y = _spiral(pupil, _rays_for(diameter))
         weight = lens.transmission(x, y, at)
         if wavefront is None:
             gx = gy = np.zeros_like(x)
         else:
             gx, gy = wavefront.slope(x, y)
-        u = (x * defocus - gx) * (to_px / squeeze)
-        v = (y * defocus - gy) * to_px
-        half = int(math.ceil(max(float(np.abs(u).max()), float(np.abs(v).max())) + 0.5))
-        channels = [splat(u, v, w, half) for w in weight]
+        count = max(len(weight), len(defocus))
+        weights = [weight[min(c, len(weight) - 1)] for c in range(count)]
+        landings = [((x * d - gx) * (to_px / squeeze), (y * d - gy) * to_px)
+                    for d in (defocus[min(c, len(defocus) - 1)] for c in range(count))]  # fmt: skip
+        half = int(math.ceil(max(max(float(np.abs(u).max()), float(np.abs(v).max())) for u, v in landings) + 0.5))
+        channels = [splat(u, v, w, half) for (u, v), w in zip(landings, weights, strict=True)]
         if any(c.sum() <= 0 for c in channels):
             channels = [np.pad(np.ones((1, 1)), half) for _ in channels]  # the aperture blocks every ray
         normalised = np.stack([c / c.sum() for c in channels]).astype(np.float32)

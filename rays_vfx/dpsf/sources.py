@@ -91,7 +91,8 @@ SOURCES: dict[str, OpticsSource] = {
         build_bank=real_lens_bank,
         header=lambda real: _lens_header(real.lens) | {
             "rays:lensWavefront": real.wavefront.source if real.wavefront else "",
-            "rays:apertureImage": real.aperture_name, "rays:catEye": float(real.cat_eye)},
+            "rays:apertureImage": real.aperture_name, "rays:catEye": float(real.cat_eye),
+            "rays:lensLcaDiopters": float(real.lca_diopters), "rays:lateralCa": float(real.lateral_ca)},
         field_grid=lambda real: FIELD_GRID if real.field_dependent else 1,
     ),
     "eye": OpticsSource(

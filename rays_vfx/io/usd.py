@@ -95,9 +95,18 @@ class CameraSample:
     aperture_image: str | None = None
     lens_wavefront: str | None = None
 
+    lens_lca_d: float = 0.0
+    lateral_ca: float = 0.0
+
     @property
     def real_lens_extras(self) -> dict[str, str | float | None]:
-        return {"cat_eye": self.cat_eye, "aperture_image": self.aperture_image, "lens_wavefront": self.lens_wavefront}
+        return {
+            "cat_eye": self.cat_eye,
+            "aperture_image": self.aperture_image,
+            "lens_wavefront": self.lens_wavefront,
+            "lens_lca_d": self.lens_lca_d,
+            "lateral_ca": self.lateral_ca,
+        }
 
     @property
     def fov_deg(self) -> float:
@@ -300,6 +309,8 @@ def _lens_extras(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> dict:
         "blade_rotation_deg": _checked(prim, "rays:lens:bladeRotationDeg", time, where, "blade_rotation_deg"),
         "anamorphic_squeeze": _checked(prim, "rays:lens:anamorphicSqueeze", time, where, "anamorphic_squeeze"),
         "cat_eye": _checked(prim, "rays:lens:catEye", time, where, "cat_eye"),
+        "lens_lca_d": _checked(prim, "rays:lens:longitudinalCaDiopters", time, where, "lens_lca_d"),
+        "lateral_ca": _checked(prim, "rays:lens:lateralCa", time, where, "lateral_ca"),
         "aperture_image": _asset(prim, "rays:lens:bokehKernel", time, where),
         "lens_wavefront": _asset(prim, "rays:lens:wavefront", time, where),
     }

@@ -18,6 +18,9 @@ lens's c_px = A·f·|D − D_f|·W_px/s (rays_vfx.optics.lens), the disc the pla
   pupil's diameter. The image is what the bokeh of a point behind the focus plane shows (a heart-shaped stop
   gives upright hearts in the background); a point in front of the focus plane sees it rotated by 180°, because
   D − D_f changes sign. (The pupil itself holds the image turned by 180°: rays cross at the focus.)
+* Chromatic aberration: longitudinal, a focus shift per colour channel (blue focusing ``lca_diopters`` nearer
+  than red: per-channel kernels like the eye's LCA); lateral, a per-channel image scale about the optical
+  centre (red ``1 + lateral_ca/2``, blue ``1 − lateral_ca/2``), applied to the rendered frame.
 * Cat-eye (optical vignetting): the lens barrel clips the pupil by a second disc of the same diameter whose
   centre moves radially with the field position, by ``cat_eye`` × the pupil's diameter × the field radius (the
   distance from the frame's centre over its half-diagonal: 1 at the corners; 1 would close the corners).
@@ -50,9 +53,26 @@ class RealLens:
     aperture: np.ndarray | None = field(default=None, compare=False, repr=False)
     aperture_name: str = ""
     cat_eye: float = 0.0
+    lca_diopters: float = 0.0
+    lateral_ca: float = 0.0
 
     def __post_init__(self) -> None:
         params.check("cat_eye", self.cat_eye, "lens: cat_eye")
+        params.check("lens_lca_d", self.lca_diopters, "lens: lca_diopters")
+        params.check("lateral_ca", self.lateral_ca, "lens: lateral_ca")
+
+    def channel_focus_shift_diopters(self) -> tuple[float, ...]:
+        """Per-channel shift of the focus (R, G, B; diopters added to D − D_f): blue focuses ``lca_diopters``
+        nearer than red, green halfway. One channel without chromatic aberration."""
+        if self.lca_diopters == 0:
+            return (0.0,)
+        half = 0.5 * self.lca_diopters
+        return (half, 0.0, -half)  # a nearer focus for blue: its D_f grows, so D − D_f falls
+
+    def channel_scales(self) -> tuple[float, float, float]:
+        """Per-channel image scale about the optical centre (R, G, B) of lateral chromatic aberration."""
+        half = 0.5 * self.lateral_ca
+        return (1.0 + half, 1.0, 1.0 - half)
 
     @property
     def pupil_diameter_mm(self) -> float:
@@ -74,7 +94,7 @@ class RealLens:
         return Wavefront(shape, scaled.pupil_diameter_mm, scaled.wavelength_nm, scaled.source)
 
     @property
-    def field_dependent(self) -> bool:
+    def field_dependent(self) -> bool:  # lateral CA moves whole channels: applied after the render
         return self.cat_eye > 0
 
     def pixels_per_mrad(self, width_px: int) -> float:

@@ -143,8 +143,13 @@ def apply_overrides(optics: Any, overrides: Mapping[str, Any]) -> Any:
         return real_lens(lens, **{k: overrides[k] for k in _REAL_FIELDS if k in overrides})
     if isinstance(optics, RealLens):
         lens = dataclasses.replace(optics.lens, **{k: v for k, v in overrides.items() if k in _LENS_FIELDS})
-        extras = {"lens_wavefront": optics.wavefront.source if optics.wavefront else None,
-                  "cat_eye": optics.cat_eye} | {k: overrides[k] for k in _REAL_FIELDS if k in overrides}  # fmt: skip
+        extras = {
+            "lens_wavefront": optics.wavefront.source if optics.wavefront else None,
+            "cat_eye": optics.cat_eye,
+            "lens_lca_d": optics.lca_diopters,
+            "lateral_ca": optics.lateral_ca,
+        }
+        extras |= {k: overrides[k] for k in _REAL_FIELDS if k in overrides}
         if "aperture_image" in overrides:
             return real_lens(lens, **extras)
         updated = real_lens(lens, **(extras | {"aperture_image": None}))
@@ -174,11 +179,13 @@ def real_lens(
     lens_wavefront: str | None = None,
     aperture_image: str | None = None,
     cat_eye: float = 0.0,
+    lens_lca_d: float = 0.0,
+    lateral_ca: float = 0.0,
 ) -> ThinLens | RealLens | None:
-    """``lens`` as a :class:`RealLens` when it has a wavefront file, an aperture image or cat-eye vignetting;
-    else the thin lens itself (None stays None: no depth of field)."""
-    if lens is None or not (lens_wavefront or aperture_image or cat_eye):
+    """``lens`` as a :class:`RealLens` when it has a wavefront file, an aperture image, cat-eye vignetting or
+    chromatic aberration; else the thin lens itself (None stays None: no depth of field)."""
+    if lens is None or not (lens_wavefront or aperture_image or cat_eye or lens_lca_d or lateral_ca):
         return lens
     wavefront = load_wavefront(lens_wavefront)[0] if lens_wavefront else None
     aperture, name = read_aperture(aperture_image) if aperture_image else (None, "")
-    return RealLens(lens, wavefront, aperture, name, cat_eye)
+    return RealLens(lens, wavefront, aperture, name, cat_eye, lens_lca_d, lateral_ca)

@@ -196,8 +196,12 @@ def test_every_real_lens_parameter_reaches_the_kernels_and_the_camera_hash(tmp_p
     sa = tmp_path / "sa.json"
     sa.write_text(json.dumps({"ordering": "OSA/ANSI", "pupil_diameter_mm": 30, "coefficients": {"4,0": 2.0}}))
     oiio.ImageBuf(np.tri(16, dtype=np.float32)[..., None].repeat(3, axis=2)).write(str(tmp_path / "tri.png"))
-    changed = {"lens_wavefront": str(sa), "aperture_image": str(tmp_path / "tri.png"), "cat_eye": 0.5}
-    assert set(changed) == {p.name for p in params.REAL_LENS}
+    changed = {"lens_wavefront": str(sa), "aperture_image": str(tmp_path / "tri.png"), "cat_eye": 0.5,
+               "lens_lca_d": 0.5}  # fmt: skip
+    assert set(changed) | {"lateral_ca"} == {p.name for p in params.REAL_LENS}
+    lateral = discover_nodes()["Camera"](lateral_ca=0.01)  # acts on the rendered frame, not the kernels
+    assert lateral.compute({}, 1).optics.channel_scales() != (1.0, 1.0, 1.0)
+    assert lateral.hash(1, {}) != discover_nodes()["Camera"]().hash(1, {})
     camera = discover_nodes()["Camera"]
     base = camera().hash(1, {})
     plain = real_lens_kernels(RealLens(LENS), [1.5], WIDTH, (0.7, 0.7))[0]
@@ -206,3 +210,27 @@ def test_every_real_lens_parameter_reaches_the_kernels_and_the_camera_hash(tmp_p
         kernel = real_lens_kernels(optics, [1.5], WIDTH, (0.7, 0.7))[0]
         assert kernel.shape != plain.shape or not np.allclose(kernel, plain), f"{name} does not reach the kernels"
         assert camera(**{name: value}).hash(1, {}) != base, f"{name} does not reach the hash"
+
+
+def test_longitudinal_chromatic_aberration_gives_each_channel_its_own_focus():
+    lens = RealLens(ThinLens(50.0, 2.0, 3.0, 36.0), lca_diopters=0.6)
+    (kernel,) = real_lens_kernels(lens, [1 / 3 + 1.0], WIDTH)  # 1 D nearer than focus
+    k_px = ThinLens(50.0, 2.0, 3.0, 36.0).coc_px_per_diopter(WIDTH)
+    for channel, defocus in zip(range(3), (1.0 + 0.3, 1.0, 1.0 - 0.3), strict=True):
+        _, _, cov = moments(kernel[channel])
+        diameter = 4 * math.sqrt(0.5 * (cov[0, 0] + cov[1, 1]) - 1 / 12)  # a uniform disc: σ² = r²/4 per axis
+        assert diameter == pytest.approx(k_px * defocus, rel=0.05)  # blue (nearer focus) blurs least here
+
+
+def test_lateral_chromatic_aberration_scales_red_and_blue_about_the_centre(write_exr, tmp_path):
+    at = (40, 300)
+    flags = ["--lateral-ca", "0.02"]
+    image = render_point(write_exr, tmp_path, at, 3.0, flags, "lateral")  # in focus: only the scale acts
+    (part,) = read_parts(tmp_path / "lateral.exr")
+    red, blue = part.pixels[..., 0].astype(np.float64), part.pixels[..., 2].astype(np.float64)
+    (ry, rx, _), (by, bx, _) = moments(red), moments(blue)
+    centre = np.array([120.0, 180.0])
+    offset = np.array([at[0] + 0.5, at[1] + 0.5]) - centre
+    assert np.array([ry + 0.5, rx + 0.5]) - centre == pytest.approx(offset * 1.01, abs=0.05)
+    assert np.array([by + 0.5, bx + 0.5]) - centre == pytest.approx(offset * 0.99, abs=0.05)
+    assert image.sum() == pytest.approx(1.0, rel=0.05)

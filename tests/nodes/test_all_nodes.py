@@ -35,7 +35,7 @@ def _other_value(plug):
     if plug.type is bool:
         return not plug.default
     if plug.type in (int, float):
-        for step in (1, 3, 0.5):  # the first different value the plug's declared range accepts
+        for step in (1, 3, 0.5, 0.01):  # the first different value the plug's declared range accepts
             candidate = plug.type((plug.default or 0) + step)
             try:
                 return plug.check(candidate, "test") if plug.check else candidate
