@@ -3,7 +3,7 @@
 # Sets up the project's virtual environment on first use.
 set -euo pipefail
 cd "$(dirname "$0")"
-tools/venv.sh
+tools/venv.sh lens-design
 rays=.venv/bin/rays-vfx
 .venv/bin/python example_shots/make_example.py
 
@@ -22,7 +22,12 @@ for patient in AberrationFree Astigmatic PreLASIK PostLASIK Keratoconus; do
   $rays render example_shots/snellen/snellen.usda --eye-prim /Patients/$patient -o renders/snellen/$patient.exr
 done
 
-# 4. One eye's DPSF bank, with its contact sheet and wavefront/MTF plot beside it.
+# 4. A real lens design: point lights across the field through a double Gauss f/2 prescription (traced with
+#    rayoptics), focused at 2 m: its own spherical aberration, colour and cat-eye vignetting towards the corners.
+$rays render example_shots/double_gauss/lights.exr -o renders/double_gauss/bokeh_across_the_field.png \
+  --focal-length-mm 50 --fstop 2 --focus-distance-m 2 --lens-design example_shots/double_gauss/double_gauss_f2.seq
+
+# 5. One eye's DPSF bank, with its contact sheet and wavefront/MTF plot beside it.
 $rays dpsf --eye keratoconus --pupil-mm 5 --fov-deg 46 --width-px 640 --focus-distance-m 2 \
   -o renders/room/keratoconus_bank.exr
-echo "done: renders/example, renders/tin_toy (see contact_sheet.png), renders/room, renders/snellen"
+echo "done: renders/example, renders/tin_toy (see contact_sheet.png), renders/room, renders/snellen, renders/double_gauss"

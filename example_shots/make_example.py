@@ -190,8 +190,23 @@ def still(outdir: Path, width: int = 960, height: int = 540) -> Path:
     return write_frame(outdir / "still" / "scene.exr", rgba, depth)
 
 
+def lights(outdir: Path, width: int = 640, height: int = 360) -> Path:
+    """Point lights on a 9 × 5 grid across the frame, far behind a dark wall's focus: each blurs into the lens's
+    bokeh at its own field position."""
+    rgba = np.zeros((height, width, 4), np.float32)
+    rgba[..., 3] = 1
+    rgba[..., :3] = 0.002
+    depth = np.full((height, width), 1000.0, np.float32)
+    for row in np.linspace(0.08, 0.92, 5):
+        for col in np.linspace(0.05, 0.95, 9):
+            y, x = int(row * (height - 1)), int(col * (width - 1))
+            rgba[y, x, :3] = 60.0
+            depth[y, x] = 20.0
+    return write_frame(outdir / "double_gauss" / "lights.exr", rgba, depth)
+
+
 def main(outdir: Path) -> None:
-    for made in (still(outdir), tin_toy(outdir), room(outdir), snellen(outdir)):
+    for made in (still(outdir), tin_toy(outdir), room(outdir), snellen(outdir), lights(outdir)):
         print(f"wrote {made}")
 
 

@@ -57,7 +57,7 @@ class Camera(_Optics):
     plugs = USD_PLUGS | {p.name: Plug.declared(p.name) for p in params.LENS + params.REAL_LENS}
 
     def reads(self, frame: int) -> list[Path]:
-        extra = [Path(self.params[k]) for k in ("lens_wavefront", "aperture_image") if self.params[k]]
+        extra = [Path(self.params[k]) for k in ("lens_wavefront", "aperture_image", "lens_design") if self.params[k]]
         return super().reads(frame) + extra
 
     def compute(self, inputs: dict[str, Any], frame: int) -> FrameOptics:

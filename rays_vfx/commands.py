@@ -122,7 +122,7 @@ def _info(args: argparse.Namespace) -> None:
 def _given(args: argparse.Namespace, declarations: Iterable[params.Param]) -> dict[str, Any]:
     """The flags among ``declarations`` that were given on the command line (not left at None)."""
     given = {p.name: getattr(args, p.name, None) for p in declarations}
-    files = {"lens_wavefront", "aperture_image"}  # paths a saved graph must still find from anywhere
+    files = {"lens_wavefront", "aperture_image", "lens_design"}  # paths a saved graph must find from anywhere
     return {
         k: str(Path(v).absolute()) if k in files else v for k, v in given.items() if v is not None and v is not False
     }

@@ -158,6 +158,9 @@ REAL_LENS = (
     _p("lens_wavefront", "--lens-wavefront", str, None, "",
        "the lens's wavefront aberration: a wavefront file (Zernike µm over a stated pupil, as for eyes)",
        usd="rays:lens:wavefront", header="rays:lensWavefront"),
+    _p("lens_design", "--lens-design", str, None, "",
+       "a lens prescription (CODE V .seq, Zemax .zmx, ray-optics .roa) traced with rayoptics: its aberrations, "
+       "colour and vignetting across the field", usd="rays:lens:design", header="rays:lensDesign"),
     _p("aperture_image", "--aperture-image", str, None, "",
        "an image of the aperture (EXR or PNG, grey or colour): the bokeh's shape", usd="rays:lens:bokehKernel",
        header="rays:apertureImage"),

@@ -14,11 +14,12 @@ if [ -z "$python" ]; then
   done
 fi
 [ -n "$python" ] || { echo "rays_vfx needs Python >= 3.11 (set PYTHON=/path/to/python3)" >&2; exit 1; }
-stamp=".venv/.installed-$(cat pyproject.toml constraints.txt | sha1sum | cut -c1-12)${extra:+-$extra}"
+hash="$(cat pyproject.toml constraints.txt | sha1sum | cut -c1-12)"
+stamp=".venv/.installed-$hash${extra:+-$extra}"
 if [ ! -f "$stamp" ]; then
   [ -x .venv/bin/python ] || "$python" -m venv .venv
   .venv/bin/python -m pip install --quiet --upgrade pip
   .venv/bin/python -m pip install --quiet -c constraints.txt -e ".${extra:+[$extra]}"
-  rm -f .venv/.installed-*
+  find .venv -maxdepth 1 -name '.installed-*' ! -name ".installed-$hash*" -delete  # stamps of older pins
   touch "$stamp"
 fi

@@ -46,9 +46,11 @@ def real_lens_kernels(
     squeeze = lens.lens.anamorphic_squeeze
     focus = lens.lens.focus_diopters
     slope_limit = 0.0
-    if wavefront is not None:
-        gx, gy = wavefront.slope(*_spiral(pupil, MIN_RAYS))
-        slope_limit = float(np.max(np.hypot(gx, gy)))
+    designed = lens.design_wavefronts(at) if lens.design is not None else None
+    slope_cache: dict[int, list] = {}
+    for slope_x, slope_y in ([_slope(wavefront, *_spiral(pupil, MIN_RAYS))] if designed is None
+                             else design_slopes(designed, *_spiral(pupil, MIN_RAYS), at)):  # fmt: skip
+        slope_limit = max(slope_limit, float(np.max(np.hypot(slope_x, slope_y))))
     worst = max(abs(p - focus) for p in plane_diopters) + abs(lens.lca_diopters)
     check_kernel_diameter(2 * (0.5 * pupil * worst + slope_limit) * to_px + 1, "--fstop, --lens-wavefront or the depth")
     shifts = lens.channel_focus_shift_diopters()
@@ -58,14 +60,16 @@ def real_lens_kernels(
         diameter = (pupil * max(abs(d) for d in defocus) + 2 * slope_limit) * to_px
         x, y = _spiral(pupil, _rays_for(diameter))
         weight = lens.transmission(x, y, at)
-        if wavefront is None:
-            gx = gy = np.zeros_like(x)
-        else:
-            gx, gy = wavefront.slope(x, y)
-        count = max(len(weight), len(defocus))
+        if len(x) not in slope_cache:
+            slope_cache[len(x)] = design_slopes(designed, x, y, at) if designed else [_slope(wavefront, x, y)]
+        slopes = slope_cache[len(x)]
+        count = max(len(weight), len(defocus), len(slopes))
         weights = [weight[min(c, len(weight) - 1)] for c in range(count)]
-        landings = [((x * d - gx) * (to_px / squeeze), (y * d - gy) * to_px)
-                    for d in (defocus[min(c, len(defocus) - 1)] for c in range(count))]  # fmt: skip
+        landings = []
+        for c in range(count):
+            d = defocus[min(c, len(defocus) - 1)]
+            gx, gy = slopes[min(c, len(slopes) - 1)]
+            landings.append(((x * d - gx) * (to_px / squeeze), (y * d - gy) * to_px))
         half = int(math.ceil(max(max(float(np.abs(u).max()), float(np.abs(v).max())) for u, v in landings) + 0.5))
         channels = [splat(u, v, w, half) for (u, v), w in zip(landings, weights, strict=True)]
         if any(c.sum() <= 0 for c in channels):
@@ -73,6 +77,25 @@ def real_lens_kernels(
         normalised = np.stack([c / c.sum() for c in channels]).astype(np.float32)
         kernels.append(normalised[0] if len(normalised) == 1 else normalised)
     return kernels
+
+
+def _slope(wavefront, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    if wavefront is None:
+        return np.zeros_like(x), np.zeros_like(y)
+    return wavefront.slope(x, y)
+
+
+def design_slopes(wavefronts, x: np.ndarray, y: np.ndarray, at: tuple[float, float]) -> list:
+    """Per-channel slopes (mrad) of a lens design's ``wavefronts`` (RealLens.design_wavefronts at ``at``) at
+    pupil points (mm): evaluated in the design's frame and turned back (the turn is orthogonal and symmetric)."""
+    angle = math.atan2(at[1], at[0]) if at != (0.0, 0.0) else math.pi / 2
+    c, s = math.cos(angle), math.sin(angle)
+    xd, yd = s * x - c * y, -c * x - s * y  # rays_vfx.optics.lens_design.to_design_frame
+    slopes = []
+    for wavefront in wavefronts:
+        gxd, gyd = wavefront.slope(xd, yd)
+        slopes.append((s * gxd - c * gyd, -c * gxd - s * gyd))
+    return slopes
 
 
 def real_lens_bank(

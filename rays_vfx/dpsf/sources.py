@@ -92,7 +92,8 @@ SOURCES: dict[str, OpticsSource] = {
         header=lambda real: _lens_header(real.lens) | {
             "rays:lensWavefront": real.wavefront.source if real.wavefront else "",
             "rays:apertureImage": real.aperture_name, "rays:catEye": float(real.cat_eye),
-            "rays:lensLcaDiopters": float(real.lca_diopters), "rays:lateralCa": float(real.lateral_ca)},
+            "rays:lensLcaDiopters": float(real.lca_diopters), "rays:lateralCa": float(real.lateral_ca),
+            "rays:lensDesign": real.design_name},
         field_grid=lambda real: FIELD_GRID if real.field_dependent else 1,
     ),
     "eye": OpticsSource(

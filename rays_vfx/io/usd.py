@@ -97,10 +97,12 @@ class CameraSample:
 
     lens_lca_d: float = 0.0
     lateral_ca: float = 0.0
+    lens_design: str | None = None
 
     @property
     def real_lens_extras(self) -> dict[str, str | float | None]:
         return {
+            "lens_design": self.lens_design,
             "cat_eye": self.cat_eye,
             "aperture_image": self.aperture_image,
             "lens_wavefront": self.lens_wavefront,
@@ -313,6 +315,7 @@ def _lens_extras(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> dict:
         "lateral_ca": _checked(prim, "rays:lens:lateralCa", time, where, "lateral_ca"),
         "aperture_image": _asset(prim, "rays:lens:bokehKernel", time, where),
         "lens_wavefront": _asset(prim, "rays:lens:wavefront", time, where),
+        "lens_design": _asset(prim, "rays:lens:design", time, where),
     }
 
 

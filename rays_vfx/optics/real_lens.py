@@ -21,6 +21,8 @@ lens's c_px = A·f·|D − D_f|·W_px/s (rays_vfx.optics.lens), the disc the pla
 * Chromatic aberration: longitudinal, a focus shift per colour channel (blue focusing ``lca_diopters`` nearer
   than red: per-channel kernels like the eye's LCA); lateral, a per-channel image scale about the optical
   centre (red ``1 + lateral_ca/2``, blue ``1 − lateral_ca/2``), applied to the rendered frame.
+* Lens design: a traced prescription (rays_vfx.optics.lens_design) gives the wavefront per channel and the
+  vignetted pupil at each field position: its own spherical aberration, coma, colour and cat-eye.
 * Cat-eye (optical vignetting): the lens barrel clips the pupil by a second disc of the same diameter whose
   centre moves radially with the field position, by ``cat_eye`` × the pupil's diameter × the field radius (the
   distance from the frame's centre over its half-diagonal: 1 at the corners; 1 would close the corners).
@@ -39,6 +41,7 @@ import numpy as np
 from rays_vfx import params
 from rays_vfx.errors import InputError
 from rays_vfx.optics.lens import ThinLens
+from rays_vfx.optics.lens_design import LensDesign, to_design_frame
 from rays_vfx.optics.wavefront import Wavefront
 
 
@@ -55,6 +58,10 @@ class RealLens:
     cat_eye: float = 0.0
     lca_diopters: float = 0.0
     lateral_ca: float = 0.0
+    #: A traced lens design (rays_vfx.optics.lens_design): its own aberrations, colour and vignetting across the
+    #: field, scaled to this lens; compared and hashed by ``design_name``.
+    design: LensDesign | None = field(default=None, compare=False, repr=False)
+    design_name: str = ""
 
     def __post_init__(self) -> None:
         params.check("cat_eye", self.cat_eye, "lens: cat_eye")
@@ -95,7 +102,32 @@ class RealLens:
 
     @property
     def field_dependent(self) -> bool:  # lateral CA moves whole channels: applied after the render
-        return self.cat_eye > 0
+        return self.cat_eye > 0 or self.design is not None
+
+    @property
+    def design_scale(self) -> float:
+        """f_lens / f_design: how much larger every length of this lens is than the design's."""
+        return self.lens.focal_length_mm / self.design.efl_mm if self.design else 1.0
+
+    def design_wavefronts(self, at: tuple[float, float]) -> tuple[Wavefront, ...]:
+        """The design's per-channel wavefronts at frame position ``at``, scaled to this lens and rescaled to
+        its entrance pupil, in the design's frame (see :func:`rays_vfx.optics.lens_design.to_design_frame`)."""
+        assert self.design is not None
+        scale = self.design_scale
+        full = self.design.epd_mm * scale
+        if self.pupil_diameter_mm > full * 1.02:  # 2 %: a design's f-number is rounded (f/2 is f/2.0001 here)
+            raise InputError(
+                f"lens design {self.design.name}: f/{self.design.f_number:.3g} at its widest; f/{self.lens.f_number:g} "
+                f"opens wider (stop down to f/{self.design.f_number:.3g} or more)"
+            )
+        channels, _ = self.design.sample(math.hypot(*at))
+        out = []
+        for coefficients in channels:
+            scaled = Wavefront({k: c * scale for k, c in coefficients.items()}, full, source=self.design.name)
+            pupil = scaled.rescaled(min(self.pupil_diameter_mm, full))
+            out.append(Wavefront({nm: c for nm, c in pupil.coefficients_um.items() if nm[0] >= 2},
+                                 pupil.pupil_diameter_mm, source=self.design.name))  # fmt: skip
+        return tuple(out)
 
     def pixels_per_mrad(self, width_px: int) -> float:
         """Pixels of the pinhole frame per milliradian: f·W_px/s / 1000."""
@@ -112,6 +144,11 @@ class RealLens:
             shift = 2.0 * self.cat_eye * math.hypot(fx, fy)  # in pupil radii: cat_eye pupil diameters at the corner
             direction = math.atan2(fy, fx)
             inside &= np.hypot(u - shift * math.cos(direction), v - shift * math.sin(direction)) <= 1.0
+        if self.design is not None:  # the design's vignetting, at this lens's stop
+            _, mask = self.design.sample(math.hypot(*at))
+            stop = min(self.pupil_diameter_mm / (self.design.epd_mm * self.design_scale), 1.0)
+            ud, vd = to_design_frame(u * stop, v * stop, at)
+            inside &= self.design.mask_lookup(mask, ud, vd)
         weight = inside.astype(np.float64)[None]
         if self.aperture is not None:
             weight = weight * _image_lookup(self.aperture, -u, -v)  # see the module docstring

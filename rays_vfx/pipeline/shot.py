@@ -20,6 +20,7 @@ from typing import Any
 from rays_vfx import params
 from rays_vfx.errors import InputError
 from rays_vfx.io.aperture import read_aperture
+from rays_vfx.io.lens_design import read_lens_design
 from rays_vfx.io.usd import camera_sample, eye_at, find_camera, find_shot, has_api, open_stage, shot_settings
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.eye import EyeView
@@ -153,9 +154,11 @@ def apply_overrides(optics: Any, overrides: Mapping[str, Any]) -> Any:
         if "aperture_image" in overrides:
             return real_lens(lens, **extras)
         updated = real_lens(lens, **(extras | {"aperture_image": None}))
-        if optics.aperture is not None:  # keep the stage's aperture image
+        kept = {"aperture": optics.aperture, "aperture_name": optics.aperture_name, "design": optics.design,
+                "design_name": optics.design_name}  # the stage's aperture image and design stay  # fmt: skip
+        if optics.aperture is not None or optics.design is not None:
             base = updated if isinstance(updated, RealLens) else RealLens(lens)
-            updated = dataclasses.replace(base, aperture=optics.aperture, aperture_name=optics.aperture_name)
+            updated = dataclasses.replace(base, **kept)
         return updated
     eye = optics.eye
     if "eye" in overrides:
@@ -181,11 +184,14 @@ def real_lens(
     cat_eye: float = 0.0,
     lens_lca_d: float = 0.0,
     lateral_ca: float = 0.0,
+    lens_design: str | None = None,
 ) -> ThinLens | RealLens | None:
-    """``lens`` as a :class:`RealLens` when it has a wavefront file, an aperture image, cat-eye vignetting or
-    chromatic aberration; else the thin lens itself (None stays None: no depth of field)."""
-    if lens is None or not (lens_wavefront or aperture_image or cat_eye or lens_lca_d or lateral_ca):
+    """``lens`` as a :class:`RealLens` when it has a wavefront file, a lens design, an aperture image, cat-eye
+    vignetting or chromatic aberration; else the thin lens itself (None stays None: no depth of field)."""
+    if lens is None or not (lens_wavefront or aperture_image or cat_eye or lens_lca_d or lateral_ca or lens_design):
         return lens
     wavefront = load_wavefront(lens_wavefront)[0] if lens_wavefront else None
     aperture, name = read_aperture(aperture_image) if aperture_image else (None, "")
-    return RealLens(lens, wavefront, aperture, name, cat_eye, lens_lca_d, lateral_ca)
+    design = read_lens_design(lens_design) if lens_design else None
+    return RealLens(lens, wavefront, aperture, name, cat_eye, lens_lca_d, lateral_ca, design,
+                    design.name if design else "")  # fmt: skip

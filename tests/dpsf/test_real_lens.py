@@ -198,7 +198,7 @@ def test_every_real_lens_parameter_reaches_the_kernels_and_the_camera_hash(tmp_p
     oiio.ImageBuf(np.tri(16, dtype=np.float32)[..., None].repeat(3, axis=2)).write(str(tmp_path / "tri.png"))
     changed = {"lens_wavefront": str(sa), "aperture_image": str(tmp_path / "tri.png"), "cat_eye": 0.5,
                "lens_lca_d": 0.5}  # fmt: skip
-    assert set(changed) | {"lateral_ca"} == {p.name for p in params.REAL_LENS}
+    assert set(changed) | {"lateral_ca", "lens_design"} == {p.name for p in params.REAL_LENS}  # design: its own test
     lateral = discover_nodes()["Camera"](lateral_ca=0.01)  # acts on the rendered frame, not the kernels
     assert lateral.compute({}, 1).optics.channel_scales() != (1.0, 1.0, 1.0)
     assert lateral.hash(1, {}) != discover_nodes()["Camera"]().hash(1, {})
