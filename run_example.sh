@@ -23,9 +23,10 @@ for patient in AberrationFree Astigmatic PreLASIK PostLASIK Keratoconus; do
 done
 
 # 4. A real lens design: point lights across the field through a double Gauss f/2 prescription (traced with
-#    rayoptics), focused at 2 m: its own spherical aberration, colour and cat-eye vignetting towards the corners.
+#    rayoptics), focused at 0.8 m: its own spherical aberration, colour and cat-eye vignetting towards the corners.
 $rays render example_shots/double_gauss/lights.exr -o renders/double_gauss/bokeh_across_the_field.png \
-  --focal-length-mm 50 --fstop 2 --focus-distance-m 2 --lens-design example_shots/double_gauss/double_gauss_f2.seq
+  --focal-length-mm 50 --fstop 2 --focus-distance-m 0.8 --sensor-width-mm 24 \
+  --lens-design example_shots/double_gauss/double_gauss_f2.seq
 
 # 5. One eye's DPSF bank, with its contact sheet and wavefront/MTF plot beside it.
 $rays dpsf --eye keratoconus --pupil-mm 5 --fov-deg 46 --width-px 640 --focus-distance-m 2 \

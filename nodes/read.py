@@ -19,6 +19,7 @@ class Read(Node):
     """Read a sharp scene-linear EXR with depth, flat or deep; the path may be a frame pattern (####, %04d, $F4)
     or a still. Its hash covers the file's bytes, so a changed input renders again."""
 
+    prefetch = True
     plugs = {
         "path": Plug(str, "", "EXR file or frame pattern"),
         "rgba_layer": Plug(str, None, "colour layer prefix; None auto-detects"),

@@ -14,6 +14,14 @@ def file_sha1(path: Path | str) -> str:
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(f"{path}: no such input frame")
+    stat = path.stat()
+    return _sha1(str(path.resolve()), stat.st_mtime_ns, stat.st_size, stat.st_ino)
+
+
+@functools.lru_cache(maxsize=64)
+def _sha1(path: str, _mtime: int, _size: int, _inode: int) -> str:
+    """The digest, cached while the file's time, size and inode stay the same (the hash of a frame is asked
+    for by resume, by the read-ahead and by the read)."""
     digest = hashlib.sha1()
     with open(path, "rb") as stream:
         for block in iter(lambda: stream.read(1 << 20), b""):

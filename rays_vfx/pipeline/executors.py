@@ -2,6 +2,9 @@
 the next frame renders, and keeps caches across frames; the Dask executor (:mod:`rays_vfx.pipeline.distributed`)
 runs it frame by frame on workers.
 
+While frame N renders, frame N − 1 is written (:mod:`rays_vfx.pipeline.writer`) and frame N + 1 read (the
+graph's prefetching nodes, computed on a thread: EXR decoding releases the GIL).
+
 Resume: every Write records ``rays:jobHash``, its node hash: the input's bytes, every parameter of every node
 upstream, the OCIO config's content and the code's identity. A rerun skips a frame whose outputs carry that hash
 and whose pixels all decode (a frame truncated after it was written is rendered again); a killed run leaves at
@@ -12,6 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 from rays_vfx.cache import ByteCache, share_bytes
@@ -59,8 +63,10 @@ def run_frames(graph: Graph, frames: list[int], *, overwrite: bool = False) -> I
 
 def _frames(graph: Graph, frames: list[int], overwrite: bool) -> Iterator[FrameStatus]:
     names = writers(graph)
-    with BackgroundWriter() as writer, delivering(writer.submit):  # frame N is written while N + 1 renders
-        for frame in frames:
+    ahead = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rays-read-ahead")
+    prefetched: tuple[int, Future] | None = None
+    with BackgroundWriter() as writer, delivering(writer.submit), ahead:  # write N − 1 and read N + 1 beside N
+        for position, frame in enumerate(frames):
             targets = {name: graph.nodes[name].writes(frame)[0] for name in names}
             for target in targets.values():
                 remove_stale_temporaries(target)
@@ -69,13 +75,26 @@ def _frames(graph: Graph, frames: list[int], overwrite: bool) -> Iterator[FrameS
             if not overwrite and targets and all(_done(t, hashes[n]) for n, t in targets.items()):
                 yield frame, "up to date", None
                 continue
-            results = graph.evaluate(frame, hashes, shared_results())
+            ready = {}
+            if prefetched is not None and prefetched[0] == frame:
+                ready = {n: r for n, (h, r) in _result(prefetched[1]).items() if hashes.get(n) == h}
+            upcoming = frames[position + 1] if position + 1 < len(frames) else None
+            prefetched = (upcoming, ahead.submit(graph.prefetch, upcoming)) if upcoming is not None else None
+            results = graph.evaluate(frame, hashes, shared_results(), ready)
             shared_spectra().end_generation()  # spectra this frame did not use are not kept for the next
             written = [results[name] for name in names]
             report = getattr(written[0], "report", None) if written else None
             if report is not None:
                 report.seconds["frame"] = time.perf_counter() - start
             yield frame, getattr(written[0], "status", "evaluated") if written else "evaluated", report
+
+
+def _result(future: Future) -> dict:
+    """A read-ahead's results; one that failed is simply computed again in turn (and reports its own error)."""
+    try:
+        return future.result()
+    except Exception:  # noqa: BLE001 (the frame's own evaluation raises it, in order)
+        return {}
 
 
 def _done(target: Path, key: str) -> bool:

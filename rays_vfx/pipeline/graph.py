@@ -95,12 +95,17 @@ class Graph:
             hashes[name] = self.nodes[name].hash(frame, {plug: hashes[up] for plug, up in wiring.items()})
         return hashes
 
-    def evaluate(self, frame: int, hashes: dict[str, str], cache: ByteCache | None = None) -> dict[str, Any]:
+    def evaluate(
+        self, frame: int, hashes: dict[str, str], cache: ByteCache | None = None, ready: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
         """Every needed node's result at ``frame``; results of frame-independent nodes are kept in ``cache`` for
-        the next frames (results that change each frame are not, so memory does not grow with a sequence)."""
-        results: dict[str, Any] = {}
+        the next frames (results that change each frame are not, so memory does not grow with a sequence);
+        ``ready`` holds results already computed (a prefetched Read)."""
+        results: dict[str, Any] = dict(ready or {})
         keep = set(self.order()) - self.frame_dependent() if cache is not None else set()
         for name in self.order():
+            if name in results:
+                continue
             key = hashes[name]
             wiring = self.wiring.get(name, {})
             inputs = {plug: results[up] for plug, up in wiring.items()} | {"__hash__": key}
@@ -110,6 +115,19 @@ class Graph:
 
             results[name] = cache.get(key, compute) if name in keep and cache is not None else compute()
         return results
+
+    def prefetchable(self) -> list[str]:
+        """Nodes an executor may compute ahead, for the next frame: prefetching, input-less, frame-dependent."""
+        dependent = self.frame_dependent()
+        return [n for n in self.order() if self.nodes[n].prefetch and not self.wiring.get(n) and n in dependent]
+
+    def prefetch(self, frame: int) -> dict[str, tuple[str, Any]]:
+        """{node: (hash, result)} of the :meth:`prefetchable` nodes at ``frame`` (for another thread)."""
+        out = {}
+        for name in self.prefetchable():
+            key = self.nodes[name].hash(frame, {})
+            out[name] = (key, self.nodes[name].compute({"__hash__": key}, frame))
+        return out
 
     def run(self, frames: list[int], cache: ByteCache | None = None) -> Iterator[tuple[int, dict[str, Any]]]:
         """Evaluate the graph per frame (no resume, writes done at once): (frame, {output node: result})."""

@@ -58,6 +58,9 @@ class Node:
     frame_dependent: ClassVar[bool] = True
     #: Plugs that do not change the output's content (a Write's path says where, not what).
     unhashed: ClassVar[frozenset[str]] = frozenset()
+    #: Whether an executor may compute this node (one without inputs) for the next frame on a background thread
+    #: while the current frame renders (a Read: decoding releases the GIL).
+    prefetch: ClassVar[bool] = False
 
     def __init__(self, **params: Any) -> None:
         unknown = set(params) - set(self.plugs)
