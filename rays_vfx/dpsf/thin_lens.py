@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank, check_kernel_diameter
-from rays_vfx.optics.lens import ThinLens
+from rays_vfx.optics.lens import ThinLens, blade_normals_rad
 
 #: Subsamples per pixel and axis when rasterising an aperture.
 SUPERSAMPLING = 4
@@ -40,8 +40,9 @@ def aperture_kernel(
         inside_margin = radius - np.hypot(x, y)
     else:
         apothem = radius * math.cos(math.pi / blades)
-        angles = math.radians(rotation_deg) + (np.arange(blades) + 0.5) * 2.0 * math.pi / blades
-        support = np.max(np.cos(angles)[:, None, None] * x + np.sin(angles)[:, None, None] * y, axis=0)
+        angles = blade_normals_rad(blades, rotation_deg)
+        y_up = -y  # kernel rows run downward; the convention is stated with y up
+        support = np.max(np.cos(angles)[:, None, None] * x + np.sin(angles)[:, None, None] * y_up, axis=0)
         inside_margin = apothem - support
     coverage = np.clip(inside_margin * ss + 0.5, 0.0, 1.0)  # analytic ramp one subsample wide
     kernel = coverage.reshape(n, ss, n, ss).mean(axis=(1, 3))
@@ -49,12 +50,19 @@ def aperture_kernel(
 
 
 def thin_lens_bank(lens: ThinLens, image_width_px: int, plane_diopters: np.ndarray) -> DpsfBank:
-    """One aperture kernel per plane (inverse depth in diopters) for ``lens`` in a ``image_width_px`` frame."""
+    """One aperture kernel per plane (inverse depth in diopters) for ``lens`` in a ``image_width_px`` frame. A point
+    behind the focus plane sees the aperture turned by 180° (its rays cross before the film), which an odd
+    polygon shows."""
     diameters = lens.coc_diameter_px_at_diopters(plane_diopters, image_width_px)
     check_kernel_diameter(float(np.max(diameters)), "the lens's largest blur (--fstop, --focal-length-mm, the depth)")
     kernels = tuple(
-        aperture_kernel(d, blades=lens.blades, rotation_deg=lens.blade_rotation_deg, squeeze=lens.anamorphic_squeeze)
-        for d in diameters
+        _oriented(
+            aperture_kernel(
+                d, blades=lens.blades, rotation_deg=lens.blade_rotation_deg, squeeze=lens.anamorphic_squeeze
+            ),
+            plane < lens.focus_diopters,
+        )  # fmt: skip
+        for d, plane in zip(diameters, plane_diopters, strict=True)
     )
     return DpsfBank(
         diopters=np.asarray(plane_diopters, dtype=np.float64),
@@ -62,6 +70,10 @@ def thin_lens_bank(lens: ThinLens, image_width_px: int, plane_diopters: np.ndarr
         focus_diopters=lens.focus_diopters,
         method="thin_lens",
     )
+
+
+def _oriented(kernel: np.ndarray, behind_focus: bool) -> np.ndarray:
+    return np.ascontiguousarray(kernel[::-1, ::-1]) if behind_focus else kernel
 
 
 def plane_step_diopters(lens: ThinLens, image_width_px: int, coc_step_px: float) -> float:

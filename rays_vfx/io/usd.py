@@ -270,19 +270,22 @@ def _get(prim: Usd.Prim, name: str, time: Usd.TimeCode, where: str):
     return value
 
 
-def _checked(prim: Usd.Prim, name: str, time: Usd.TimeCode, where: str, declared: str, scale: float = 1.0):
-    """A number read from USD, scaled to the declaration's unit and checked against it; an error names the
-    stage, prim, attribute, authored value and time code."""
+def _checked(
+    prim: Usd.Prim, declared: str, time: Usd.TimeCode, where: str, scale: float = 1.0, attribute: str | None = None
+):
+    """The number the USD attribute of parameter ``declared`` holds (``attribute`` if it is another one), scaled to
+    the declaration's unit and checked against it; an error names the stage, prim, attribute, authored value and
+    time code."""
+    declaration = params.param(declared)
+    name = attribute or declaration.usd
     raw = _get(prim, name, time, where)
     try:
         value = float(raw) * scale
     except (TypeError, ValueError):
         raise InputError(f"{where}: {prim.GetPath()}.{name} = {raw!r}: expected a number") from None
     at = "default" if time.IsDefault() else f"time {time.GetValue():g}"
-    declaration = params.param(declared)
-    checked = declaration.check(value if declaration.kind is float else raw, f"{where}: {prim.GetPath()}.{name} "
-                                f"= {raw!r} at {at}, i.e. {declared}")  # fmt: skip
-    return checked
+    return declaration.check(value if declaration.kind is float else raw,
+                             f"{where}: {prim.GetPath()}.{name} = {raw!r} at {at}, i.e. {declared}")  # fmt: skip
 
 
 def camera_sample(prim: Usd.Prim, time_code: float) -> CameraSample:
@@ -292,13 +295,13 @@ def camera_sample(prim: Usd.Prim, time_code: float) -> CameraSample:
     time = Usd.TimeCode(time_code)
     mpu = meters_per_unit(stage)
     tenths_to_mm = mpu * 100.0
-    focal = _checked(prim, "focalLength", time, where, "focal_length_mm", tenths_to_mm)
-    h_aperture = _checked(prim, "horizontalAperture", time, where, "sensor_width_mm", tenths_to_mm)
-    v_aperture = _checked(prim, "verticalAperture", time, where, "sensor_width_mm", tenths_to_mm)
+    focal = _checked(prim, "focal_length_mm", time, where, tenths_to_mm)
+    h_aperture = _checked(prim, "sensor_width_mm", time, where, tenths_to_mm)
+    v_aperture = _checked(prim, "sensor_width_mm", time, where, tenths_to_mm, attribute="verticalAperture")
     if float(_get(prim, "fStop", time, where)) == 0:  # no depth of field: the lens's aperture is not used
         return CameraSample(str(prim.GetPath()), time_code, focal, h_aperture, v_aperture, 0.0, math.inf)
-    f_stop = _checked(prim, "fStop", time, where, "f_number")
-    focus = _checked(prim, "focusDistance", time, where, "focus_distance_m", mpu)
+    f_stop = _checked(prim, "f_number", time, where)
+    focus = _checked(prim, "focus_distance_m", time, where, mpu)
     extras: dict[str, float] = {}
     if has_api(prim, "RaysLensAPI"):
         extras = _lens_extras(prim, time, where)
@@ -307,15 +310,16 @@ def camera_sample(prim: Usd.Prim, time_code: float) -> CameraSample:
 
 def _lens_extras(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> dict:
     return {
-        "blades": _checked(prim, "rays:lens:apertureBlades", time, where, "blades"),
-        "blade_rotation_deg": _checked(prim, "rays:lens:bladeRotationDeg", time, where, "blade_rotation_deg"),
-        "anamorphic_squeeze": _checked(prim, "rays:lens:anamorphicSqueeze", time, where, "anamorphic_squeeze"),
-        "cat_eye": _checked(prim, "rays:lens:catEye", time, where, "cat_eye"),
-        "lens_lca_d": _checked(prim, "rays:lens:longitudinalCaDiopters", time, where, "lens_lca_d"),
-        "lateral_ca": _checked(prim, "rays:lens:lateralCa", time, where, "lateral_ca"),
-        "aperture_image": _asset(prim, "rays:lens:bokehKernel", time, where),
-        "lens_wavefront": _asset(prim, "rays:lens:wavefront", time, where),
-        "lens_design": _asset(prim, "rays:lens:design", time, where),
+        "blades": _checked(prim, "blades", time, where),
+        "blade_rotation_deg": _checked(prim, "blade_rotation_deg", time, where),
+        "anamorphic_squeeze": _checked(prim, "anamorphic_squeeze", time, where),
+        "cat_eye": _checked(prim, "cat_eye", time, where),
+        "lens_lca_d": _checked(prim, "lens_lca_d", time, where),
+        "lateral_ca": _checked(prim, "lateral_ca", time, where),
+        **{
+            name: _asset(prim, params.param(name).usd, time, where)
+            for name in ("aperture_image", "lens_wavefront", "lens_design")
+        },  # fmt: skip
     }
 
 
@@ -353,14 +357,13 @@ def eye_at(prim: Usd.Prim, time_code: float) -> tuple[Eye, tuple[float, ...], st
     else:
         wavefront = _authored_wavefront(prim, time, where)
         description = f"{where}:{prim.GetPath()}"
-    rho = _checked(prim, "rays:eye:stilesCrawfordRho", time, where, "stiles_crawford_rho")
-    accommodation = _checked(prim, "rays:eye:accommodationDiopters", time, where, "accommodation_d")
+    rho = _checked(prim, "stiles_crawford_rho", time, where)
+    accommodation = _checked(prim, "accommodation_d", time, where)
     eye = Eye(
         wavefront,
-        _checked(prim, "rays:eye:pupilDiameterMm", time, where, "pupil_mm"),
+        _checked(prim, "pupil_mm", time, where),
         math.inf if accommodation == 0 else 1.0 / accommodation,
-        reference_wavelength_nm=wavefront.wavelength_nm
-        or _checked(prim, "rays:eye:measurementWavelengthNm", time, where, "measurement_wavelength_nm"),
+        reference_wavelength_nm=wavefront.wavelength_nm or _checked(prim, "measurement_wavelength_nm", time, where),
         stiles_crawford=rho > 0,
         stiles_crawford_rho_per_mm2=rho if rho > 0 else None,
     )
@@ -385,8 +388,8 @@ def _authored_wavefront(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> Wavef
         coefficients[from_j(int(j))] = float(c)
     return Wavefront(
         coefficients,
-        _checked(prim, "rays:eye:measuredPupilDiameterMm", time, where, "measured_pupil_mm"),
-        _checked(prim, "rays:eye:measurementWavelengthNm", time, where, "measurement_wavelength_nm"),
+        _checked(prim, "measured_pupil_mm", time, where),
+        _checked(prim, "measurement_wavelength_nm", time, where),
         source=f"{where}:{prim.GetPath()}",
     )
 

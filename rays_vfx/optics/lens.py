@@ -19,6 +19,7 @@ the blur and the magnification. The blur is linear in inverse depth, so the rend
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,3 +101,10 @@ def planar_depth_from_ray_distance(
     y = (np.arange(height) + data_origin_px[1] + 0.5 - film_height / 2.0) * pitch_mm
     cos_theta = focal_length_mm / np.sqrt(x[None, :] ** 2 + y[:, None] ** 2 + focal_length_mm**2)
     return (distance_m * cos_theta).astype(np.float32)
+
+
+def blade_normals_rad(blades: int, rotation_deg: float) -> np.ndarray:
+    """Outward normals (radians, x right, y up) of an N-blade aperture's edges, in Blender/Cycles'
+    ``aperture_rotation`` convention: at rotation 0 a blade's edge faces −x (its normal at 180°), and a positive
+    rotation turns the polygon counter-clockwise (tests/truth/test_blades.py, against Cycles renders)."""
+    return math.radians(180.0 + rotation_deg) + np.arange(blades) * 2.0 * math.pi / blades

@@ -40,7 +40,7 @@ import numpy as np
 
 from rays_vfx import params
 from rays_vfx.errors import InputError
-from rays_vfx.optics.lens import ThinLens
+from rays_vfx.optics.lens import ThinLens, blade_normals_rad
 from rays_vfx.optics.lens_design import LensDesign, to_design_frame
 from rays_vfx.optics.wavefront import Wavefront
 
@@ -156,12 +156,12 @@ class RealLens:
 
 
 def _aperture_mask(u: np.ndarray, v: np.ndarray, blades: int, rotation_deg: float) -> np.ndarray:
-    """Inside the unit disc, or the regular polygon of ``blades`` inscribed in it (rays_vfx.dpsf.thin_lens's
-    convention: rotation counter-clockwise, the first edge's normal at rotation + 180°/blades)."""
+    """Inside the unit disc, or the regular polygon of ``blades`` inscribed in it, as a point in front of the
+    focus plane shows it (rays_vfx.dpsf.thin_lens.blade_normals_rad: Cycles' convention)."""
     if blades == 0:
         return u * u + v * v <= 1.0
     apothem = math.cos(math.pi / blades)
-    angles = math.radians(rotation_deg) + (np.arange(blades) + 0.5) * 2.0 * math.pi / blades
+    angles = blade_normals_rad(blades, rotation_deg)
     support = np.max(np.cos(angles)[:, None] * u[None] + np.sin(angles)[:, None] * v[None], axis=0)
     return support <= apothem
 
