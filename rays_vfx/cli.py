@@ -105,8 +105,12 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def command(name: str, text: str, examples: str = "") -> argparse.ArgumentParser:
-        return sub.add_parser(name, help=text, description=text, epilog=examples + "\n" + EPILOG,
-                              formatter_class=_Formatter)  # fmt: skip
+        parser = sub.add_parser(name, help=text, description=text, epilog=examples + "\n" + EPILOG,
+                                formatter_class=_Formatter)  # fmt: skip
+        # also after the command (rays-vfx render ... -q); SUPPRESS keeps a flag given before it
+        parser.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="only warnings")
+        parser.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="debugging too")
+        return parser
 
     info = command("info", "list an EXR's parts and channels, and what is detected as colour, depth and colourspace",
                    "example:\n  rays-vfx info shot.0001.exr\n")  # fmt: skip
