@@ -78,7 +78,8 @@ class DpsfBank:
             support = (kernel.reshape(-1, *kernel.shape[-2:]).max(axis=0)) > 0
             rows, cols = np.flatnonzero(support.any(axis=1)), np.flatnonzero(support.any(axis=0))
             half = kernel.shape[-1] // 2
-            radii.append(int(min(max(half - rows[0], rows[-1] - half), max(half - cols[0], cols[-1] - half))))
+            tall, wide = rows[-1] - rows[0] + 1, cols[-1] - cols[0] + 1
+            radii.append(int(half * min(tall, wide) / max(tall, wide)))  # a round kernel keeps its radius
         return tuple(radii)
 
     @property
