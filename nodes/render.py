@@ -27,7 +27,6 @@ from rays_vfx.pipeline.frame import (
     deep_bank,
     defocus_aovs,
     frame_bank,
-    frame_depth_m,
     nearest_depth,
     optics_header,
     refuse_non_finite,
@@ -93,7 +92,7 @@ class DPSFBank(Node):
         planes = PlaneOptions(self.params["coc_step_px"], self.params["max_planes"])
         if plate.deep is not None:
             return deep_bank(optics.optics, plate.deep, planes, shared_banks())  # FieldBank: refused by Defocus
-        depth = frame_depth_m(plate.frame, optics.optics, plate.depth)
+        depth = plate.depth_m(optics.optics)
         width = plate.frame.film.width_px
         return frame_bank(optics.optics, depth, plate.frame.rgba[..., 3], planes, shared_banks(), width=width,
                           where=str(plate.path))  # fmt: skip
@@ -128,7 +127,7 @@ class Defocus(Node):
         elif bank is None:
             return Rendered(plate.frame.rgba)
         else:
-            depth = frame_depth_m(plate.frame, optics.optics, plate.depth)
+            depth = plate.depth_m(optics.optics)
 
             def blur(image: np.ndarray) -> np.ndarray:
                 def constant(pixels: np.ndarray, depth_m: np.ndarray, kernels: DpsfBank) -> np.ndarray:

@@ -94,6 +94,16 @@ class Plate:
     frame: FlatFrame | None = None
     deep: DeepFrame | None = None
     linear_space: str | None = None
+    #: Planar depth in metres by the camera geometry it was converted with (one entry for planar Z): the bank and
+    #: the defocus of a frame, and every frame of a still, share it.
+    depths_m: dict[Any, np.ndarray] = field(default_factory=dict, repr=False)
+
+    def depth_m(self, optics: Any) -> np.ndarray:
+        """The flat frame's planar depth in metres (inf = far), validated; see :func:`frame_depth_m`."""
+        camera = source_for(optics).pinhole_camera_mm(optics) if self.depth.kind == "distance" else None
+        if camera not in self.depths_m:
+            self.depths_m[camera] = frame_depth_m(self.frame, optics, self.depth)
+        return self.depths_m[camera]
 
 
 @dataclass(eq=False)

@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 
 import bpy
+from blender_scenes import cycles_scene  # the same folder: run as a script
 
 SIZE_PX = 200
 FOCAL_MM, F_NUMBER, FOCUS_M, POINT_M = 85.0, 1.4, 3.0, 0.6
@@ -32,20 +33,8 @@ def main() -> None:
     args.outdir.mkdir(parents=True, exist_ok=True)
     cases = [(int(b), float(r)) for b in args.blades.split(",") for r in args.rotations.split(",")]
     for blades, rotation in cases:
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-        scene = bpy.context.scene
-        scene.render.engine = "CYCLES"
-        scene.cycles.device = "CPU"
-        scene.cycles.use_denoising = False
-        scene.cycles.use_adaptive_sampling = False
+        scene = cycles_scene(SIZE_PX, SIZE_PX)
         scene.cycles.samples = args.samples
-        scene.cycles.max_bounces = 0
-        scene.render.resolution_x = scene.render.resolution_y = SIZE_PX
-        scene.render.image_settings.file_format = "OPEN_EXR"
-        scene.render.image_settings.color_depth = "32"
-        scene.view_settings.view_transform = "Standard"
-        scene.world = bpy.data.worlds.new("black")
-        scene.world.color = (0, 0, 0)
         data = bpy.data.cameras.new("cam")
         data.lens, data.sensor_fit, data.sensor_width = FOCAL_MM, "HORIZONTAL", 36.0
         data.dof.use_dof = True

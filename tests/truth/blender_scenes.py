@@ -124,7 +124,9 @@ def _depth_material() -> bpy.types.Material:
     return mat
 
 
-def build_scene(spec: dict, width: int, height: int) -> bpy.types.Scene:
+def cycles_scene(width: int, height: int) -> bpy.types.Scene:
+    """An empty scene rendered by Cycles on the CPU: no denoising, no adaptive sampling, no bounces (emission
+    only), a black world, scene-linear 32-bit RGBA EXR out."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     scene.render.engine = "CYCLES"
@@ -140,6 +142,11 @@ def build_scene(spec: dict, width: int, height: int) -> bpy.types.Scene:
     scene.view_settings.view_transform = "Standard"
     scene.world = bpy.data.worlds.new("black")
     scene.world.color = (0, 0, 0)
+    return scene
+
+
+def build_scene(spec: dict, width: int, height: int) -> bpy.types.Scene:
+    scene = cycles_scene(width, height)
 
     cam_data = bpy.data.cameras.new("cam")
     cam_data.lens = spec["focal_length_mm"]
