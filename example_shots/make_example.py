@@ -200,7 +200,7 @@ def lights(outdir: Path, width: int = 640, height: int = 360) -> Path:
     for row in np.linspace(0.08, 0.92, 5):
         for col in np.linspace(0.05, 0.95, 9):
             y, x = int(row * (height - 1)), int(col * (width - 1))
-            rgba[y, x, :3] = 60.0
+            rgba[y, x, :3] = 400.0
             depth[y, x] = 20.0
     return write_frame(outdir / "double_gauss" / "lights.exr", rgba, depth)
 
