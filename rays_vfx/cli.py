@@ -62,7 +62,8 @@ class _UsageError(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise _UsageError(f"{self.prog.removeprefix('rays-vfx ')}: {message}")
+        command = self.prog.removeprefix("rays-vfx").strip()
+        raise _UsageError(f"{command}: {message}" if command else message)
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):

@@ -144,11 +144,18 @@ def test_usd_shot_writing_over_its_input_is_refused(plate, tmp_path, capsys):
         (["--frames", "1001 1002"], "bad frame range"),
         (["--frames", "1001-1010:2"], "1001-1010x2"),
         (["--workers", "0"], "--workers"),
+        (["--display", "nope"], "OCIO display 'nope'"),  # checked even where an EXR output needs no display
+        (["--view", "nope"], "OCIO view 'nope'"),
     ],
 )
 def test_bad_flags_are_named(plate, tmp_path, capsys, flags, culprit):
     args = ["render", str(plate), "-o", str(tmp_path / "out.####.exr" if "--frames" in flags else "out.exr")]
     refused(capsys, plate.parent, [*args, *LENS, *flags], culprit)
+
+
+def test_an_unknown_output_format_is_refused_before_any_frame(plate, tmp_path, capsys):
+    refused(capsys, plate.parent, ["render", str(plate), "-o", str(tmp_path / "out.xyz"), *LENS],
+            "unsupported output format '.xyz'")  # fmt: skip
 
 
 def test_huge_blur_is_refused_with_the_value_to_change(plate, tmp_path, capsys):

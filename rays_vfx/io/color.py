@@ -112,9 +112,16 @@ class ColorPipeline:
         linear = input_space.getEncoding() == "scene-linear" or self.input == self.working
         self.to_linear = None if linear else self._processor(self.input, self.working)
         self.linear_space = self.input if linear else self.working
-        self.display_referred = Path(output_path).suffix.lower() not in SCENE_LINEAR_SUFFIXES
+        suffix = check_output_format(output_path)
+        self.display_referred = suffix not in SCENE_LINEAR_SUFFIXES
         self.display = self.view = None
         self.to_display = None
+        if not self.display_referred and (options.display or options.view):  # checked, not silently ignored
+            display = options.display or self.config.getDefaultDisplay()
+            if display not in self.config.getDisplays():
+                raise InputError(f"OCIO display {display!r} is not in {self.config_name}")
+            if options.view and options.view not in self.config.getViews(display):
+                raise InputError(f"OCIO view {options.view!r} is not a view of display {display!r}")
         if self.display_referred:
             self.display = options.display or self.config.getDefaultDisplay()
             if self.display not in self.config.getDisplays():
@@ -263,3 +270,11 @@ def describe_input_colorspace(header, config: str | None = None) -> str:
     """Which colourspace an input with ``header`` is read in, and the rule that decided (for ``info``)."""
     pipeline = pipeline_for(ColorOptions(config=config), header, "x.exr")
     return f"{pipeline.input} (by {pipeline.input_rule}; config {pipeline.config_name})"
+
+
+def check_output_format(path: Path | str) -> str:
+    """The output's suffix (lower case), if rays_vfx writes that format; else an error naming the file."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in SCENE_LINEAR_SUFFIXES and suffix not in _DISPLAY_FORMATS:
+        raise InputError(f"{path}: unsupported output format {suffix!r} (use .exr, .png, .jpg, .tif or .dpx)")
+    return suffix

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from rays_vfx.cache import ByteCache, share_bytes
 from rays_vfx.errors import InputError
+from rays_vfx.io.color import check_output_format
 from rays_vfx.io.exr import is_complete, recorded_attribute
 from rays_vfx.io.paths import remove_stale_temporaries
 from rays_vfx.io.sequence import is_sequence
@@ -49,6 +50,7 @@ def check_job(graph: Graph, frames: list[int]) -> None:
     graph.check_outputs(frames)
     for name in writers(graph):
         path = str(graph.nodes[name].params.get("path", ""))
+        check_output_format(path)
         if len(frames) > 1 and not is_sequence(path):
             raise InputError(f"output {path!r} has no frame pattern (####, %04d or $F4) but {len(frames)} frames "
                              "are rendered")  # fmt: skip
