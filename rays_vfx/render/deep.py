@@ -15,6 +15,7 @@ import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.io.deep import DeepFrame
+from rays_vfx.render.compiled import _jit_serial
 from rays_vfx.render.composite import (
     RenderSettings,
     blur_interval,
@@ -34,28 +35,51 @@ _ALPHA_MAX = 1 - 1e-7
 
 def slice_volumes(deep: DeepFrame, step_diopters: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(pixel, premultiplied rgba, depth) of every sample, volumetric ones cut into slices no thicker than a
-    plane step (in diopters); point samples pass through as they are."""
-    volume = np.flatnonzero(deep.zback > deep.z)
-    if step_diopters <= 0 or volume.size == 0:
+    plane step (in diopters); point samples pass through as they are (in two compiled passes: count, fill)."""
+    if step_diopters <= 0 or not np.any(deep.zback > deep.z):
         return deep.pixel, deep.rgba, deep.z
-    z, zback = deep.z[volume], deep.zback[volume]
-    slices = np.clip(np.ceil((1.0 / z - 1.0 / zback) / step_diopters).astype(np.int64) + 1, 1, MAX_SLICES)
-    owner = np.repeat(np.arange(volume.size), slices)
-    position = (np.arange(owner.size) - np.repeat(np.cumsum(slices) - slices, slices)).astype(np.float32)
-    count = slices[owner].astype(np.float32)
-    alpha = np.clip(deep.rgba[volume[owner], 3], 0, _ALPHA_MAX)
-    slice_alpha = 1 - (1 - alpha) ** (1 / count)
-    scale = np.where(alpha > 0, slice_alpha / np.maximum(alpha, 1e-12), 1 / count).astype(np.float32)
-    rgba = deep.rgba[volume[owner]] * scale[:, None]
-    rgba[:, 3] = np.where(alpha > 0, slice_alpha, 0)
-    depth = z[owner] + (position + 0.5) / count * (zback[owner] - z[owner])
-    points = np.ones(len(deep.z), dtype=bool)
-    points[volume] = False
-    return (
-        np.concatenate([deep.pixel[points], deep.pixel[volume[owner]]]),
-        np.concatenate([deep.rgba[points], rgba.astype(np.float32)]),
-        np.concatenate([deep.z[points], depth.astype(np.float32)]),
-    )
+    z, zback = deep.z.astype(np.float32), deep.zback.astype(np.float32)
+    counts = np.empty(z.size, np.int64)
+    _slice_counts(z, zback, np.float32(step_diopters), MAX_SLICES, counts)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    total = int(offsets[-1])
+    pixel, rgba, depth = np.empty(total, np.int64), np.empty((total, 4), np.float32), np.empty(total, np.float32)
+    _slice_fill(deep.pixel.astype(np.int64), np.ascontiguousarray(deep.rgba, dtype=np.float32), z, zback, counts,
+                offsets, pixel, rgba, depth)  # fmt: skip
+    return pixel, rgba, depth
+
+
+@_jit_serial
+def _slice_counts(z, zback, step, most, counts):  # pragma: no cover - compiled
+    for j in range(z.size):
+        if zback[j] > z[j]:
+            k = int(np.ceil((np.float32(1.0) / z[j] - np.float32(1.0) / zback[j]) / step)) + 1
+            counts[j] = min(max(k, 1), most)
+        else:
+            counts[j] = 1
+
+
+@_jit_serial
+def _slice_fill(pixel, rgba, z, zback, counts, offsets, out_pixel, out_rgba, out_depth):  # pragma: no cover
+    for j in range(z.size):
+        base, k = offsets[j], counts[j]
+        if zback[j] <= z[j]:
+            out_pixel[base] = pixel[j]
+            out_depth[base] = z[j]
+            for c in range(4):
+                out_rgba[base, c] = rgba[j, c]
+            continue
+        alpha = min(max(rgba[j, 3], np.float32(0.0)), np.float32(_ALPHA_MAX))
+        # slices whose alphas multiply back to the sample's own: 1 − (1 − a)^(1/K), colour scaled alike
+        slice_alpha = np.float32(1.0) - (np.float32(1.0) - alpha) ** (np.float32(1.0) / np.float32(k))
+        scale = slice_alpha / alpha if alpha > 0 else np.float32(1.0) / np.float32(k)
+        for s in range(k):
+            m = base + s
+            out_pixel[m] = pixel[j]
+            out_depth[m] = z[j] + (np.float32(s) + np.float32(0.5)) / np.float32(k) * (zback[j] - z[j])
+            for c in range(3):
+                out_rgba[m, c] = rgba[j, c] * scale
+            out_rgba[m, 3] = slice_alpha if alpha > 0 else np.float32(0.0)
 
 
 def _window(pixel: np.ndarray, height: int, width: int, margin: int) -> tuple[slice, slice]:
@@ -77,17 +101,12 @@ def defocus_deep(
     height, width = deep.height, deep.width
     pixel, rgba, depth = slice_volumes(deep, bank.step_diopters)
     index, fraction = assign_intervals(1.0 / depth, bank.diopters)
-    order = np.lexsort((depth, pixel, index))  # by interval, then pixel, then front to back
-    pixel, rgba, index, fraction = pixel[order], rgba[order], index[order], fraction[order]
-    # transmittance in front of each sample within its own (interval, pixel) group
-    log_t = np.log1p(-np.clip(rgba[:, 3], 0, _ALPHA_MAX)).astype(np.float64)
-    total = np.cumsum(log_t)
-    group = np.flatnonzero(np.r_[True, (index[1:] != index[:-1]) | (pixel[1:] != pixel[:-1])])
-    group_start = np.repeat(group, np.diff(np.r_[group, len(pixel)]))
-    before = np.where(group_start > 0, total[np.maximum(group_start - 1, 0)], 0.0)
-    contribution = rgba * np.exp(total - log_t - before).astype(np.float32)[:, None]
     count = interval_count(bank.diopters)
-    bounds = np.searchsorted(index, np.arange(count + 1))
+    # by interval, then pixel, then front to back; each sample's colour times the transmittance in front of it
+    # within its own (interval, pixel) group; and each pixel's total coverage
+    order, bounds = _interval_pixel_depth_order(pixel.astype(np.int64), depth, index, count, height * width)
+    pixel, index, fraction = pixel[order], index[order], fraction[order]
+    contribution, log_coverage = _front_to_back(rgba, order, pixel, index, height * width)
     planes, margins = interval_planes(bank), interval_margins(bank, settings.fill_occluded)
     whole = (slice(0, height), slice(0, width))
     nearer_transmittance = np.ones((height, width), dtype=np.float32)  # unblurred, of the intervals already done
@@ -97,22 +116,113 @@ def defocus_deep(
         first, last = bounds[i], bounds[i + 1]
         if first == last:
             continue
-        where, values, t = pixel[first:last], contribution[first:last], fraction[first:last]
+        where = pixel[first:last]
         rows, cols = _window(where, height, width, margins[i]) if settings.crop else whole
-        local = (where // width - rows.start) * (cols.stop - cols.start) + (where % width - cols.start)
         shape = (rows.stop - rows.start, cols.stop - cols.start)
-        size = shape[0] * shape[1]
-        layer = np.stack([np.bincount(local, values[:, c], size) for c in range(4)], axis=-1).astype(np.float32)
-        near_share = np.bincount(local, values[:, 3] * t, size).astype(np.float32).reshape(shape)
-        present = (np.bincount(local, minlength=size) > 0).reshape(shape)
+        layer = np.zeros((*shape, 4), np.float32)
+        near_share = np.zeros(shape, np.float32)
+        present = np.zeros(shape, np.bool_)
+        _accumulate(where, contribution[first:last], fraction[first:last], rows.start, cols.start, width, layer,
+                    near_share, present)  # fmt: skip
         known = np.where(present, 1, nearer_transmittance[rows, cols]) if settings.fill_occluded else None
-        layer = layer.reshape(*shape, 4)
         edges = frame_edges((rows, cols), height, width)
         blurred = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None)
         out[rows, cols] += transmittance[rows, cols] * blurred
         transmittance[rows, cols] *= 1 - blurred[..., 3:]
         nearer_transmittance[rows, cols] *= 1 - layer[..., 3]
-    flat_alpha = 1 - np.exp(np.bincount(pixel, log_t, height * width))  # the in-focus composite's coverage
+    flat_alpha = 1 - np.exp(log_coverage)  # the in-focus composite's coverage
     if flat_alpha.min() >= 1 - 1e-5:
         normalise_coverage(out)
     return out
+
+
+@_jit_serial
+def _order_kernel(pixel, depth, index, count, pixels, order, bounds):  # pragma: no cover - compiled
+    n = pixel.size
+    # counting sort by pixel
+    start = np.zeros(pixels + 1, np.int64)
+    for j in range(n):
+        start[pixel[j] + 1] += 1
+    for p in range(pixels):
+        start[p + 1] += start[p]
+    fill = start[:-1].copy()
+    by_pixel = np.empty(n, np.int64)
+    for j in range(n):
+        by_pixel[fill[pixel[j]]] = j
+        fill[pixel[j]] += 1
+    # front to back within each pixel (insertion sort: a pixel holds a few samples)
+    for p in range(pixels):
+        for a in range(start[p] + 1, start[p + 1]):
+            current = by_pixel[a]
+            b = a - 1
+            while b >= start[p] and depth[by_pixel[b]] > depth[current]:
+                by_pixel[b + 1] = by_pixel[b]
+                b -= 1
+            by_pixel[b + 1] = current
+    # stable counting sort by interval: within an interval, pixels stay in order and each front to back
+    for k in range(count + 1):
+        bounds[k] = 0
+    for j in range(n):
+        bounds[index[j] + 1] += 1
+    for k in range(count):
+        bounds[k + 1] += bounds[k]
+    slot = bounds[:-1].copy()
+    for m in range(n):
+        j = by_pixel[m]
+        order[slot[index[j]]] = j
+        slot[index[j]] += 1
+
+
+def _interval_pixel_depth_order(
+    pixel: np.ndarray, depth: np.ndarray, index: np.ndarray, count: int, pixels: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(order, bounds): samples by interval, then pixel, then depth (front to back), in O(N) passes; interval i's
+    samples are order[bounds[i]:bounds[i + 1]]."""
+    order = np.empty(pixel.size, np.int64)
+    bounds = np.empty(count + 1, np.int64)
+    _order_kernel(pixel, depth.astype(np.float32), index.astype(np.int64), count, pixels, order, bounds)
+    return order, bounds
+
+
+@_jit_serial
+def _transmit_kernel(rgba, order, pixel, index, contribution, log_coverage):  # pragma: no cover - compiled
+    n = order.size
+    transmit = np.float32(1.0)
+    for m in range(n):
+        j = order[m]
+        if m == 0 or pixel[m] != pixel[m - 1] or index[m] != index[m - 1]:
+            transmit = np.float32(1.0)  # a new (interval, pixel) group: nothing of it in front yet
+        alpha = min(max(rgba[j, 3], np.float32(0.0)), np.float32(_ALPHA_MAX))
+        for c in range(4):
+            contribution[m, c] = rgba[j, c] * transmit
+        transmit *= np.float32(1.0) - alpha
+        log_coverage[pixel[m]] += np.log1p(-np.float64(alpha))
+
+
+def _front_to_back(
+    rgba: np.ndarray, order: np.ndarray, pixel: np.ndarray, index: np.ndarray, pixels: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each sample (in ``order``) times the transmittance of the samples in front of it in its own (interval,
+    pixel) group, and each pixel's log transmittance over all its samples."""
+    contribution = np.empty((order.size, 4), np.float32)
+    log_coverage = np.zeros(pixels, np.float64)
+    _transmit_kernel(np.ascontiguousarray(rgba, dtype=np.float32), order, pixel, index, contribution, log_coverage)
+    return contribution, log_coverage
+
+
+@_jit_serial
+def _accumulate_kernel(where, values, fraction, top, left, width, layer, near, present):  # pragma: no cover
+    for m in range(where.size):
+        y = where[m] // width - top
+        x = where[m] % width - left
+        for c in range(4):
+            layer[y, x, c] += values[m, c]
+        near[y, x] += values[m, 3] * fraction[m]
+        present[y, x] = True
+
+
+def _accumulate(where, values, fraction, top, left, width, layer, near, present) -> None:
+    """An interval's samples summed into its window: premultiplied RGBA, the near plane's share of coverage, and
+    which pixels have samples."""
+    _accumulate_kernel(where.astype(np.int64), values, fraction.astype(np.float32), top, left, width, layer, near,
+                       present)  # fmt: skip
