@@ -24,7 +24,7 @@ from rays_vfx.io.color import check_output_format
 from rays_vfx.io.exr import is_complete, recorded_attribute
 from rays_vfx.io.paths import remove_stale_temporaries
 from rays_vfx.io.sequence import is_sequence
-from rays_vfx.pipeline.frame import FrameReport, shared_spectra
+from rays_vfx.pipeline.frame import FrameReport, shared_banks, shared_spectra
 from rays_vfx.pipeline.graph import Graph
 from rays_vfx.pipeline.node import Node
 from rays_vfx.pipeline.writer import BackgroundWriter, delivering
@@ -83,7 +83,8 @@ def _frames(graph: Graph, frames: list[int], overwrite: bool) -> Iterator[FrameS
             upcoming = frames[position + 1] if position + 1 < len(frames) else None
             prefetched = (upcoming, ahead.submit(graph.prefetch, upcoming)) if upcoming is not None else None
             results = graph.evaluate(frame, hashes, shared_results(), ready)
-            shared_spectra().end_generation()  # spectra this frame did not use are not kept for the next
+            shared_spectra().end_generation()  # spectra and banks this frame did not use are not kept for the next
+            shared_banks().end_generation()
             written = [results[name] for name in names]
             report = getattr(written[0], "report", None) if written else None
             if report is not None:
