@@ -8,13 +8,10 @@ from pathlib import Path
 from typing import Any
 
 from rays_vfx import params
-from rays_vfx.io.wavefront_files import load_wavefront
-from rays_vfx.optics.eye import Eye as EyeModel
-from rays_vfx.optics.eye import EyeView
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.frame import FrameOptics
 from rays_vfx.pipeline.node import Node, Plug
-from rays_vfx.pipeline.shot import parse_overrides, real_lens, usd_optics
+from rays_vfx.pipeline.shot import eye_view, parse_overrides, real_lens, usd_optics
 
 #: Plugs of a USD-driven optics node.
 USD_PLUGS = {
@@ -88,10 +85,17 @@ class Eye(_Optics):
         p = self.params
         if p["usd"]:
             return self._from_usd(frame, p["eye_prim"])
-        wavefront, description = load_wavefront(p["eye"])
-        pupil = params.check("pupil_mm", p["pupil_mm"], "Eye.pupil_mm") if p["pupil_mm"] else None
         focus = math.inf if p["focus_distance_m"] <= 0 else p["focus_distance_m"]
-        seen = EyeModel(wavefront, pupil or wavefront.pupil_diameter_mm, focus, wavefront.wavelength_nm or 555.0,
-                        not p["no_lca"], not p["no_sce"])  # fmt: skip
-        wavelengths = params.wavelengths(p["wavelengths_nm"], "Eye.wavelengths_nm")
-        return FrameOptics(EyeView(seen, p["fov_deg"], p["method"], wavelengths, p["plane_step_d"], description))
+        return FrameOptics(
+            eye_view(
+                p["eye"],
+                fov_deg=p["fov_deg"],
+                focus_distance_m=focus,
+                pupil_mm=p["pupil_mm"],
+                method=p["method"],
+                wavelengths_nm=p["wavelengths_nm"],
+                plane_step_d=p["plane_step_d"],
+                no_lca=p["no_lca"],
+                no_sce=p["no_sce"],
+            )
+        )

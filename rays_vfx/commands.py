@@ -19,7 +19,7 @@ import numpy as np
 from rays_vfx import params
 from rays_vfx.errors import InputError
 from rays_vfx.io.sequence import frame_path, parse_frames
-from rays_vfx.optics.eye import Eye, EyeView
+from rays_vfx.optics.eye import Eye
 from rays_vfx.optics.lens import ThinLens
 
 LOG = logging.getLogger("rays_vfx")
@@ -124,19 +124,6 @@ def _with_defaults(given: dict[str, Any], declarations: Iterable[params.Param]) 
     return {p.name: given.get(p.name, p.default) for p in declarations}
 
 
-def _eye_view(args: argparse.Namespace, focus_distance_m: float, fov_deg: float) -> EyeView:
-    from rays_vfx.io.wavefront_files import load_wavefront
-
-    wavefront, description = load_wavefront(args.eye)
-    pupil = args.pupil_mm if args.pupil_mm is not None else wavefront.pupil_diameter_mm
-    reference = wavefront.wavelength_nm or 555.0
-    eye = Eye(wavefront, pupil, focus_distance_m, reference, not args.no_lca, not args.no_sce)
-    step = getattr(args, "plane_step_d", None)
-    step = params.param("plane_step_d").default if step is None else step
-    return EyeView(eye, fov_deg, args.method or "ray", params.wavelengths(args.wavelengths_nm or "450,550,610"),
-                   step, description)  # fmt: skip
-
-
 def _optics_node(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     """The optics node of a render without USD: (node type, parameters) from the flags."""
     if args.eye is not None:
@@ -239,9 +226,12 @@ def _dpsf(args: argparse.Namespace) -> None:
     from rays_vfx.dpsf.bank import uniform_planes
     from rays_vfx.dpsf.bank_file import write_bank
     from rays_vfx.optics.eye import pixel_pitch_rad
+    from rays_vfx.pipeline.shot import eye_view
     from rays_vfx.reports import contact_sheet, wavefront_and_mtf
 
-    view = _eye_view(args, args.focus_distance_m, args.fov_deg)
+    view = eye_view(args.eye, fov_deg=args.fov_deg, focus_distance_m=args.focus_distance_m, pupil_mm=args.pupil_mm,
+                    method=args.method, wavelengths_nm=args.wavelengths_nm, plane_step_d=args.plane_step_d,
+                    no_lca=args.no_lca, no_sce=args.no_sce)  # fmt: skip
     eye = view.eye
     pitch = pixel_pitch_rad(args.fov_deg, args.width_px)
     if args.near_d < args.far_d:

@@ -148,6 +148,41 @@ def _roots(text: str | None) -> list[Path]:
     return [Path(p).resolve() for p in (text or "").split(os.pathsep) if p]
 
 
+def _is_url(asset: str) -> bool:
+    """Whether an asset path names a URL or a resolver scheme (a Windows drive letter is not one)."""
+    return ":" in asset.split("/")[0] and not (len(asset) > 1 and asset[1] == ":")
+
+
+@dataclass(frozen=True)
+class FolderRule:
+    """Where a stage may read files from: ``strict`` roots only (``--usd-allowed-roots``), else its own folder
+    ``tree``, explicit relative paths and the ``extra`` roots of $RAYS_USD_ALLOWED_ROOTS."""
+
+    tree: Path
+    strict: tuple[Path, ...]
+    extra: tuple[Path, ...]
+
+    @classmethod
+    def for_stage(cls, root_layer: Path, allowed_roots: str | None) -> FolderRule:
+        return cls(root_layer.resolve().parent, tuple(_roots(allowed_roots)),
+                   tuple(_roots(os.environ.get("RAYS_USD_ALLOWED_ROOTS"))))  # fmt: skip
+
+    def check(self, target: Path, explicit: bool, what: str) -> None:
+        """Refuse ``target`` (named ``what`` in the error) unless the rule allows it."""
+        if self.strict:
+            allowed = any(target.is_relative_to(r) for r in self.strict)
+        else:
+            allowed = explicit or any(target.is_relative_to(r) for r in (self.tree, *self.extra))
+        if not allowed:
+            folders = ", ".join(str(r) for r in (self.strict or (self.tree, *self.extra)))
+            hint = "--usd-allowed-roots" if self.strict else "RAYS_USD_ALLOWED_ROOTS"
+            raise InputError(f"{what} ({target}), outside the allowed folders ({folders}; extend with {hint})")
+
+
+#: The folder rule each opened stage was checked with (by root layer), for the asset attributes read later.
+_RULES: dict[str, FolderRule] = {}
+
+
 def _resolve_asset(layer: Sdf.Layer, asset: str, variables: dict, where: str) -> tuple[Path, bool]:
     """(resolved file, written as an explicit relative path) of a composition arc's asset path."""
     explicit = asset.startswith(("./", "../"))
@@ -157,7 +192,7 @@ def _resolve_asset(layer: Sdf.Layer, asset: str, variables: dict, where: str) ->
             raise InputError(f"{where}: layer {layer.identifier} has an asset path expression {asset!r} that does "
                              f"not evaluate to a path ({'; '.join(result.errors) or result.value!r})")  # fmt: skip
         asset, explicit = result.value, False  # an expression's result is never taken as an explicit path
-    if ":" in asset.split("/")[0] and not (len(asset) > 1 and asset[1] == ":"):  # a URL or resolver scheme
+    if _is_url(asset):
         raise InputError(f"{where}: layer {layer.identifier} refers to {asset!r}: URLs and schemes are not read")
     anchored = layer.ComputeAbsolutePath(asset)
     resolved = str(Ar.GetResolver().Resolve(anchored)) or anchored
@@ -168,9 +203,7 @@ def check_layer_paths(path: Path, allowed_roots: str | None = None) -> set[Path]
     """Refuse, before composing, a stage whose sublayers, references or payloads leave the allowed folders (see
     the module docstring); returns every layer file the stage may read."""
     root = path.resolve()
-    strict = _roots(allowed_roots)
-    extra = _roots(os.environ.get("RAYS_USD_ALLOWED_ROOTS"))
-    tree = root.parent
+    rule = FolderRule.for_stage(root, allowed_roots)
     root_layer = Sdf.Layer.FindOrOpen(str(root))
     if root_layer is None:
         raise InputError(f"{path}: cannot be opened as USD")
@@ -186,17 +219,10 @@ def check_layer_paths(path: Path, allowed_roots: str | None = None) -> set[Path]
             raise InputError(f"{path}: cannot open layer {layer_path}")
         for asset in layer.GetCompositionAssetDependencies():
             target, explicit = _resolve_asset(layer, asset, variables, str(path))
-            if strict:
-                allowed = any(target.is_relative_to(r) for r in strict)
-            else:
-                allowed = explicit or any(target.is_relative_to(r) for r in [tree, *extra])
-            if not allowed:
-                folders = ", ".join(str(r) for r in (strict or [tree, *extra]))
-                hint = "--usd-allowed-roots" if strict else "RAYS_USD_ALLOWED_ROOTS"
-                raise InputError(f"{path}: layer {layer_path.name} refers to {asset!r} ({target}), outside the "
-                                 f"allowed folders ({folders}; extend with {hint})")  # fmt: skip
+            rule.check(target, explicit, f"{path}: layer {layer_path.name} refers to {asset!r}")
             if target.is_file():
                 pending.append(target)
+    _RULES[str(root)] = rule
     return seen
 
 
@@ -324,22 +350,19 @@ def _lens_extras(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> dict:
 
 
 def _asset(prim: Usd.Prim, name: str, time: Usd.TimeCode, where: str) -> str | None:
-    """An asset attribute's file, resolved as USD resolves it and held to the stage's folder rules (its own
-    folder tree, an explicit relative path, $RAYS_USD_ALLOWED_ROOTS); None where it is empty."""
+    """An asset attribute's file, resolved as USD resolves it and held to the stage's :class:`FolderRule` (strict
+    mode included); None where it is empty."""
     attribute = prim.GetAttribute(name)
     value = attribute.Get(time) if attribute else None
     if not value or not value.path:
         return None
     authored = value.path
-    resolved = Path(value.resolvedPath or authored)
-    root = Path(prim.GetStage().GetRootLayer().realPath).resolve().parent
-    extra = _roots(os.environ.get("RAYS_USD_ALLOWED_ROOTS"))
-    target = resolved.resolve()
-    if ":" in authored.split("/")[0] and not (len(authored) > 1 and authored[1] == ":"):
+    target = Path(value.resolvedPath or authored).resolve()
+    if _is_url(authored):
         raise InputError(f"{where}: {prim.GetPath()}.{name} = @{authored}@: URLs and schemes are not read")
-    if not (authored.startswith(("./", "../")) or any(target.is_relative_to(r) for r in [root, *extra])):
-        raise InputError(f"{where}: {prim.GetPath()}.{name} = @{authored}@ ({target}) is outside the allowed "
-                         f"folders ({root}; extend with RAYS_USD_ALLOWED_ROOTS)")  # fmt: skip
+    root = Path(prim.GetStage().GetRootLayer().realPath).resolve()
+    rule = _RULES.get(str(root)) or FolderRule.for_stage(root, None)
+    rule.check(target, authored.startswith(("./", "../")), f"{where}: {prim.GetPath()}.{name} = @{authored}@")
     if not target.is_file():
         raise InputError(f"{where}: {prim.GetPath()}.{name} = @{authored}@: no such file ({target})")
     return str(target)

@@ -23,7 +23,7 @@ from rays_vfx.io.aperture import read_aperture
 from rays_vfx.io.lens_design import read_lens_design
 from rays_vfx.io.usd import camera_sample, eye_at, find_camera, find_shot, has_api, open_stage, shot_settings
 from rays_vfx.io.wavefront_files import load_wavefront
-from rays_vfx.optics.eye import EyeView
+from rays_vfx.optics.eye import Eye, EyeView
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.optics.real_lens import RealLens
 from rays_vfx.pipeline.frame import FrameOptics
@@ -195,3 +195,24 @@ def real_lens(
     design = read_lens_design(lens_design) if lens_design else None
     return RealLens(lens, wavefront, aperture, name, cat_eye, lens_lca_d, lateral_ca, design,
                     design.name if design else "")  # fmt: skip
+
+
+def eye_view(
+    eye: str,
+    *,
+    fov_deg: float,
+    focus_distance_m: float,
+    pupil_mm: float | None = None,
+    method: str = "ray",
+    wavelengths_nm: str = "450,550,610",
+    plane_step_d: float | None = None,
+    no_lca: bool = False,
+    no_sce: bool = False,
+) -> EyeView:
+    """An eye (a preset or wavefront file) seeing a frame of ``fov_deg``: the measured pupil unless ``pupil_mm``,
+    the measurement's wavelength as the chromatic reference (555 nm where it does not say)."""
+    wavefront, description = load_wavefront(eye)
+    pupil = params.check("pupil_mm", pupil_mm, "eye: pupil_mm") if pupil_mm is not None else wavefront.pupil_diameter_mm
+    seen = Eye(wavefront, pupil, focus_distance_m, wavefront.wavelength_nm or 555.0, not no_lca, not no_sce)
+    step = params.param("plane_step_d").default if plane_step_d is None else plane_step_d
+    return EyeView(seen, fov_deg, method, params.wavelengths(wavelengths_nm), step, description)
