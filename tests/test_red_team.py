@@ -533,3 +533,24 @@ def test_fuzz_graph_fields(plate, tmp_path_factory, capsys, key, value):
     graph = folder / "g.json"
     graph.write_text(json.dumps({"schema": "rays_vfx.Graph.2", "nodes": nodes, "outputs": ["write"]}))
     accepted_or_refused(capsys, folder, ["run", str(graph)], folder / "o.exr")
+
+
+def test_strict_usd_roots_hold_for_asset_attributes_too(plate, tmp_path, capsys):
+    from pxr import Sdf
+
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    oiio_mask = outside / "iris.exr"
+    import OpenImageIO as oiio
+
+    oiio.ImageBuf(np.ones((8, 8, 1), np.float32)).write(str(oiio_mask))
+    shot = tmp_path / "shot"
+    shot.mkdir()
+    stage = Usd.Stage.CreateNew(str(shot / "lens.usda"))
+    camera = author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20,
+                           f_number=2, focus_distance_m=3)  # fmt: skip
+    camera.ApplyAPI("RaysLensAPI")
+    camera.GetAttribute("rays:lens:bokehKernel").Set(Sdf.AssetPath("../elsewhere/iris.exr"))
+    stage.GetRootLayer().Save()
+    args = ["render", "--usd", str(shot / "lens.usda"), str(plate), "-o", str(tmp_path / "o.exr"), "--frames", "1"]
+    refused(capsys, tmp_path, [*args, "--usd-allowed-roots", str(shot)], "outside the allowed folders")
