@@ -26,9 +26,10 @@ import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.fft import next_smooth_size
-from rays_vfx.render.compiled import EPS
+from rays_vfx.render.compiled import EPS, _jit_serial
 from rays_vfx.render.convolve import (
     DIRECT_MAX_RADIUS_PX,
+    Edges,
     SpectrumCache,
     convolve_direct,
     convolve_fft,
@@ -180,6 +181,8 @@ def blur_interval(
     radius = max(bank.radius_px(lo), bank.radius_px(hi))
     # both kernels run at one resolution, so the smaller one decides how far it may drop
     factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
+    # HDR highlights are blurred apart, at full resolution, and never filled under nearer layers
+    highlights = take_highlights(layer, near_share) if factor > 1 or known is not None else None
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
         known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
@@ -200,4 +203,108 @@ def blur_interval(
         blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad_to if factor == 1 else None)
     if factor > 1:
         blurred = enlarge(blurred, factor, (height, width))
+    if highlights is not None:
+        add_highlights(blurred, highlights, [rgba_kernel(bank.kernels[p]) for p in (lo, hi)],
+                       [(bank.key, lo, 1), (bank.key, hi, 1)], edges, cache)  # fmt: skip
     return blurred
+
+
+#: Premultiplied colour above this (scene-linear) is a highlight: blurred at full resolution, never filled.
+HIGHLIGHT_LEVEL = 1.0
+#: Highlights are scattered kernel by kernel while (pixels × kernel area) is below this many times the window's
+#: pixels (a few lights); past it, one full-resolution FFT is cheaper.
+SCATTER_MAX_WORK = 64
+
+
+@dataclass(frozen=True)
+class Highlights:
+    """The colour of a layer's pixels above :data:`HIGHLIGHT_LEVEL` × their coverage (no coverage of its own),
+    split between the interval's far and near planes like the pixels: row-major ``pixels`` and their ``far``
+    and ``near`` parts (N, 4)."""
+
+    pixels: np.ndarray
+    far: np.ndarray
+    near: np.ndarray
+    shape: tuple[int, int]
+
+
+def take_highlights(layer: np.ndarray, near_share: np.ndarray) -> Highlights | None:
+    """Take the highlights out of ``layer`` (h, w, 4), in place; None where nothing is that bright. Blurred
+    apart at full resolution, a highlight's bokeh keeps the aperture's edge and the fill never spreads its
+    radiance under nearer layers (a glow the truth does not have)."""
+    count = _count_highlights(layer, np.float32(HIGHLIGHT_LEVEL))
+    if count == 0:
+        return None
+    pixels = np.empty(count, np.int64)
+    far = np.empty((count, 4), np.float32)
+    near = np.empty((count, 4), np.float32)
+    _take_highlights(layer, near_share, np.float32(HIGHLIGHT_LEVEL), pixels, far, near)
+    return Highlights(pixels, far, near, layer.shape[:2])
+
+
+def add_highlights(out: np.ndarray, highlights: Highlights, kernels: list[np.ndarray], keys: list, edges: Edges,
+                   cache: SpectrumCache) -> None:  # fmt: skip
+    """Add the highlights blurred by the (far, near) ``kernels`` into ``out`` (h, w, 4): the same linear
+    convolution as :func:`convolve_fft`, scattered kernel by kernel for a few lights, else by FFT."""
+    height, width = highlights.shape
+    work = highlights.pixels.size * sum(k.shape[-1] ** 2 for k in kernels)
+    if work <= SCATTER_MAX_WORK * height * width:
+        rows, cols = highlights.pixels // width, highlights.pixels % width
+        for values, kernel in zip((highlights.far, highlights.near), kernels, strict=True):
+            planar = np.ascontiguousarray(np.broadcast_to(kernel, (4, *kernel.shape[-2:])), dtype=np.float32)
+            _scatter(out, rows, cols, values, planar)
+        return
+    dense = [np.zeros((height, width, 4), np.float32) for _ in range(2)]
+    for image, values in zip(dense, (highlights.far, highlights.near), strict=True):
+        image.reshape(-1, 4)[highlights.pixels] = values
+    out += convolve_fft(dense, kernels, keys, edges, cache)
+
+
+@_jit_serial
+def _count_highlights(layer, level):  # pragma: no cover - compiled
+    count = 0
+    for y in range(layer.shape[0]):
+        for x in range(layer.shape[1]):
+            bound = level * layer[y, x, 3] + level
+            if layer[y, x, 0] > bound or layer[y, x, 1] > bound or layer[y, x, 2] > bound:
+                count += 1
+    return count
+
+
+@_jit_serial
+def _take_highlights(layer, near_share, level, pixels, far, near):  # pragma: no cover - compiled
+    n = 0
+    width = layer.shape[1]
+    for y in range(layer.shape[0]):
+        for x in range(width):
+            alpha = layer[y, x, 3]
+            bound = level * alpha + level
+            if not (layer[y, x, 0] > bound or layer[y, x, 1] > bound or layer[y, x, 2] > bound):
+                continue
+            t = near_share[y, x] / max(alpha, EPS)
+            pixels[n] = y * width + x
+            for c in range(3):
+                excess = max(layer[y, x, c] - level * alpha, np.float32(0))
+                layer[y, x, c] -= excess
+                near[n, c] = excess * t
+                far[n, c] = excess - near[n, c]
+            far[n, 3] = 0
+            near[n, 3] = 0
+            n += 1
+
+
+@_jit_serial
+def _scatter(out, rows, cols, values, kernel):  # pragma: no cover - compiled
+    height, width = out.shape[:2]
+    size = kernel.shape[-1]
+    half = size // 2
+    for n in range(rows.size):
+        for ky in range(size):
+            y = rows[n] + ky - half
+            if y < 0 or y >= height:
+                continue
+            for kx in range(size):
+                x = cols[n] + kx - half
+                if 0 <= x < width:
+                    for c in range(4):
+                        out[y, x, c] += kernel[c, ky, kx] * values[n, c]

@@ -47,6 +47,7 @@ def main() -> None:
         bs.render(scene, args.outdir / f"object.{k}.color.exr", samples=args.pinhole_samples, dof=False)
         bs.render_depth(scene, args.outdir / f"object.{k}.depth.exr", samples=4)
     meta = {k: spec[k] for k in ("focal_length_mm", "f_number", "focus_distance_m")}
+    meta.update({k: spec[k] for k in ("blades", "blade_rotation_deg") if k in spec})
     meta.update(sensor_width_mm=bs.SENSOR_WIDTH_MM, width=args.width, height=args.height, samples=args.samples,
                 objects=[obj.name for obj in objects])  # fmt: skip
     (args.outdir / "deep_scene.json").write_text(json.dumps(meta, indent=2))

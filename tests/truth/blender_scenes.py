@@ -66,6 +66,53 @@ SCENES: dict[str, dict] = {
             (-0.4, 3.4, 1.3, 0.02, 30.0),
         ],
     },
+    # a thin lattice far out of focus (46 px blur) over a sharp checkered subject, string lights behind both,
+    # one beside the subject's silhouette, through a five-blade aperture
+    "lattice": {
+        "focal_length_mm": 60.0,
+        "f_number": 1.4,
+        "focus_distance_m": 1.5,
+        "blades": 5,
+        "blade_rotation_deg": 12.0,
+        "cards": [
+            ("wall", 8.0, 0.0, 1.0, 30.0, 20.0, "noise"),
+            ("subject", 1.5, 0.1, 0.97, 0.3, 0.36, "checker"),
+        ],
+        "lattice": {
+            "depth_m": 0.5,
+            "x_m": (-0.18, 0.08),
+            "z_m": (0.88, 1.2),
+            "bar_m": 0.003,
+            "pitch_m": 0.026,
+            "rails_z_m": (0.95, 1.04),
+            "texture": "paint",
+        },
+        "floor": (0.75, 1.0, 8.0, "checker"),
+        "highlights": [(x, 6.0, 1.6 + 0.1 * math.sin(3 * x), 0.015, 80.0) for x in (-1.5, -1.0, -0.5, 0.0, 0.5)]
+        + [(-0.22, 6.0, 1.3, 0.012, 80.0)],
+    },
+    # an in-focus subject with HDR lights just behind its silhouette, a blurred foreground post over a finely
+    # detailed card with a light beside the post's edge, a floor spanning every depth; a six-blade aperture
+    "silhouette": {
+        "focal_length_mm": 85.0,
+        "f_number": 1.4,
+        "focus_distance_m": 4.0,
+        "blades": 6,
+        "blade_rotation_deg": 0.0,
+        "cards": [
+            ("wall", 20.0, 0.0, 1.0, 40.0, 25.0, "noise"),
+            ("detail", 3.0, -0.45, 1.0, 0.5, 0.8, "noise2"),
+            ("subject", 4.0, 0.3, 1.0, 0.35, 0.7, "stripes"),
+            ("post", 1.5, -0.16, 1.0, 0.03, 2.0, "checker"),
+        ],
+        "floor": (0.8, 1.7, 20.0, "noise2"),
+        "highlights": [
+            (1.44, 12.0, 1.2, 0.05, 150.0),
+            (0.36, 12.0, 1.05, 0.05, 100.0),
+            (-0.27, 2.95, 1.08, 0.008, 80.0),
+            (-2.5, 19.5, 2.0, 0.1, 40.0),
+        ],
+    },
 }
 
 
@@ -78,8 +125,8 @@ def _emission_material(name: str, texture: str, strength: float = 1.0) -> bpy.ty
     emission = nodes.new("ShaderNodeEmission")
     emission.inputs["Strength"].default_value = strength
     links.new(emission.outputs["Emission"], out.inputs["Surface"])
-    if texture == "flat":
-        emission.inputs["Color"].default_value = (1.0, 0.92, 0.75, 1.0)
+    if texture in ("flat", "paint"):
+        emission.inputs["Color"].default_value = (1.0, 0.92, 0.75, 1.0) if texture == "flat" else (0.15, 0.6, 0.25, 1)
         return mat
     coords = nodes.new("ShaderNodeTexCoord")
     if texture.startswith("noise"):
@@ -156,6 +203,8 @@ def build_scene(spec: dict, width: int, height: int) -> bpy.types.Scene:
     cam_data.clip_end = 1000.0
     cam_data.dof.focus_distance = spec["focus_distance_m"]
     cam_data.dof.aperture_fstop = spec["f_number"]
+    cam_data.dof.aperture_blades = spec.get("blades", 0)
+    cam_data.dof.aperture_rotation = math.radians(spec.get("blade_rotation_deg", 0.0))
     cam = bpy.data.objects.new("cam", cam_data)
     cam.location = (0.0, 0.0, 1.0)
     cam.rotation_euler = (math.pi / 2, 0.0, 0.0)  # looking along +Y, up +Z
@@ -168,6 +217,8 @@ def build_scene(spec: dict, width: int, height: int) -> bpy.types.Scene:
         card.name = name
         card.scale = (w, h, 1.0)
         card.data.materials.append(_emission_material(name, texture))
+    if "lattice" in spec:
+        _lattice(**spec["lattice"])
     height_m, near_m, far_m, texture = spec["floor"]
     bpy.ops.mesh.primitive_plane_add(size=1.0, location=(0.0, 0.5 * (near_m + far_m), height_m))
     floor = bpy.context.active_object
@@ -177,6 +228,32 @@ def build_scene(spec: dict, width: int, height: int) -> bpy.types.Scene:
         bpy.ops.mesh.primitive_uv_sphere_add(radius=radius, location=(x, y, z), segments=24, ring_count=12)
         bpy.context.active_object.data.materials.append(_emission_material(f"light{k}", "flat", strength))
     return scene
+
+
+def _lattice(depth_m, x_m, z_m, bar_m, pitch_m, rails_z_m, texture) -> None:
+    """Thin vertical bars every ``pitch_m`` across ``x_m`` and horizontal rails at ``rails_z_m``, joined into one
+    object ("lattice") at ``depth_m``."""
+    bars = []
+    count = int(round((x_m[1] - x_m[0]) / pitch_m)) + 1
+    for k in range(count):
+        x = x_m[0] + k * pitch_m
+        bpy.ops.mesh.primitive_plane_add(size=1.0, location=(x, depth_m, 0.5 * sum(z_m)), rotation=(math.pi / 2, 0, 0))
+        bars.append(bpy.context.active_object)
+        bars[-1].scale = (bar_m, z_m[1] - z_m[0], 1.0)
+    for z in rails_z_m:
+        bpy.ops.mesh.primitive_plane_add(size=1.0, location=(0.5 * sum(x_m), depth_m, z), rotation=(math.pi / 2, 0, 0))
+        bars.append(bpy.context.active_object)
+        bars[-1].scale = (x_m[1] - x_m[0] + bar_m, bar_m, 1.0)
+    bpy.ops.object.select_all(action="DESELECT")
+    for bar in bars:
+        bar.select_set(True)
+    bpy.context.view_layer.objects.active = bars[0]
+    bpy.ops.object.transform_apply(location=False, rotation=False, scale=True)
+    bpy.ops.object.join()
+    lattice = bpy.context.active_object
+    lattice.name = "lattice"
+    lattice.data.materials.clear()
+    lattice.data.materials.append(_emission_material("lattice", texture))
 
 
 def render(scene: bpy.types.Scene, path: Path, *, samples: int, dof: bool, filter_px: float = 1.5) -> None:
@@ -201,7 +278,12 @@ def max_blur_radius_px(spec: dict, width: int) -> float:
     f_m = spec["focal_length_mm"] * 1e-3
     k = (f_m / spec["f_number"]) * f_m * width / (SENSOR_WIDTH_MM * 1e-3)
     depths = [card[1] for card in spec["cards"]] + [h[1] - h[3] for h in spec["highlights"]] + [spec["floor"][1]]
+    depths += [spec["lattice"]["depth_m"]] if "lattice" in spec else []
     return 0.5 * k * max(abs(1 / d - 1 / spec["focus_distance_m"]) for d in depths)
+
+
+#: The Defocus node's bokeh shape for a camera's blade count.
+BOKEH_NODE_SHAPES = {3: "TRIANGLE", 4: "SQUARE", 5: "PENTAGON", 6: "HEXAGON", 7: "HEPTAGON", 8: "OCTAGON"}
 
 
 def blender_defocus(scene: bpy.types.Scene, color: Path, depth: Path, out: Path, blur_max_px: float) -> None:
@@ -220,6 +302,10 @@ def blender_defocus(scene: bpy.types.Scene, color: Path, depth: Path, out: Path,
     defocus.use_zbuffer = True
     defocus.f_stop = scene.camera.data.dof.aperture_fstop
     defocus.blur_max = blur_max_px
+    blades = scene.camera.data.dof.aperture_blades
+    if blades:
+        defocus.bokeh = BOKEH_NODE_SHAPES[blades]
+        defocus.angle = scene.camera.data.dof.aperture_rotation
     output = tree.nodes.new("NodeGroupOutput")
     tree.links.new(image.outputs["Image"], defocus.inputs["Image"])
     tree.links.new(zimage.outputs["Image"], separate.inputs["Image"])
@@ -287,6 +373,7 @@ def main() -> None:
             blur_max_px=1.25 * max_blur_radius_px(spec, args.width) + 2,
         )
         meta[name] = {k: spec[k] for k in ("focal_length_mm", "f_number", "focus_distance_m")}
+        meta[name].update({k: spec[k] for k in ("blades", "blade_rotation_deg") if k in spec})
         meta[name].update(
             sensor_width_mm=SENSOR_WIDTH_MM,
             samples=args.samples,

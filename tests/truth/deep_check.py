@@ -60,7 +60,7 @@ def write_deep_scene(raw: Path, count: int, out: Path) -> np.ndarray:
             ks = ks[np.argsort(depth[ks, y, x])]
             values = rgba[ks, y, x]
             for c, name in enumerate("RGBA"):
-                cells[name][y, x] = np.ascontiguousarray(values[:, c])
+                cells[name][y, x] = np.ascontiguousarray(values[:, c], dtype=np.float16)
             cells["Z"][y, x] = depth[ks, y, x].astype(np.float32)
             cells["ZBack"][y, x] = depth[ks, y, x].astype(np.float32)
             transmit = 1.0
@@ -79,7 +79,8 @@ def main() -> None:
     meta = json.loads((args.raw / "deep_scene.json").read_text())
     flags = {"--focal-length-mm": "focal_length_mm", "--fstop": "f_number", "--focus-distance-m": "focus_distance_m",
              "--sensor-width-mm": "sensor_width_mm"}  # fmt: skip
-    lens = [item for flag, key in flags.items() for item in (flag, str(meta[key]))]
+    flags |= {"--blades": "blades", "--blade-rotation-deg": "blade_rotation_deg"}
+    lens = [item for flag, key in flags.items() if key in meta for item in (flag, str(meta[key]))]
     composite = write_deep_scene(args.raw, len(meta["objects"]), args.raw / "scene.deep.exr")
     pinhole = _pixels(args.raw / "pinhole.exr")[..., :4]
     depth = _pixels(args.raw / "depth.exr")[..., 0]

@@ -5,9 +5,11 @@ bpy==5.0.1``; bpy pins an older numpy, so it cannot share the project's environm
 
     .venv/bin/python tests/truth/make_truth.py --bpy-python /tmp/bpy/bin/python [--width 320 --height 180]
 
-It renders every scene of ``blender_scenes.py`` with Cycles, packs the pinhole colour and depth into one
-``<scene>.input.exr`` (R G B A half + Z float), keeps the thin-lens truth and Blender's Defocus result as half
-RGB, and records each scene's lens and Blender's PSNR against the truth in ``scenes.json``.
+It renders every scene of ``blender_scenes.py`` with Cycles (the classic two at --width × --height, the hard
+ones at 480×270), packs the pinhole colour and depth into one ``<scene>.input.exr`` (R G B A half + Z float),
+keeps the thin-lens truth and Blender's Defocus result as half RGB, packs each scene's per-object passes into
+``<scene>.deep.exr`` (blender_deep.py), and records each scene's lens and Blender's PSNR against the truth in
+``scenes.json``.
 """
 
 from __future__ import annotations
@@ -88,6 +90,29 @@ def pack_rack(raw: Path, out: Path, meta: dict) -> dict:
     return meta
 
 
+#: The hard scenes (thin lattice at large blur, HDR lights beside silhouettes, polygonal apertures, a floor at
+#: every depth), rendered at 480×270 and also packed as deep input; the classic two are packed deep too.
+HARD_SCENES = ("lattice", "silhouette")
+HARD_SIZE = (480, 270)
+DEEP_SCENES = ("occluder", "near_focus", *HARD_SCENES)
+
+
+def pack_deep(bpy_python: str, raw: Path, out: Path, scene: str, size: tuple[int, int], samples: int) -> None:
+    """``<scene>.deep.exr``: the scene rendered once per object (blender_deep.py), one sample per covering object
+    per pixel (half RGBA, float Z), checked against the pinhole render of the whole scene."""
+    from deep_check import write_deep_scene
+
+    folder = raw / f"deep_{scene}"
+    subprocess.run([bpy_python, str(Path(__file__).parent / "blender_deep.py"), str(folder), "--scene", scene,
+                    "--width", str(size[0]), "--height", str(size[1]), "--samples", str(samples)],
+                   check=True)  # fmt: skip
+    objects = json.loads((folder / "deep_scene.json").read_text())["objects"]
+    composite = write_deep_scene(folder, len(objects), out / f"{scene}.deep.exr")
+    agreement = psnr_srgb(composite, _read(folder / "pinhole.exr"))
+    if agreement < 50:
+        raise SystemExit(f"{scene}: the deep passes match the pinhole render to only {agreement:.1f} dB")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--bpy-python", required=True, help="a Python interpreter with bpy==5.0.1")
@@ -109,6 +134,17 @@ def main() -> None:
         )  # fmt: skip
         made = json.loads((raw / "blender_scenes.json").read_text())
         rack = pack_rack(raw, args.out, made.pop("rack"))
+        if not args.rack_only:
+            subprocess.run(
+                [args.bpy_python, str(Path(__file__).parent / "blender_scenes.py"), str(raw), "--width",
+                 str(HARD_SIZE[0]), "--height", str(HARD_SIZE[1]), "--samples", str(args.samples), "--scenes",
+                 ",".join(HARD_SCENES)],
+                check=True,
+            )  # fmt: skip
+            made |= json.loads((raw / "blender_scenes.json").read_text())
+            for scene in DEEP_SCENES:
+                size = HARD_SIZE if scene in HARD_SCENES else (args.width, args.height)
+                pack_deep(args.bpy_python, raw, args.out, scene, size, args.samples)
         previous = json.loads((args.out / "scenes.json").read_text()) if args.rack_only else {}
         packed = previous if args.rack_only else {name: pack(raw, args.out, name, meta) for name, meta in made.items()}
     (args.out / "rack.json").write_text(json.dumps(rack, indent=2) + "\n")

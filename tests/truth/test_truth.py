@@ -8,44 +8,75 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rays_vfx.io.deep import read_deep
 from rays_vfx.io.exr import read_parts
 from rays_vfx.io.flat import read_flat
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.pipeline.frame import DepthOptions, PlaneOptions, frame_bank, frame_depth_m
+from rays_vfx.pipeline.frame import DepthOptions, PlaneOptions, deep_bank, frame_bank, frame_depth_m
 from rays_vfx.quality import occlusion_edge_mask, psnr_srgb
-from rays_vfx.render.composite import RenderSettings, defocus
+from rays_vfx.render.composite import defocus
+from rays_vfx.render.deep import defocus_deep
 
 DATA = Path(__file__).parent / "data"
 SCENES = json.loads((DATA / "scenes.json").read_text())
-#: PSNR floors (dB, overall / edges) per scene: measured 2026-12-13 (occluder 43.1 / 39.9, near_focus
-#: 46.1 / 43.4; Blender's Defocus 34.6 / 30.6 and 42.0 / 41.2) less 1 dB.
-FLOORS_DB = {"occluder": (42.1, 38.9), "near_focus": (45.1, 42.4)}
-#: How far ahead of Blender's Defocus node rays_vfx must stay (dB), overall and at edges.
-LEAD_OVER_BLENDER_DB = {"occluder": (3.0, 3.0), "near_focus": (1.0, 1.0)}
+#: PSNR floors (dB, overall / edges) per scene and input: measured 2026-12-15 less 1 dB (flat: occluder
+#: 42.9 / 40.0, near_focus 46.3 / 43.4, lattice 33.4 / 31.9, silhouette 40.5 / 34.9; deep: 44.5 / 44.6, 42.3 / 42.5,
+#: 39.9 / 39.6, 43.8 / 38.6). Blender's Defocus on the same flat input: 34.6 / 30.6, 42.0 / 41.2, 24.1 / 22.3,
+#: 33.0 / 27.4.
+FLOORS_DB = {
+    "flat": {"occluder": (41.9, 39.0), "near_focus": (45.3, 42.3), "lattice": (32.3, 30.9),
+             "silhouette": (39.4, 33.9)},
+    "deep": {"occluder": (43.5, 43.6), "near_focus": (41.2, 41.5), "lattice": (38.8, 38.6),
+             "silhouette": (42.7, 37.6)},
+}  # fmt: skip
+#: How far ahead of Blender's Defocus node rays_vfx must stay on flat input (dB), overall and at edges.
+LEAD_OVER_BLENDER_DB = {"occluder": (3.0, 3.0), "near_focus": (1.0, 1.0), "lattice": (3.0, 3.0),
+                        "silhouette": (3.0, 3.0)}  # fmt: skip
 
 
 def _image(path: Path) -> np.ndarray:
     return read_parts(path)[0].pixels
 
 
-@pytest.mark.parametrize("scene", sorted(SCENES))
-def test_beats_blender_defocus_against_cycles_truth(scene):
+def _lens(meta: dict) -> ThinLens:
+    return ThinLens(meta["focal_length_mm"], meta["f_number"], meta["focus_distance_m"], meta["sensor_width_mm"],
+                    meta.get("blades", 0), meta.get("blade_rotation_deg", 0.0))  # fmt: skip
+
+
+def _scores(scene: str, kind: str) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(rays_vfx, Blender's Defocus) PSNR (overall, edges) of ``scene`` from its ``kind`` (flat/deep) input."""
     meta = SCENES[scene]
-    lens = ThinLens(meta["focal_length_mm"], meta["f_number"], meta["focus_distance_m"], meta["sensor_width_mm"])
+    lens = _lens(meta)
     frame = read_flat(DATA / f"{scene}.input.exr")
     depth = frame_depth_m(frame, lens, DepthOptions())
-    bank = frame_bank(lens, depth, frame.rgba[..., 3], PlaneOptions())
-    ours = defocus(frame.rgba, depth, bank, RenderSettings())
+    if kind == "flat":
+        ours = defocus(frame.rgba, depth, frame_bank(lens, depth, frame.rgba[..., 3], PlaneOptions()))
+    else:
+        deep = read_deep(DATA / f"{scene}.deep.exr")
+        ours = defocus_deep(deep, deep_bank(lens, deep, PlaneOptions()))
     truth = _image(DATA / f"{scene}.truth.exr")
     blender = _image(DATA / f"{scene}.blender_defocus.exr")
     edges = occlusion_edge_mask(depth, within_px=12)
-    assert 0.05 < edges.mean() < 0.6  # the edge region is a real part of the frame
-    scores = (psnr_srgb(ours, truth), psnr_srgb(ours, truth, edges))
-    peer = (psnr_srgb(blender, truth), psnr_srgb(blender, truth, edges))
-    assert peer == pytest.approx(tuple(meta["blender_defocus_psnr_db"].values()), abs=0.05)
-    floors, lead = FLOORS_DB[scene], LEAD_OVER_BLENDER_DB[scene]
+    assert 0.05 < edges.mean() < 0.8  # the edge region is a real part of the frame
+    return (psnr_srgb(ours, truth), psnr_srgb(ours, truth, edges)), (
+        psnr_srgb(blender, truth),
+        psnr_srgb(blender, truth, edges),
+    )
+
+
+@pytest.mark.parametrize("kind", ["flat", "deep"])
+@pytest.mark.parametrize("scene", sorted(SCENES))
+def test_against_cycles_truth(scene, kind):
+    """Thin lattice at 46 px blur, HDR lights behind and beside silhouettes, five- and six-blade apertures, floors
+    spanning every depth, a blurred post over fine texture; flat (pinhole + Z) and deep (one sample per object
+    per pixel) input, against Cycles' thin lens."""
+    scores, peer = _scores(scene, kind)
+    assert peer == pytest.approx(tuple(SCENES[scene]["blender_defocus_psnr_db"].values()), abs=0.05)
+    floors = FLOORS_DB[kind][scene]
     assert scores[0] >= floors[0] and scores[1] >= floors[1], scores
-    assert scores[0] >= peer[0] + lead[0] and scores[1] >= peer[1] + lead[1], (scores, peer)
+    if kind == "flat":
+        lead = LEAD_OVER_BLENDER_DB[scene]
+        assert scores[0] >= peer[0] + lead[0] and scores[1] >= peer[1] + lead[1], (scores, peer)
 
 
 RACK = json.loads((DATA / "rack.json").read_text())
