@@ -181,13 +181,18 @@ def blur_interval(
     radius = max(bank.radius_px(lo), bank.radius_px(hi))
     # both kernels run at one resolution, so the smaller one decides how far it may drop
     factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
-    # HDR highlights are blurred apart, at full resolution, and never filled under nearer layers
-    highlights = take_highlights(layer, near_share) if factor > 1 or known is not None else None
+    # HDR highlights are never filled under nearer layers, and never blurred at reduced resolution
+    fills = known is not None and bool((known < 1).any())
+    highlights = take_highlights(layer, near_share) if factor > 1 or fills else None
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
         known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
-    if known is not None and (known < 1).any():
+        fills = known is not None and bool((known < 1).any())
+    if fills:
         layer, near_share = pull_push_fill([layer, near_share], known)
+    if highlights is not None and factor == 1:  # filled without them: now they blur with the layer
+        restore_highlights(layer, highlights)
+        highlights = None
     kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
     keys = [(bank.key, lo, factor), (bank.key, hi, factor)]
     direct = radius // factor <= settings.direct_max_radius_px
@@ -229,9 +234,9 @@ class Highlights:
 
 
 def take_highlights(layer: np.ndarray, near_share: np.ndarray) -> Highlights | None:
-    """Take the highlights out of ``layer`` (h, w, 4), in place; None where nothing is that bright. Blurred
-    apart at full resolution, a highlight's bokeh keeps the aperture's edge and the fill never spreads its
-    radiance under nearer layers (a glow the truth does not have)."""
+    """Take the highlights out of ``layer`` (h, w, 4), in place; None where nothing is that bright. Kept out of
+    the fill, a highlight's radiance is never spread under nearer layers (a glow the truth does not have);
+    blurred apart at full resolution, its bokeh keeps the aperture's edge."""
     count = _count_highlights(layer, np.float32(HIGHLIGHT_LEVEL))
     if count == 0:
         return None
@@ -242,10 +247,15 @@ def take_highlights(layer: np.ndarray, near_share: np.ndarray) -> Highlights | N
     return Highlights(pixels, far, near, layer.shape[:2])
 
 
+def restore_highlights(layer: np.ndarray, highlights: Highlights) -> None:
+    """Put the highlights back into ``layer`` (h, w, 4), in place."""
+    layer.reshape(-1, 4)[highlights.pixels] += highlights.far + highlights.near
+
+
 def add_highlights(out: np.ndarray, highlights: Highlights, kernels: list[np.ndarray], keys: list, edges: Edges,
                    cache: SpectrumCache) -> None:  # fmt: skip
-    """Add the highlights blurred by the (far, near) ``kernels`` into ``out`` (h, w, 4): the same linear
-    convolution as :func:`convolve_fft`, scattered kernel by kernel for a few lights, else by FFT."""
+    """Add the highlights blurred at full resolution by the (far, near) ``kernels`` into ``out`` (h, w, 4): the
+    same linear convolution as :func:`convolve_fft`, scattered kernel by kernel for a few lights, else by FFT."""
     height, width = highlights.shape
     work = highlights.pixels.size * sum(k.shape[-1] ** 2 for k in kernels)
     if work <= SCATTER_MAX_WORK * height * width:
