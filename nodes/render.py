@@ -38,6 +38,7 @@ from rays_vfx.pipeline.writer import deliver
 from rays_vfx.render.composite import RenderSettings, defocus
 from rays_vfx.render.deep import defocus_deep
 from rays_vfx.render.field import FieldBank, defocus_across_field
+from rays_vfx.render.highlights import highlight_share
 from rays_vfx.render.lateral import scale_channels
 
 COLOR_PLUGS = {
@@ -129,13 +130,15 @@ class Defocus(Node):
         else:
             depth = plate.depth_m(optics.optics)
 
-            def blur(image: np.ndarray) -> np.ndarray:
-                def constant(pixels: np.ndarray, depth_m: np.ndarray, kernels: DpsfBank) -> np.ndarray:
-                    return defocus(pixels, depth_m, kernels, settings, shared_spectra())
+            share = highlight_share(plate.frame.rgba)  # the beauty's: its AOVs are blurred alike
 
+            def constant(pixels: np.ndarray, depth_m: np.ndarray, kernels: DpsfBank, part: np.ndarray | None):
+                return defocus(pixels, depth_m, kernels, settings, shared_spectra(), share=part)
+
+            def blur(image: np.ndarray) -> np.ndarray:
                 if isinstance(bank, FieldBank):
-                    return defocus_across_field(image, depth, bank, constant)
-                return constant(image, depth, bank)
+                    return defocus_across_field(image, depth, bank, constant, share)
+                return constant(image, depth, bank, share)
 
             rgba = blur(plate.frame.rgba)
             if isinstance(optics.optics, RealLens) and optics.optics.lateral_ca:

@@ -26,10 +26,9 @@ import numpy as np
 
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.fft import next_smooth_size
-from rays_vfx.render.compiled import EPS, _jit_serial
+from rays_vfx.render.compiled import EPS
 from rays_vfx.render.convolve import (
     DIRECT_MAX_RADIUS_PX,
-    Edges,
     SpectrumCache,
     convolve_direct,
     convolve_fft,
@@ -38,6 +37,7 @@ from rays_vfx.render.convolve import (
     rgba_kernel,
 )
 from rays_vfx.render.fill import enlarge, pull_push_fill, reduce_area
+from rays_vfx.render.highlights import add_highlights, highlight_share, restore_highlights, take_highlights
 from rays_vfx.render.layers import extract_interval, interval_boxes, normalise_coverage, over_in_place, split_layer
 from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
 
@@ -53,6 +53,8 @@ class RenderSettings:
     """How to render. ``naive`` is the reference path: every plane full-frame through one FFT size."""
 
     fill_occluded: bool = True
+    #: Blur HDR highlights apart (:mod:`rays_vfx.render.highlights`).
+    highlights: bool = True
     crop: bool = True
     direct_max_radius_px: int = DIRECT_MAX_RADIUS_PX
     #: Wide kernels are applied at 1/2, 1/4 or 1/8 resolution, keeping at least this radius there (0: never).
@@ -129,9 +131,12 @@ def defocus(
     bank: DpsfBank,
     settings: RenderSettings = RenderSettings(),  # noqa: B008 (frozen dataclass)
     cache: SpectrumCache | None = None,
+    share: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Defocus premultiplied ``rgba`` (H, W, 4) with planar ``depth_m`` (H, W; inf = far) through ``bank``."""
+    """Defocus premultiplied ``rgba`` (H, W, 4) with planar ``depth_m`` (H, W; inf = far) through ``bank``.
+    ``share`` is each pixel's highlight share; by default ``rgba``'s own (an AOV stack gets the beauty's)."""
     cache = cache if cache is not None else SpectrumCache()
+    share = (share if share is not None else highlight_share(rgba)) if settings.highlights else None
     height, width = depth_m.shape
     diopters = inverse_depth(depth_m)
     planes = bank.diopters
@@ -151,7 +156,8 @@ def defocus(
         edges = frame_edges(window, height, width)
         layer, near_share, known = extract_interval(rgba, index, fraction, i, window, settings.fill_occluded)
         pad_to = None if settings.crop else shared_shape
-        blurred = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to)
+        window_share = None if share is None else share[rows, cols]
+        blurred = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to, window_share)
         if empty:  # nothing behind yet: the first layer is the result so far
             out[rows, cols] = blurred
             empty = False
@@ -173,17 +179,19 @@ def blur_interval(
     cache: SpectrumCache,
     edges: tuple[bool, bool, bool, bool],
     pad_to: tuple[int, int] | None,
+    share: np.ndarray | None = None,
 ) -> np.ndarray:
     """Fill, split and blur one depth interval's layer (H, W, 4): ``near_share`` is the coverage going to the
-    near plane (t·A), ``known`` the share of each pixel known for this interval (None: no fill). Wide kernels run
-    at reduced resolution; the result is at the layer's resolution."""
+    near plane (t·A), ``known`` the share of each pixel known for this interval (None: no fill), ``share`` each
+    pixel's highlight share (:mod:`rays_vfx.render.highlights`; None: none). Wide kernels run at reduced
+    resolution; the result is at the layer's resolution."""
     height, width = layer.shape[:2]
     radius = max(bank.radius_px(lo), bank.radius_px(hi))
     # both kernels run at one resolution, so the smaller one decides how far it may drop
     factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
     # HDR highlights are never filled under nearer layers, and never blurred at reduced resolution
     fills = known is not None and bool((known < 1).any())
-    highlights = take_highlights(layer, near_share) if factor > 1 or fills else None
+    highlights = take_highlights(layer, near_share, share) if share is not None and (factor > 1 or fills) else None
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
         known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
@@ -212,109 +220,3 @@ def blur_interval(
         add_highlights(blurred, highlights, [rgba_kernel(bank.kernels[p]) for p in (lo, hi)],
                        [(bank.key, lo, 1), (bank.key, hi, 1)], edges, cache)  # fmt: skip
     return blurred
-
-
-#: Premultiplied colour above this (scene-linear) is a highlight: blurred at full resolution, never filled.
-HIGHLIGHT_LEVEL = 1.0
-#: Highlights are scattered kernel by kernel while (pixels × kernel area) is below this many times the window's
-#: pixels (a few lights); past it, one full-resolution FFT is cheaper.
-SCATTER_MAX_WORK = 64
-
-
-@dataclass(frozen=True)
-class Highlights:
-    """The colour of a layer's pixels above :data:`HIGHLIGHT_LEVEL` × their coverage (no coverage of its own),
-    split between the interval's far and near planes like the pixels: row-major ``pixels`` and their ``far``
-    and ``near`` parts (N, 4)."""
-
-    pixels: np.ndarray
-    far: np.ndarray
-    near: np.ndarray
-    shape: tuple[int, int]
-
-
-def take_highlights(layer: np.ndarray, near_share: np.ndarray) -> Highlights | None:
-    """Take the highlights out of ``layer`` (h, w, 4), in place; None where nothing is that bright. Kept out of
-    the fill, a highlight's radiance is never spread under nearer layers (a glow the truth does not have);
-    blurred apart at full resolution, its bokeh keeps the aperture's edge."""
-    count = _count_highlights(layer, np.float32(HIGHLIGHT_LEVEL))
-    if count == 0:
-        return None
-    pixels = np.empty(count, np.int64)
-    far = np.empty((count, 4), np.float32)
-    near = np.empty((count, 4), np.float32)
-    _take_highlights(layer, near_share, np.float32(HIGHLIGHT_LEVEL), pixels, far, near)
-    return Highlights(pixels, far, near, layer.shape[:2])
-
-
-def restore_highlights(layer: np.ndarray, highlights: Highlights) -> None:
-    """Put the highlights back into ``layer`` (h, w, 4), in place."""
-    layer.reshape(-1, 4)[highlights.pixels] += highlights.far + highlights.near
-
-
-def add_highlights(out: np.ndarray, highlights: Highlights, kernels: list[np.ndarray], keys: list, edges: Edges,
-                   cache: SpectrumCache) -> None:  # fmt: skip
-    """Add the highlights blurred at full resolution by the (far, near) ``kernels`` into ``out`` (h, w, 4): the
-    same linear convolution as :func:`convolve_fft`, scattered kernel by kernel for a few lights, else by FFT."""
-    height, width = highlights.shape
-    work = highlights.pixels.size * sum(k.shape[-1] ** 2 for k in kernels)
-    if work <= SCATTER_MAX_WORK * height * width:
-        rows, cols = highlights.pixels // width, highlights.pixels % width
-        for values, kernel in zip((highlights.far, highlights.near), kernels, strict=True):
-            planar = np.ascontiguousarray(np.broadcast_to(kernel, (4, *kernel.shape[-2:])), dtype=np.float32)
-            _scatter(out, rows, cols, values, planar)
-        return
-    dense = [np.zeros((height, width, 4), np.float32) for _ in range(2)]
-    for image, values in zip(dense, (highlights.far, highlights.near), strict=True):
-        image.reshape(-1, 4)[highlights.pixels] = values
-    out += convolve_fft(dense, kernels, keys, edges, cache)
-
-
-@_jit_serial
-def _count_highlights(layer, level):  # pragma: no cover - compiled
-    count = 0
-    for y in range(layer.shape[0]):
-        for x in range(layer.shape[1]):
-            bound = level * layer[y, x, 3] + level
-            if layer[y, x, 0] > bound or layer[y, x, 1] > bound or layer[y, x, 2] > bound:
-                count += 1
-    return count
-
-
-@_jit_serial
-def _take_highlights(layer, near_share, level, pixels, far, near):  # pragma: no cover - compiled
-    n = 0
-    width = layer.shape[1]
-    for y in range(layer.shape[0]):
-        for x in range(width):
-            alpha = layer[y, x, 3]
-            bound = level * alpha + level
-            if not (layer[y, x, 0] > bound or layer[y, x, 1] > bound or layer[y, x, 2] > bound):
-                continue
-            t = near_share[y, x] / max(alpha, EPS)
-            pixels[n] = y * width + x
-            for c in range(3):
-                excess = max(layer[y, x, c] - level * alpha, np.float32(0))
-                layer[y, x, c] -= excess
-                near[n, c] = excess * t
-                far[n, c] = excess - near[n, c]
-            far[n, 3] = 0
-            near[n, 3] = 0
-            n += 1
-
-
-@_jit_serial
-def _scatter(out, rows, cols, values, kernel):  # pragma: no cover - compiled
-    height, width = out.shape[:2]
-    size = kernel.shape[-1]
-    half = size // 2
-    for n in range(rows.size):
-        for ky in range(size):
-            y = rows[n] + ky - half
-            if y < 0 or y >= height:
-                continue
-            for kx in range(size):
-                x = cols[n] + kx - half
-                if 0 <= x < width:
-                    for c in range(4):
-                        out[y, x, c] += kernel[c, ky, kx] * values[n, c]

@@ -25,6 +25,7 @@ from rays_vfx.render.composite import (
     window,
 )
 from rays_vfx.render.convolve import SpectrumCache
+from rays_vfx.render.highlights import highlight_share
 from rays_vfx.render.layers import normalise_coverage
 from rays_vfx.render.planes import assign_intervals, interval_count
 
@@ -126,7 +127,8 @@ def defocus_deep(
                     near_share, present)  # fmt: skip
         known = np.where(present, 1, nearer_transmittance[rows, cols]) if settings.fill_occluded else None
         edges = frame_edges((rows, cols), height, width)
-        blurred = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None)
+        share = highlight_share(layer) if settings.highlights else None
+        blurred = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None, share)
         out[rows, cols] += transmittance[rows, cols] * blurred
         transmittance[rows, cols] *= 1 - blurred[..., 3:]
         nearer_transmittance[rows, cols] *= 1 - layer[..., 3]

@@ -69,10 +69,12 @@ def defocus_across_field(
     rgba: np.ndarray,
     depth_m: np.ndarray,
     bank: FieldBank,
-    render: Callable[[np.ndarray, np.ndarray, DpsfBank], np.ndarray],
+    render: Callable[[np.ndarray, np.ndarray, DpsfBank, np.ndarray | None], np.ndarray],
+    share: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Render premultiplied ``rgba`` (H, W, C) with field-dependent kernels; ``render(rgba, depth, bank)`` is the
-    field-constant renderer, called once per grid node on that node's window."""
+    """Render premultiplied ``rgba`` (H, W, C) with field-dependent kernels; ``render(rgba, depth, bank, share)``
+    is the field-constant renderer, called once per grid node on that node's window (with that window of the
+    per-pixel highlight ``share``, see :mod:`rays_vfx.render.highlights`)."""
     height, width = depth_m.shape
     # pixel centres in field coordinates (x right, y up), −1 … 1 over the frame
     fx = (np.arange(width) + 0.5) / width * 2 - 1
@@ -92,7 +94,8 @@ def defocus_across_field(
             reach = 3 * node_bank.max_radius_px
             top, bottom = max(rows[0] - reach, 0), min(rows[-1] + 1 + reach, height)
             left, right = max(cols[0] - reach, 0), min(cols[-1] + 1 + reach, width)
-            window = render(rgba[top:bottom, left:right], depth_m[top:bottom, left:right], node_bank)
+            region = (slice(top, bottom), slice(left, right))
+            window = render(rgba[region], depth_m[region], node_bank, None if share is None else share[region])
             inner = window[rows[0] - top : rows[-1] + 1 - top, cols[0] - left : cols[-1] + 1 - left]
             weights = np.outer(weight_y[rows], weight_x[cols]).astype(np.float32)[..., None]
             out[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1] += weights * inner

@@ -43,7 +43,7 @@ def test_grid_interpolated_kernels_match_exact_per_point_kernels():
     bank = frame_bank(lens, depth, rgba[..., 3], PlaneOptions())
     assert isinstance(bank, FieldBank) and bank.grid == 5
     settings = RenderSettings()
-    render = lambda image, d, b: defocus(image, d, b, settings)  # noqa: E731
+    render = lambda image, d, b, share: defocus(image, d, b, settings, share=share)  # noqa: E731
     approx = defocus_across_field(rgba, depth, bank, render)
     worst = 0.0
     for row, col in points:
@@ -73,5 +73,5 @@ def test_field_render_costs_about_four_constant_renders():
         defocus(rgba, depth, constant, settings)
     one = (time.perf_counter() - start) / 3
     start = time.perf_counter()
-    defocus_across_field(rgba, depth, field, lambda image, d, b: defocus(image, d, b, settings))
+    defocus_across_field(rgba, depth, field, lambda image, d, b, share: defocus(image, d, b, settings, share=share))
     assert time.perf_counter() - start < 12 * one + 0.5  # about 4 renders' worth of windows, with margins

@@ -4,7 +4,7 @@ the hidden-surface fill never spreads a highlight's radiance under nearer layers
 import numpy as np
 import pytest
 
-import rays_vfx.render.composite as composite
+import rays_vfx.render.highlights as highlights
 from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
 from rays_vfx.optics.lens import ThinLens
@@ -33,7 +33,7 @@ def _light_scene(light: float = 400.0) -> tuple[np.ndarray, np.ndarray]:
 @pytest.fixture(params=["highlights apart", "no highlight path"])
 def level(request, monkeypatch):
     if request.param == "no highlight path":
-        monkeypatch.setattr(composite, "HIGHLIGHT_LEVEL", 1e30)
+        monkeypatch.setattr(highlights, "HIGHLIGHT_LEVEL", 1e30)
     return request.param
 
 
@@ -82,3 +82,19 @@ def test_fill_does_not_spread_a_highlight_under_a_nearer_layer(level):
         assert excess == pytest.approx(expected, rel=0.02), excess / expected
     else:
         assert excess > 1.02 * expected
+
+
+def test_aovs_take_the_beautys_highlight_share():
+    """A light component AOV (half the beauty) blurred with the beauty's share stays exactly half the blurred
+    beauty through the fill and the reduced path; by its own values it would not (its highlights differ)."""
+    rgba, depth = _light_scene(light=3.0)
+    rgba[:, :90] = (0.3, 0.3, 0.3, 1.0)
+    depth[:, :90] = 0.5  # a blurred card beside the light: the far layer is filled under it
+    bank = _bank(depth)
+    beauty = defocus(rgba, depth, bank)
+    half = rgba.copy()
+    half[..., :3] *= 0.5
+    with_share = defocus(half, depth, bank, share=highlights.highlight_share(rgba))
+    assert np.allclose(with_share[..., :3], 0.5 * beauty[..., :3], rtol=1e-4, atol=1e-5)
+    own = defocus(half, depth, bank)
+    assert not np.allclose(own[..., :3], 0.5 * beauty[..., :3], rtol=1e-3, atol=1e-4)

@@ -1,0 +1,143 @@
+"""HDR highlights, blurred apart: the share of each bright pixel's light above :data:`HIGHLIGHT_LEVEL` × its
+coverage is kept out of the hidden-surface fill (which would spread it under nearer layers: a glow the truth
+does not have) and out of the reduced-resolution path (which softens a bokeh's edge), and blurred on its own at
+full resolution with the same kernels.
+
+The share is one number per pixel, decided by the beauty: the same fraction of every channel is taken, so AOVs
+blurred with the beauty's share stay the beauty's linear companions (a diffuse pass half the beauty stays half).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rays_vfx.render.compiled import EPS, _jit_serial
+from rays_vfx.render.convolve import Edges, SpectrumCache, convolve_fft
+
+#: Premultiplied colour above this (scene-linear) × coverage is a highlight's; a pixel is a highlight where its
+#: brightest channel exceeds that by as much again.
+HIGHLIGHT_LEVEL = 1.0
+#: Highlights are scattered kernel by kernel while (pixels × kernel area) is below this many times the window's
+#: pixels (a few lights); past it, one full-resolution FFT is cheaper.
+SCATTER_MAX_WORK = 64
+
+
+def highlight_share(rgba: np.ndarray) -> np.ndarray | None:
+    """Per pixel of premultiplied ``rgba`` (H, W, 4), the fraction of its colour that is highlight: the share
+    above :data:`HIGHLIGHT_LEVEL` × alpha of its brightest channel (0 elsewhere); None where nothing is that
+    bright."""
+    share = np.empty(rgba.shape[:2], np.float32)
+    count = _share(np.ascontiguousarray(rgba, dtype=np.float32), np.float32(HIGHLIGHT_LEVEL), share)
+    return share if count else None
+
+
+@dataclass(frozen=True)
+class Highlights:
+    """A layer's highlights (colour only, no coverage of their own), split between the interval's far and near
+    planes like their pixels: row-major ``pixels`` of a ``shape`` window and their ``far`` and ``near`` parts
+    (N, 4)."""
+
+    pixels: np.ndarray
+    far: np.ndarray
+    near: np.ndarray
+    shape: tuple[int, int]
+
+
+def take_highlights(layer: np.ndarray, near_share: np.ndarray, share: np.ndarray) -> Highlights | None:
+    """Take ``share`` (h, w) of each pixel's colour out of ``layer`` (h, w, 4), in place; None if that is
+    nothing."""
+    count = _count(layer, share)
+    if count == 0:
+        return None
+    pixels = np.empty(count, np.int64)
+    far = np.empty((count, 4), np.float32)
+    near = np.empty((count, 4), np.float32)
+    _take(layer, near_share, share, pixels, far, near)
+    return Highlights(pixels, far, near, layer.shape[:2])
+
+
+def restore_highlights(layer: np.ndarray, highlights: Highlights) -> None:
+    """Put the highlights back into ``layer`` (h, w, 4), in place."""
+    layer.reshape(-1, 4)[highlights.pixels] += highlights.far + highlights.near
+
+
+def add_highlights(out: np.ndarray, highlights: Highlights, kernels: list[np.ndarray], keys: list, edges: Edges,
+                   cache: SpectrumCache) -> None:  # fmt: skip
+    """Add the highlights blurred at full resolution by the (far, near) ``kernels`` into ``out`` (h, w, 4): the
+    same linear convolution as :func:`convolve_fft`, scattered kernel by kernel for a few lights, else by FFT."""
+    height, width = highlights.shape
+    work = highlights.pixels.size * sum(k.shape[-1] ** 2 for k in kernels)
+    if work <= SCATTER_MAX_WORK * height * width:
+        rows, cols = highlights.pixels // width, highlights.pixels % width
+        for values, kernel in zip((highlights.far, highlights.near), kernels, strict=True):
+            planar = np.ascontiguousarray(np.broadcast_to(kernel, (4, *kernel.shape[-2:])), dtype=np.float32)
+            _scatter(out, rows, cols, values, planar)
+        return
+    dense = [np.zeros((height, width, 4), np.float32) for _ in range(2)]
+    for image, values in zip(dense, (highlights.far, highlights.near), strict=True):
+        image.reshape(-1, 4)[highlights.pixels] = values
+    out += convolve_fft(dense, kernels, keys, edges, cache)
+
+
+@_jit_serial
+def _share(rgba, level, share):  # pragma: no cover - compiled
+    count = 0
+    for y in range(rgba.shape[0]):
+        for x in range(rgba.shape[1]):
+            brightest = max(rgba[y, x, 0], rgba[y, x, 1], rgba[y, x, 2])
+            keep = level * rgba[y, x, 3]
+            if brightest > keep + level:
+                share[y, x] = np.float32(1) - keep / brightest
+                count += 1
+            else:
+                share[y, x] = 0
+    return count
+
+
+@_jit_serial
+def _count(layer, share):  # pragma: no cover - compiled
+    count = 0
+    for y in range(layer.shape[0]):
+        for x in range(layer.shape[1]):
+            if share[y, x] > 0 and (layer[y, x, 0] != 0 or layer[y, x, 1] != 0 or layer[y, x, 2] != 0):
+                count += 1
+    return count
+
+
+@_jit_serial
+def _take(layer, near_share, share, pixels, far, near):  # pragma: no cover - compiled
+    n = 0
+    width = layer.shape[1]
+    for y in range(layer.shape[0]):
+        for x in range(width):
+            if not (share[y, x] > 0 and (layer[y, x, 0] != 0 or layer[y, x, 1] != 0 or layer[y, x, 2] != 0)):
+                continue
+            t = near_share[y, x] / max(layer[y, x, 3], EPS)
+            pixels[n] = y * width + x
+            for c in range(3):
+                excess = layer[y, x, c] * share[y, x]
+                layer[y, x, c] -= excess
+                near[n, c] = excess * t
+                far[n, c] = excess - near[n, c]
+            far[n, 3] = 0
+            near[n, 3] = 0
+            n += 1
+
+
+@_jit_serial
+def _scatter(out, rows, cols, values, kernel):  # pragma: no cover - compiled
+    height, width = out.shape[:2]
+    size = kernel.shape[-1]
+    half = size // 2
+    for n in range(rows.size):
+        for ky in range(size):
+            y = rows[n] + ky - half
+            if y < 0 or y >= height:
+                continue
+            for kx in range(size):
+                x = cols[n] + kx - half
+                if 0 <= x < width:
+                    for c in range(4):
+                        out[y, x, c] += kernel[c, ky, kx] * values[n, c]
