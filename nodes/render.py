@@ -131,9 +131,10 @@ class Defocus(Node):
             depth = plate.depth_m(optics.optics)
 
             share = highlight_share(plate.frame.rgba)  # the beauty's: its AOVs are blurred alike
+            how = dataclasses.replace(settings, highlights=share is not None)
 
             def constant(pixels: np.ndarray, depth_m: np.ndarray, kernels: DpsfBank, part: np.ndarray | None):
-                return defocus(pixels, depth_m, kernels, settings, shared_spectra(), share=part)
+                return defocus(pixels, depth_m, kernels, how, shared_spectra(), share=part)
 
             def blur(image: np.ndarray) -> np.ndarray:
                 if isinstance(bank, FieldBank):

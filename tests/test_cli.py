@@ -145,6 +145,22 @@ def test_compare_methods_reports_similarity(tmp_path, capsys):
     assert min(large) > 0.85
 
 
+def test_aovs_follow_the_beautys_highlights_not_their_own_values(write_exr, tmp_path):
+    """A frame with no highlights and an AOV four times its colour (a position-like pass, values past the
+    highlight level): the AOV is blurred exactly as the beauty is, so it stays four times the blurred beauty."""
+    rgba, depth = card_scene(320, 180, highlights=0)
+    rgba[..., :3] = np.clip(rgba[..., :3], 0, 0.9)
+    channels = rgbaz(rgba, depth) | {f"P.{c}": 4 * rgba[..., k] for k, c in enumerate("RGB")}
+    path = write_exr("p.exr", channels)
+    out = tmp_path / "out.exr"
+    lens = ["--focal-length-mm", "85", "--fstop", "1.2", "--focus-distance-m", "3", "--sensor-width-mm", "36"]
+    assert main(["render", str(path), "-o", str(out), *lens]) == 0  # blurs wide enough for the reduced path
+    (part,) = read_parts(out)
+    get = lambda name: part.pixels[..., part.channel_names.index(name)]  # noqa: E731
+    for c in "RGB":
+        assert np.allclose(get(f"P.{c}"), 4 * get(c), rtol=2e-3, atol=4e-3)
+
+
 def test_aovs_are_defocused_with_the_beauty_and_ids_pass_through(write_exr, tmp_path):
     rgba, depth = card_scene(96, 54)
     channels = rgbaz(rgba, depth)

@@ -190,7 +190,7 @@ def blur_interval(
     # both kernels run at one resolution, so the smaller one decides how far it may drop
     factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
     # HDR highlights are never filled under nearer layers, and never blurred at reduced resolution
-    fills = known is not None and bool((known < 1).any())
+    fills = factor == 1 and known is not None and bool((known < 1).any())  # (at reduced resolution: below)
     highlights = take_highlights(layer, near_share, share) if share is not None and (factor > 1 or fills) else None
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
