@@ -13,7 +13,9 @@ Processing"):
 2. The part of each pixel claimed by *nearer* planes is unknown for plane i. A pull-push pyramid (normalised
    convolution at every scale) fills it from the pixels where plane i is known to be present or absent, so the
    plane's colour *and coverage* continue under the occluder as far as its neighbourhood suggests.
-3. The filled layer is convolved with the plane's DPSF and composited over the result so far, far to near.
+3. The filled layer is convolved with the plane's DPSF and composited over the result so far, far to near, to
+   first order across the aperture: a blurred edge hides what lies behind it from one side of the lens only
+   (:mod:`rays_vfx.render.visibility`).
 4. Where the input is opaque everywhere the result is divided by its accumulated coverage: the fill's small
    coverage deficits (where it had little to go on) do not darken the frame.
 """
@@ -31,7 +33,7 @@ from rays_vfx.render.convolve import (
     DIRECT_MAX_RADIUS_PX,
     SpectrumCache,
     convolve_direct,
-    convolve_fft,
+    convolve_fft_sets,
     pad_edges,
     reduced_kernel,
     rgba_kernel,
@@ -42,6 +44,15 @@ from rays_vfx.render.highlights import add_highlights, highlight_share, restore_
 from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, over_held, transmittance
 from rays_vfx.render.layers import extract_interval, interval_boxes, normalise_coverage, over_in_place, split_layer
 from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
+from rays_vfx.render.visibility import (
+    MOMENT_GRID_PX,
+    MOMENT_MIN_RADIUS_PX,
+    Moments,
+    frame_moments,
+    layer_moments,
+    moment_kernel_sets,
+    over_moments,
+)
 
 #: Smallest kernel radius kept when a wide kernel is applied at reduced resolution (perf_limits.md §2b: 8 px keeps
 #: the reduced path within about 1e-3 relative RMS of full resolution).
@@ -65,6 +76,8 @@ class RenderSettings:
     reduced_min_radius_px: int = REDUCED_MIN_RADIUS_PX
     #: Largest reduction (area-averaging moves a point by up to (factor − 1)/2 pixels).
     max_reduction: int = 8
+    #: Composite to first order in the aperture (:mod:`rays_vfx.render.visibility`).
+    aperture_moments: bool = True
 
     @classmethod
     def naive(cls, *, fill_occluded: bool = True) -> RenderSettings:
@@ -181,6 +194,7 @@ def defocus(
     margins = interval_margins(bank, settings.fill_occluded)
     out = np.zeros((height, width, 4), dtype=np.float32)
     uncovered = np.ones((height, width), np.float32) if holdout is not None else None
+    out_moments = frame_moments(height, width, 4) if settings.aperture_moments else None
     empty = True
     for i, window in enumerate(_windows(index, count, margins, settings.crop)):
         if window is None:
@@ -193,16 +207,18 @@ def defocus(
             add_far_fragments(layer, near_share, known, split, far, far_index, far_fraction, i, window)
         pad_to = None if settings.crop else shared_shape
         window_share = None if share is None else np.ascontiguousarray(share[rows, cols])
-        blurred = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to, window_share)
-        if holdout is not None:
-            held = transmittance(holdout, interval_depth_m(bank.diopters, lo, hi), window)
+        blurred, moments = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to,
+                                         window_share, out_moments is not None)  # fmt: skip
+        held = None if holdout is None else transmittance(holdout, interval_depth_m(bank.diopters, lo, hi), window)
+        if out_moments is not None:
+            over_moments(blurred, moments, out, out_moments, window, held, uncovered)
+        elif held is not None:
             over_held(blurred, held, out, uncovered, window, first=empty)
-            empty = False
         elif empty:  # nothing behind yet: the first layer is the result so far
             out[rows, cols] = blurred
-            empty = False
         else:
             over_in_place(blurred, out, window)
+        empty = False
     if opaque:
         if uncovered is None:
             normalise_coverage(out)
@@ -223,11 +239,14 @@ def blur_interval(
     edges: tuple[bool, bool, bool, bool],
     pad_to: tuple[int, int] | None,
     share: np.ndarray | None = None,
-) -> np.ndarray:
+    moments: bool = False,
+) -> tuple[np.ndarray, Moments | None]:
     """Fill, split and blur one depth interval's layer (H, W, 4): ``near_share`` is the coverage going to the
     near plane (t·A), ``known`` the share of each pixel known for this interval (None: no fill), ``share`` each
     pixel's highlight share (:mod:`rays_vfx.render.highlights`; None: none). Wide kernels run at reduced
-    resolution; the result is at the layer's resolution."""
+    resolution. Returns the blurred layer at the layer's resolution and, if ``moments`` and the kernels are
+    wider than :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
+    (:mod:`rays_vfx.render.visibility`; else None)."""
     height, width = layer.shape[:2]
     radius = max(bank.radius_px(lo), bank.radius_px(hi))
     # both kernels run at one resolution, so the smaller one decides how far it may drop
@@ -253,13 +272,21 @@ def blur_interval(
         layers, kernels, keys = [pad_edges(layer, margin, edges)], kernels[:1], keys[:1]
     else:
         layers = list(split_layer(layer, near_share, tuple(margin if side else 0 for side in edges)))
+    with_moments = moments and radius > MOMENT_MIN_RADIUS_PX
+    shared = with_moments and not direct and factor >= MOMENT_GRID_PX  # the moments share the layers' transforms
+    kernel_sets, key_sets = moment_kernel_sets(bank, (lo, hi)[: len(layers)], factor, cache) if shared else ([], [])
     if direct:
         blurred = convolve_direct(layers, kernels, edges, margin=margin)
     else:
-        blurred = convolve_fft(layers, kernels, keys, edges, cache, pad_to=pad_to if factor == 1 else None)
+        pad = pad_to if factor == 1 else None
+        blurred, *at_factor = convolve_fft_sets(layers, [kernels, *kernel_sets], [keys, *key_sets], edges, cache,
+                                                pad_to=pad)  # fmt: skip
     if factor > 1:
         blurred = enlarge(blurred, factor, (height, width))
     if highlights is not None:
         add_highlights(blurred, highlights, [rgba_kernel(bank.kernels[p]) for p in (lo, hi)],
                        [(bank.key, lo, 1), (bank.key, hi, 1)], edges, cache)  # fmt: skip
-    return blurred
+    if not with_moments:
+        return blurred, None
+    return blurred, layer_moments(layer, near_share, bank, lo, hi, factor, (height, width), edges, cache, highlights,
+                                  at_factor if shared else None)  # fmt: skip

@@ -90,24 +90,43 @@ def convolve_fft(
 ) -> np.ndarray:
     """Σ_k layers[k] ⊛ kernels[k] for layers (H, W, C) of one window, by real FFTs of 7-smooth size (or
     ``pad_to``): one forward transform per term, one inverse for the sum. Returns a new (H, W, C) array."""
-    radius = max(k.shape[-1] // 2 for k in kernels)
+    return convolve_fft_sets(layers, [kernels], [kernel_keys], edge_sides, cache, pad_to=pad_to)[0]
+
+
+def convolve_fft_sets(
+    layers: Sequence[np.ndarray],
+    kernel_sets: Sequence[Sequence[np.ndarray]],
+    key_sets: Sequence[Sequence[Hashable]],
+    edge_sides: Edges,
+    cache: SpectrumCache,
+    *,
+    pad_to: tuple[int, int] | None = None,
+) -> list[np.ndarray]:
+    """:func:`convolve_fft` of the same ``layers`` with each set of kernels (one per layer): the layers'
+    forward transforms are shared, each set has its inverse."""
+    radius = max(k.shape[-1] // 2 for kernels in kernel_sets for k in kernels)
     height, width, channels = layers[0].shape
     shape = pad_to or (next_smooth_size(height + 2 * radius), next_smooth_size(width + 2 * radius))
-    total = None
-    for layer, kernel, key in zip(layers, kernels, kernel_keys, strict=True):
-        padded = pad_planar(layer, radius, edge_sides, shape)
-        spectrum = scipy.fft.rfft2(padded, workers=FFT_WORKERS, overwrite_x=True)
-        kernel_spectrum = cache.spectrum(key, kernel, shape)
-        if total is None:
-            spectrum *= kernel_spectrum
-            total = spectrum
-        else:
-            multiply_add(total, spectrum, kernel_spectrum)
-    # the inverse in two passes, columns then only the rows kept: 15-30 % quicker than irfft2 (round-robin
-    # medians here: 50 → 37 ms at 4×1120×1960, 232 → 154 ms at 4×2187×4116)
-    columns = scipy.fft.ifft(total, axis=-2, workers=FFT_WORKERS, overwrite_x=True)
-    rows = scipy.fft.irfft(columns[:, radius : radius + height], n=shape[1], axis=-1, workers=FFT_WORKERS)
-    return cv2.merge(list(rows[:, :, radius : radius + width])).reshape(height, width, channels)
+    spectra = [
+        scipy.fft.rfft2(pad_planar(layer, radius, edge_sides, shape), workers=FFT_WORKERS, overwrite_x=True)
+        for layer in layers
+    ]
+    results = []
+    for n, (kernels, keys) in enumerate(zip(kernel_sets, key_sets, strict=True)):
+        last = n == len(kernel_sets) - 1
+        total = None
+        for spectrum, kernel, key in zip(spectra, kernels, keys, strict=True):
+            kernel_spectrum = cache.spectrum(key, kernel, shape)
+            if total is None:
+                total = np.multiply(spectrum, kernel_spectrum, out=spectrum if last else None)
+            else:
+                multiply_add(total, spectrum, kernel_spectrum)
+        # the inverse in two passes, columns then only the rows kept: 15-30 % quicker than irfft2 (round-robin
+        # medians here: 50 → 37 ms at 4×1120×1960, 232 → 154 ms at 4×2187×4116)
+        columns = scipy.fft.ifft(total, axis=-2, workers=FFT_WORKERS, overwrite_x=True)
+        rows = scipy.fft.irfft(columns[:, radius : radius + height], n=shape[1], axis=-1, workers=FFT_WORKERS)
+        results.append(cv2.merge(list(rows[:, :, radius : radius + width])).reshape(height, width, channels))
+    return results
 
 
 def pad_edges(layer: np.ndarray, radius: int, edge_sides: Edges) -> np.ndarray:

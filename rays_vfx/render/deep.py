@@ -29,11 +29,17 @@ from rays_vfx.render.highlights import highlight_share
 from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, transmittance
 from rays_vfx.render.layers import normalise_coverage
 from rays_vfx.render.planes import assign_intervals, interval_count
+from rays_vfx.render.visibility import frame_moments, under_moments
 
 #: A pixel's samples right behind a surface at most this many intervals nearer are taken as hidden by it (that
 #: surface goes on into their interval beside the pixel); 0: every recorded sample is shown as it is. One interval
 #: (1.5 px of blur): on the truth suite's deep scenes +0.2 to +5 dB, more intervals lose 0.1-0.3 dB again.
 CONTINUING_INTERVALS = 1
+#: A pixel with no samples in an interval but some farther back is taken as empty there, unless the surface right
+#: in front of it has a blur radius at most this much larger or smaller (px), and so may go on into the interval.
+#: 3 px (4 intervals at the default 1.5 px step of blur diameter): on the truth suite's deep scenes +0.3 to +1.6
+#: dB; 0.75 px leaves dark seams across a tilted floor, 6 px gives back most of the gain.
+CONTINUING_EMPTY_PX = 3.0
 #: Most slices a volumetric sample is cut into.
 MAX_SLICES = 64
 _ALPHA_MAX = 1 - 1e-7
@@ -126,10 +132,13 @@ def defocus_deep(
     planes, margins = interval_planes(bank), interval_margins(bank, settings.fill_occluded)
     whole = (slice(0, height), slice(0, width))
     nearer_transmittance = np.ones((height, width), dtype=np.float32)  # unblurred, of the intervals already done
-    front = np.full((height, width), np.iinfo(np.int32).max, np.int32)  # interval of each pixel's nearest sample
+    seen = np.full((height, width), np.iinfo(np.int32).max, np.int32)  # interval of each pixel's farthest sample so far
+    farthest = _farthest_interval(pixel, index, height, width)
+    empty_reach = continuing_empty_intervals(bank)
     out = np.zeros((height, width, 4), dtype=np.float32)
     passing = np.ones((height, width), dtype=np.float32)  # blurred transmittance, for front-to-back compositing
     uncovered = np.ones((height, width), np.float32) if holdout is not None else None
+    passing_moments = frame_moments(height, width, 1) if settings.aperture_moments else None
     for i in range(count - 1, -1, -1):  # near to far
         first, last = bounds[i], bounds[i + 1]
         if first == last:
@@ -142,15 +151,22 @@ def defocus_deep(
         present = np.zeros(shape, np.bool_)
         _accumulate(where, contribution[first:last], fraction[first:last], rows.start, cols.start, width, layer,
                     near_share, present)  # fmt: skip
-        known = (_known(present, nearer_transmittance, front, i, layer, near_share, rows.start, cols.start)
-                 if settings.fill_occluded else None)  # fmt: skip
+        known = None
+        if settings.fill_occluded:
+            known = _known(present, nearer_transmittance, seen, farthest, i, empty_reach, layer, near_share,
+                           rows.start, cols.start)  # fmt: skip
         edges = frame_edges((rows, cols), height, width)
         share = highlight_share(layer) if settings.highlights else None
-        blurred = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None, share)
+        blurred, moments = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None,
+                                         share, passing_moments is not None)  # fmt: skip
         held = None
         if holdout is not None:
             held = transmittance(holdout, interval_depth_m(bank.diopters, *planes[i]), (rows, cols))
-        _under(blurred, layer, out, passing, nearer_transmittance, rows.start, cols.start, held, uncovered)
+        if passing_moments is not None:
+            under_moments(blurred, moments, out, passing, passing_moments, (rows, cols), held, uncovered)
+            nearer_transmittance[rows, cols] *= 1 - layer[..., 3]
+        else:
+            _under(blurred, layer, out, passing, nearer_transmittance, rows.start, cols.start, held, uncovered)
     if passed.max() <= 1e-5:  # the in-focus composite is opaque everywhere
         if uncovered is None:
             normalise_coverage(out)
@@ -160,39 +176,72 @@ def defocus_deep(
 
 
 @_jit_serial
-def _known_kernel(present, nearer, front, interval, reach, layer, near, top, left, known, row0, row1):  # noqa: E501  # pragma: no cover
+def _known_kernel(
+    present, nearer, seen, farthest, interval, reach, empty_reach, layer, near, top, left, known, row0, row1
+):  # noqa: E501  # pragma: no cover
     unknown = 0
-    nothing = np.iinfo(np.int32).max
     for y in range(row0, row1):
         for x in range(known.shape[1]):
-            nearest = front[top + y, left + x]
             value = nearer[top + y, left + x]
-            if present[y, x] and not 0 < nearest - interval <= reach:
-                value = np.float32(1.0)
-            elif present[y, x]:  # hidden by a surface that goes on in this interval: seen as much as a flat image
-                for c in range(4):
-                    layer[y, x, c] *= value
-                near[y, x] *= value
-            if present[y, x] and nearest == nothing:
-                front[top + y, left + x] = interval
+            ahead = seen[top + y, left + x] - interval  # intervals to the surface right in front (> 0)
+            if present[y, x]:
+                if 0 < ahead <= reach:  # hidden by a surface that goes on in here: seen as much as a flat image
+                    for c in range(4):
+                        layer[y, x, c] *= value
+                    near[y, x] *= value
+                else:
+                    value = np.float32(1.0)
+                seen[top + y, left + x] = interval
+            elif farthest[top + y, left + x] < interval and not 0 < ahead <= empty_reach:
+                value = np.float32(1.0)  # recorded farther back and no surface going on into here: empty
             known[y, x] = value
             if value < np.float32(1.0):
                 unknown += 1
     return unknown
 
 
-def _known(present, nearer, front, interval: int, layer, near, top: int, left: int) -> np.ndarray | None:
-    """Per pixel of a window at (top, left): how much of this interval's layer a view of the pixel shows (1
-    where it has samples; else the unblurred transmittance of the nearer intervals, the share a flat image
-    could have shown); None where that is 1 throughout. Samples right behind a surface of the next nearer
-    intervals (:data:`CONTINUING_INTERVALS`) are weighted alike (in place, in ``layer`` and ``near``): that
-    surface goes on into this interval at its edge, so what it hides stays hidden there, and the fill continues
-    the surface instead of showing the hidden samples through its blurred edge as a bright seam. ``front`` (the
-    interval of each pixel's nearest sample so far, int32 max: none) is updated."""
+def _known(present, nearer, seen, farthest, interval: int, empty_reach: int, layer, near, top: int, left: int):
+    """Per pixel of a window at (top, left): how much of this interval's layer a view of the pixel shows; None
+    where that is 1 throughout. It is 1 where the pixel has samples here, and where it has none here but some
+    farther back (``farthest``: the interval of each pixel's farthest sample), as the image then recorded
+    what lies behind its nearer surfaces; elsewhere it is the unblurred transmittance ``nearer`` of the nearer
+    intervals, the share a flat image could have shown, and the fill supplies the rest.
+
+    A surface right in front (``seen``: the interval of each pixel's farthest sample so far, int32 max: none;
+    updated) that goes on into this interval beside the pixel changes both: samples right behind it
+    (:data:`CONTINUING_INTERVALS`) are weighted like a flat image's (in place, in ``layer`` and ``near``), so
+    what it hides stays hidden and the fill continues the surface instead of showing them through its blurred
+    edge as a bright seam; and a pixel with nothing here behind a surface at most ``empty_reach`` intervals
+    nearer (:func:`continuing_empty_intervals`) is filled, so a tilted surface's parts in neighbouring
+    intervals meet without a dark seam. Farther in front, nothing recorded is nothing there: a sharp subject
+    is not extended past its silhouette behind a blurred fence."""
     known = np.empty(present.shape, np.float32)
-    unknown = sum(by_rows(_known_kernel, known.shape[0], known.size, present, nearer, front, np.int32(interval),
-                          np.int32(CONTINUING_INTERVALS), layer, near, top, left, known))  # fmt: skip
+    unknown = sum(by_rows(_known_kernel, known.shape[0], known.size, present, nearer, seen, farthest,
+                          np.int32(interval), np.int32(CONTINUING_INTERVALS), np.int32(empty_reach), layer,
+                          near, top, left, known))  # fmt: skip
     return known if unknown else None
+
+
+def continuing_empty_intervals(bank: DpsfBank) -> int:
+    """:data:`CONTINUING_EMPTY_PX` in plane steps of ``bank`` (at least one): the blur radius's change per step
+    estimated as the widest kernel's radius over its distance from focus in steps."""
+    steps = np.abs(bank.diopters - bank.focus_diopters) / max(bank.step_diopters, 1e-12)
+    widest = int(np.argmax(steps))
+    step_px = bank.radius_px(widest) / steps[widest] if steps[widest] > 0 else 0.0
+    return max(1, round(CONTINUING_EMPTY_PX / step_px)) if step_px > 0 else 1
+
+
+@_jit_serial
+def _farthest_kernel(pixel, index, farthest):  # pragma: no cover - compiled
+    for m in range(pixel.size):
+        farthest[pixel[m]] = min(farthest[pixel[m]], index[m])
+
+
+def _farthest_interval(pixel: np.ndarray, index: np.ndarray, height: int, width: int) -> np.ndarray:
+    """The interval of each pixel's farthest sample (H, W; int32 max where it has none)."""
+    farthest = np.full(height * width, np.iinfo(np.int32).max, np.int32)
+    _farthest_kernel(pixel, index.astype(np.int32), farthest)
+    return farthest.reshape(height, width)
 
 
 @_jit_serial

@@ -77,7 +77,7 @@ def add_highlights(out: np.ndarray, highlights: Highlights, kernels: list[np.nda
         return
     dense = [np.zeros((height, width, 4), np.float32) for _ in range(2)]
     for image, values in zip(dense, (highlights.far, highlights.near), strict=True):
-        image.reshape(-1, 4)[highlights.pixels] = values
+        np.add.at(image.reshape(-1, 4), highlights.pixels, values)  # (pixels may repeat)
     out += convolve_fft(dense, kernels, keys, edges, cache)
 
 

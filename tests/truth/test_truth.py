@@ -21,14 +21,14 @@ from rays_vfx.render.deep import defocus_deep
 DATA = Path(__file__).parent / "data"
 SCENES = json.loads((DATA / "scenes.json").read_text())
 #: PSNR floors (dB, overall / edges) per scene and input: measured 2026-12-15 less 1 dB (flat: occluder
-#: 44.2 / 42.4, near_focus 46.8 / 44.2, lattice 36.3 / 35.3, silhouette 42.3 / 36.7; deep: 46.3 / 48.4, 47.3 / 45.1,
-#: 40.1 / 39.9, 43.8 / 38.6). Blender's Defocus on the same flat input: 34.6 / 30.6, 42.0 / 41.2, 24.1 / 22.3,
+#: 44.2 / 42.4, near_focus 46.8 / 44.2, lattice 37.2 / 35.8, silhouette 43.4 / 37.8; deep: 46.6 / 49.9, 47.3 / 45.1,
+#: 42.0 / 41.5, 46.8 / 41.8). Blender's Defocus on the same flat input: 34.6 / 30.6, 42.0 / 41.2, 24.1 / 22.3,
 #: 33.0 / 27.4.
 FLOORS_DB = {
-    "flat": {"occluder": (43.2, 41.3), "near_focus": (45.8, 43.2), "lattice": (35.3, 34.2),
-             "silhouette": (41.2, 35.7)},
-    "deep": {"occluder": (45.3, 47.4), "near_focus": (46.2, 44.0), "lattice": (39.0, 38.8),
-             "silhouette": (42.8, 37.6)},
+    "flat": {"occluder": (43.2, 41.4), "near_focus": (45.8, 43.2), "lattice": (36.2, 34.8),
+             "silhouette": (42.4, 36.8)},
+    "deep": {"occluder": (45.6, 48.9), "near_focus": (46.3, 44.1), "lattice": (41.0, 40.5),
+             "silhouette": (45.8, 40.8)},
 }  # fmt: skip
 #: How far ahead of Blender's Defocus node rays_vfx must stay on flat input (dB), overall and at edges.
 LEAD_OVER_BLENDER_DB = {"occluder": (3.0, 3.0), "near_focus": (1.0, 1.0), "lattice": (3.0, 3.0),

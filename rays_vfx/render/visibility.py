@@ -1,0 +1,303 @@
+"""Visibility across the aperture, to first order: which side of the lens a blurred edge blocks.
+
+Blurring each depth layer and compositing with "over" treats a blurred edge's transparency as the same for every
+ray through the aperture, which is exact only where what lies behind looks the same to every ray. Through a real
+lens a foreground edge blocks the rays through one side of the aperture, so the background is seen through the
+other side only; a ray tracer through a layered scene gets this right (Lee, Eisemann & Seidel 2009, "Depth-of-
+Field Rendering with Multiview Synthesis"), one aperture sample at a time.
+
+Here the light a layer sends to a pixel through aperture point u is a function f(u) whose mean over the aperture
+is the blurred layer; each layer also gets its first moments μ = E[u′·f(u)] in whitened aperture coordinates
+(E[u′u′ᵀ] = I), by convolving it with K(x)·u′(x). A thin lens's kernel at inverse depth D is the aperture scaled
+by D − D_f (turned by 180° behind focus), so the kernel's point x is reached through aperture point
+u′ = sign(D − D_f)·C^(−1/2)·x, C = Σ K·x·xᵀ: the same u′ for every plane. Compositing keeps the result's mean and
+moments, with E[f·g] ≈ f̄·ḡ + μ_f·μ_g and μ_(f·g) ≈ f̄·μ_g + ḡ·μ_f. That is exact for two layers where either
+varies linearly across the aperture (a blurred edge over a gradient; tests/render/test_visibility.py checks it
+against a ray tracer to 6e-4) and reduces to "over" where the moments vanish (a layer in focus, or one the same
+for every ray). For an eye's or an aberrated lens's kernels, which are not a scaled aperture, it is an
+approximation of the same order.
+
+Means stay per pixel; moments live on a grid of :data:`MOMENT_GRID_PX` (they vary as slowly as the blur that
+makes them, which is at least :data:`MOMENT_MIN_RADIUS_PX`), each pixel reading its cell's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+
+import numpy as np
+
+from rays_vfx.compiled import _ONE, _ZERO, _jit_serial, by_rows
+from rays_vfx.dpsf.bank import DpsfBank
+from rays_vfx.render.convolve import (
+    DIRECT_MAX_RADIUS_PX,
+    Edges,
+    SpectrumCache,
+    convolve_direct,
+    convolve_fft_sets,
+    reduced_kernel,
+    rgba_kernel,
+)
+from rays_vfx.render.fill import enlarge, reduce_area
+from rays_vfx.render.highlights import Highlights, add_highlights
+from rays_vfx.render.layers import split_layer
+
+#: Layers blurred by kernels up to this radius get no moments (the direct filters' kernels): on the moment grid
+#: they are too coarse to help (down to 2 px they cost up to 1.3 dB on the truth suite).
+MOMENT_MIN_RADIUS_PX = DIRECT_MAX_RADIUS_PX
+#: Moments are kept on a grid this many pixels apart; windows start on multiples of it. 2 px is within 0.5 dB of
+#: per-pixel moments on the truth suite; 4 px loses up to 1.5 dB.
+MOMENT_GRID_PX = 2
+#: A layer's or a frame's (x, y) moments on the moment grid, each (⌈h/grid⌉, ⌈w/grid⌉[, 4]).
+Moments = tuple[np.ndarray, np.ndarray]
+
+
+def moment_kernels(kernel: np.ndarray, sign: float) -> tuple[np.ndarray, np.ndarray]:
+    """(K·u′_x, K·u′_y) for a plane's ``kernel`` ((k, k) or (C, k, k), each channel summing to 1) on the ``sign``
+    side of focus (+1 nearer, −1 farther): u′ = sign·C^(−1/2)·x, x the offset from the kernel's centre (px; y
+    down), C = Σ K·x·xᵀ per channel. Zero for a kernel of one pixel (in focus)."""
+    planar = kernel.reshape(-1, *kernel.shape[-2:]).astype(np.float64)
+    half = kernel.shape[-1] // 2
+    y, x = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
+    out = np.zeros((2, *planar.shape))
+    for c, k in enumerate(planar):
+        cxx, cxy, cyy = (k * x * x).sum(), (k * x * y).sum(), (k * y * y).sum()
+        values, vectors = np.linalg.eigh(np.array([[cxx, cxy], [cxy, cyy]]))
+        if values.min() <= 1e-6:
+            continue
+        whiten = sign * (vectors / np.sqrt(values)) @ vectors.T  # C^(−1/2), signed
+        out[0, c] = k * (whiten[0, 0] * x + whiten[0, 1] * y)
+        out[1, c] = k * (whiten[1, 0] * x + whiten[1, 1] * y)
+    shape = kernel.shape
+    return out[0].reshape(shape).astype(np.float32), out[1].reshape(shape).astype(np.float32)
+
+
+def reduced_signed_kernel(kernel: np.ndarray, factor: int) -> np.ndarray:
+    """:func:`reduced_kernel` of a kernel with negative values (its positive and negative parts apart)."""
+    if factor == 1:
+        return kernel
+    return reduced_kernel(np.maximum(kernel, 0), factor) - reduced_kernel(np.maximum(-kernel, 0), factor)
+
+
+def plane_moments(bank: DpsfBank, plane: int, factor: int, cache: SpectrumCache) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) :func:`moment_kernels` of ``bank``'s plane ``plane`` for premultiplied RGBA, reduced by ``factor``
+    (kept in ``cache``)."""
+
+    def build() -> tuple[np.ndarray, np.ndarray]:
+        sign = float(np.sign(bank.diopters[plane] - bank.focus_diopters))
+        moments = moment_kernels(bank.kernels[plane], sign)
+        return tuple(rgba_kernel(reduced_signed_kernel(k, factor)) for k in moments)  # type: ignore[return-value]
+
+    return cache.get(("moment kernels", bank.key, plane, factor), build)
+
+
+def grid_shape(height: int, width: int) -> tuple[int, int]:
+    """The moment grid over (height, width) pixels."""
+    return -(-height // MOMENT_GRID_PX), -(-width // MOMENT_GRID_PX)
+
+
+def moment_kernel_sets(
+    bank: DpsfBank, planes: tuple[int, ...], factor: int, cache: SpectrumCache
+) -> tuple[list[list[np.ndarray]], list[list[Hashable]]]:
+    """The x and the y :func:`plane_moments` kernels of ``planes`` (one set each) for layers at 1/``factor``
+    resolution, and their spectrum keys."""
+    kernels = [[plane_moments(bank, p, factor, cache)[axis] for p in planes] for axis in (0, 1)]
+    return kernels, [[(bank.key, p, factor, "moment", axis) for p in planes] for axis in (0, 1)]
+
+
+def layer_moments(
+    layer: np.ndarray,
+    near_share: np.ndarray,
+    bank: DpsfBank,
+    lo: int,
+    hi: int,
+    factor: int,
+    shape: tuple[int, int],
+    edges: Edges,
+    cache: SpectrumCache,
+    highlights: Highlights | None,
+    blurred: list[np.ndarray] | None = None,
+) -> Moments:
+    """The (x, y) moments, on the moment grid over a ``shape`` window, of an interval's filled ``layer`` (h, w, 4,
+    with ``near_share``) at 1/``factor`` resolution between planes ``lo`` and ``hi`` (``blurred``: already
+    convolved at that resolution with :func:`moment_kernel_sets`' kernels), and of its ``highlights`` (those
+    taken out of the layer, at full resolution)."""
+    grid = MOMENT_GRID_PX
+    coarse = max(factor, grid)
+    if blurred is None:
+        if coarse > factor:
+            layer = reduce_area(layer, coarse // factor, edges)
+            near_share = reduce_area(near_share, coarse // factor, edges)
+        layers = [layer] if lo == hi else list(split_layer(layer, near_share))
+        kernel_sets, key_sets = moment_kernel_sets(bank, (lo, hi)[: len(layers)], coarse, cache)
+        if max(k.shape[-1] for k in kernel_sets[0]) // 2 <= DIRECT_MAX_RADIUS_PX:
+            blurred = [convolve_direct(layers, kernels, edges) for kernels in kernel_sets]
+        else:
+            blurred = convolve_fft_sets(layers, kernel_sets, key_sets, edges, cache)
+    on_grid = grid_shape(*shape)
+    moments = [enlarge(m, coarse // grid, on_grid) if coarse > grid else m for m in blurred]
+    if highlights is not None:
+        width = highlights.shape[1]
+        pixels = (highlights.pixels // width // grid) * on_grid[1] + highlights.pixels % width // grid
+        area = np.float32(1 / grid**2)  # a grid cell's mean, as the reduced layer's
+        gridded = Highlights(pixels, highlights.far * area, highlights.near * area, on_grid)
+        for kernels, keys, m in zip(*moment_kernel_sets(bank, (lo, hi), grid, cache), moments, strict=True):
+            add_highlights(m, gridded, kernels, keys, edges, cache)
+    return moments[0], moments[1]
+
+
+def frame_moments(height: int, width: int, channels: int) -> Moments:
+    """Zero moments on the moment grid of a frame: of its colour (``channels`` = 4) or transmittance (1)."""
+    shape = (*grid_shape(height, width), channels) if channels > 1 else grid_shape(height, width)
+    return np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+
+
+@_jit_serial
+def _over_pixels(front, fx, fy, back, gx, gy, held, uncovered, sums, top, left, row0, row1):  # noqa: E501  # pragma: no cover
+    height, width = front.shape[:2]
+    grid = MOMENT_GRID_PX
+    moments, scaled = fx.shape[0] > 0, held.shape[0] > 0
+    g_top, g_left = top // grid, left // grid
+    for cy in range(row0, row1):
+        for y in range(cy * grid, min(cy * grid + grid, height)):
+            for x in range(width):
+                cx = x // grid
+                a = front[y, x, 3]
+                ax = fx[cy, cx, 3] if moments else _ZERO
+                ay = fy[cy, cx, 3] if moments else _ZERO
+                keep = held[y, x] if scaled else _ONE
+                for c in range(4):
+                    m = back[top + y, left + x, c]
+                    seen = keep * front[y, x, c] + (_ONE - a) * m
+                    if moments:
+                        seen -= ax * gx[g_top + cy, g_left + cx, c] + ay * gy[g_top + cy, g_left + cx, c]
+                    back[top + y, left + x, c] = seen
+                    sums[cy, cx, c] += m
+                sums[cy, cx, 4] += a
+                sums[cy, cx, 5] += keep
+                sums[cy, cx, 6] += _ONE
+                if scaled:
+                    uncovered[top + y, left + x] *= _ONE - a
+
+
+@_jit_serial
+def _over_grid(fx, fy, gx, gy, sums, top, left, row0, row1):  # pragma: no cover - compiled
+    moments = fx.shape[0] > 0
+    g_top, g_left = top // MOMENT_GRID_PX, left // MOMENT_GRID_PX
+    for cy in range(row0, row1):
+        for cx in range(sums.shape[1]):
+            inverse = _ONE / sums[cy, cx, 6]
+            transmit = _ONE - sums[cy, cx, 4] * inverse
+            keep = sums[cy, cx, 5] * inverse
+            ax = fx[cy, cx, 3] if moments else _ZERO
+            ay = fy[cy, cx, 3] if moments else _ZERO
+            y, x = g_top + cy, g_left + cx
+            for c in range(4):
+                m = sums[cy, cx, c] * inverse
+                if moments:
+                    gx[y, x, c] = keep * fx[cy, cx, c] + transmit * gx[y, x, c] - m * ax
+                    gy[y, x, c] = keep * fy[cy, cx, c] + transmit * gy[y, x, c] - m * ay
+                else:
+                    gx[y, x, c] = transmit * gx[y, x, c]
+                    gy[y, x, c] = transmit * gy[y, x, c]
+
+
+def over_moments(
+    front: np.ndarray,
+    front_moments: Moments | None,
+    back: np.ndarray,
+    back_moments: Moments,
+    region: tuple[slice, slice],
+    held: np.ndarray | None = None,
+    uncovered: np.ndarray | None = None,
+) -> None:
+    """back ← front over back within ``region``, to first order in the aperture, in place: premultiplied RGBA
+    means (``back`` the whole frame's, ``front`` the region's) with their moments on the moment grid (``front``'s
+    None: none, a layer the same for every ray). ``held`` (a holdout's transmittance over the region) scales
+    what the front layer brings, and ``uncovered`` (H, W) ·= 1 − front.a, as
+    :func:`rays_vfx.render.holdout.over_held` does. Means are updated per pixel with the moments interpolated
+    there, moments per grid cell from the cell's mean coverage and colour."""
+    rows, cols = region
+    cells = grid_shape(*front.shape[:2])
+    fx, fy = front_moments if front_moments is not None else (_NONE, _NONE)
+    held, uncovered = (_NONE_2D, _NONE_2D) if held is None else (held, uncovered)
+    sums = np.zeros((*cells, 7), np.float32)
+    pixels = front.shape[0] * front.shape[1]
+    by_rows(_over_pixels, cells[0], pixels, front, fx, fy, back, *back_moments, held, uncovered, sums, rows.start,
+            cols.start)  # fmt: skip
+    by_rows(_over_grid, cells[0], cells[0] * cells[1], fx, fy, *back_moments, sums, rows.start, cols.start)
+
+
+@_jit_serial
+def _under_pixels(layer, lx, ly, out, transmit, tx, ty, held, uncovered, sums, top, left, row0, row1):  # noqa: E501  # pragma: no cover
+    height, width = layer.shape[:2]
+    grid = MOMENT_GRID_PX
+    moments, scaled = lx.shape[0] > 0, held.shape[0] > 0
+    g_top, g_left = top // grid, left // grid
+    for cy in range(row0, row1):
+        for y in range(cy * grid, min(cy * grid + grid, height)):
+            for x in range(width):
+                cx = x // grid
+                t = transmit[top + y, left + x]
+                keep = held[y, x] if scaled else _ONE
+                a = layer[y, x, 3]
+                passed = t * (_ONE - a)
+                if moments:
+                    tmx, tmy = tx[g_top + cy, g_left + cx], ty[g_top + cy, g_left + cx]
+                    for c in range(4):
+                        seen = t * layer[y, x, c] + tmx * lx[cy, cx, c] + tmy * ly[cy, cx, c]
+                        out[top + y, left + x, c] += keep * seen
+                    passed -= tmx * lx[cy, cx, 3] + tmy * ly[cy, cx, 3]
+                else:
+                    for c in range(4):
+                        out[top + y, left + x, c] += keep * t * layer[y, x, c]
+                transmit[top + y, left + x] = passed
+                sums[cy, cx, 0] += t
+                sums[cy, cx, 1] += a
+                sums[cy, cx, 2] += _ONE
+                if scaled:
+                    uncovered[top + y, left + x] *= _ONE - a
+
+
+@_jit_serial
+def _under_grid(lx, ly, tx, ty, sums, top, left, row0, row1):  # pragma: no cover - compiled
+    moments = lx.shape[0] > 0
+    g_top, g_left = top // MOMENT_GRID_PX, left // MOMENT_GRID_PX
+    for cy in range(row0, row1):
+        for cx in range(sums.shape[1]):
+            inverse = _ONE / sums[cy, cx, 2]
+            t, passing = sums[cy, cx, 0] * inverse, _ONE - sums[cy, cx, 1] * inverse
+            y, x = g_top + cy, g_left + cx
+            ax = lx[cy, cx, 3] if moments else _ZERO
+            ay = ly[cy, cx, 3] if moments else _ZERO
+            tx[y, x] = passing * tx[y, x] - t * ax
+            ty[y, x] = passing * ty[y, x] - t * ay
+
+
+def under_moments(
+    layer: np.ndarray,
+    layer_moments: Moments | None,
+    out: np.ndarray,
+    transmit: np.ndarray,
+    transmit_moments: Moments,
+    region: tuple[slice, slice],
+    held: np.ndarray | None = None,
+    uncovered: np.ndarray | None = None,
+) -> None:
+    """Front to back, to first order in the aperture, in place: out += held·E[T·layer], T ← T·(1 − layer.a),
+    for ``layer``'s means over ``region`` with their moments on the moment grid (None: none) and the frame's
+    transmittance ``T`` so far (H, W) with its moments; ``uncovered`` (H, W) ·= 1 − layer.a where a holdout
+    is ``held``."""
+    rows, cols = region
+    cells = grid_shape(*layer.shape[:2])
+    lx, ly = layer_moments if layer_moments is not None else (_NONE, _NONE)
+    held, uncovered = (_NONE_2D, _NONE_2D) if held is None else (held, uncovered)
+    sums = np.zeros((*cells, 3), np.float32)
+    pixels = layer.shape[0] * layer.shape[1]
+    by_rows(_under_pixels, cells[0], pixels, layer, lx, ly, out, transmit, *transmit_moments, held, uncovered, sums,
+            rows.start, cols.start)  # fmt: skip
+    by_rows(_under_grid, cells[0], cells[0] * cells[1], lx, ly, *transmit_moments, sums, rows.start, cols.start)
+
+
+_NONE = np.zeros((0, 0, 0), np.float32)
+_NONE_2D = np.zeros((0, 0), np.float32)
