@@ -10,9 +10,11 @@ Processing"):
 
 1. Each depth interval's layer is the premultiplied RGBA of its pixels, split linearly between its two planes
    (see :mod:`rays_vfx.render.planes`).
-2. The part of each pixel claimed by *nearer* planes is unknown for plane i. A pull-push pyramid (normalised
-   convolution at every scale) fills it from the pixels where plane i is known to be present or absent, so the
-   plane's colour *and coverage* continue under the occluder as far as its neighbourhood suggests.
+2. The part of each pixel claimed by *nearer* planes is unknown for plane i. Where a thin occluder (a fence
+   bar, a wire) hides it, with the plane's surface on both sides, it is interpolated across the occluder; the
+   rest is filled by a pull-push pyramid (normalised convolution at every scale) from the pixels where plane i
+   is known to be present or absent, so the plane's colour *and coverage* continue under the occluder as far as
+   its neighbourhood suggests.
 3. The filled layer is convolved with the plane's DPSF and composited over the result so far, far to near, to
    first order across the aperture: a blurred edge hides what lies behind it from one side of the lens only
    (:mod:`rays_vfx.render.visibility`).
@@ -39,7 +41,7 @@ from rays_vfx.render.convolve import (
     rgba_kernel,
 )
 from rays_vfx.render.edges import EdgeSplit, add_far_fragments, split_edges
-from rays_vfx.render.fill import enlarge, pull_push_fill, reduce_area
+from rays_vfx.render.fill import BRIDGE_REACH_PX, bridge_thin_holes, enlarge, pull_push_fill, reduce_area
 from rays_vfx.render.highlights import add_highlights, highlight_share, restore_highlights, take_highlights
 from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, over_held, transmittance
 from rays_vfx.render.layers import extract_interval, interval_boxes, normalise_coverage, over_in_place, split_layer
@@ -258,7 +260,8 @@ def blur_interval(
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
         known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
         fills = known is not None and bool((known < 1).any())
-    if fills:
+    if fills:  # thin holes bridged first, the rest by the pyramid
+        layer, near_share, known = bridge_thin_holes(layer, near_share, known, max(BRIDGE_REACH_PX // factor, 1))
         layer, near_share = pull_push_fill([layer, near_share], known)
     if highlights is not None and factor == 1:  # filled without them: now they blur with the layer
         restore_highlights(layer, highlights)

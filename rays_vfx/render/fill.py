@@ -1,6 +1,7 @@
-"""Hidden-surface fill: a pull-push pyramid (normalised convolution at every scale) extends a layer under the
-nearer layers that hide it, and the area-reduce / bilinear-enlarge pair that moves layers between resolutions.
-The pyramid's steps are single passes compiled with numba, small levels on one thread."""
+"""Hidden-surface fill: thin holes bridged by interpolation across them, a pull-push pyramid (normalised
+convolution at every scale) that extends a layer under the nearer layers that hide it, and the area-reduce /
+bilinear-enlarge pair that moves layers between resolutions. The pyramid's steps are single passes compiled with
+numba, small levels on one thread."""
 
 from __future__ import annotations
 
@@ -120,3 +121,73 @@ def push_level(enlarged: list[np.ndarray], values: list[np.ndarray], known: np.n
     for e, v in zip(enlarged, values, strict=True):
         by_rows(_push_rows, known.shape[0], known.size, e, v, known)
     return enlarged
+
+
+#: Holes up to twice this wide (full-resolution px) are bridged across (:func:`bridge_thin_holes`): on the truth
+#: suite +0.7 dB where a lattice hides a checkered subject, at most −0.1 dB elsewhere; 8 px costs 0.4 dB on a post.
+BRIDGE_REACH_PX = 4
+#: The 4 axes (dy, dx) along which a thin hole is bridged.
+_AXES = np.array([(0, 1), (1, 0), (1, 1), (1, -1)], np.int64)
+
+
+@_jit_serial
+def _bridge_rows(layer, near, known, reach, axes, out_layer, out_near, out_known, row0, row1):  # pragma: no cover
+    height, width = known.shape
+    most = 2 * reach + 1  # steps to a known pixel on either side, the hole at most 2·reach wide
+    for y in range(row0, row1):
+        for x in range(width):
+            out_known[y, x] = known[y, x]
+            if known[y, x] >= _ONE:
+                continue
+            best, best_gap = -1, most + 1
+            best_a, best_b = 0, 0
+            for a in range(axes.shape[0]):
+                dy, dx = axes[a, 0], axes[a, 1]
+                forward = 0
+                for step in range(1, most + 1):
+                    yy, xx = y + step * dy, x + step * dx
+                    if yy < 0 or yy >= height or xx < 0 or xx >= width:
+                        break
+                    if known[yy, xx] >= _ONE:
+                        forward = step if layer[yy, xx, 3] > _ZERO else 0
+                        break
+                if forward == 0:
+                    continue
+                backward = 0
+                for step in range(1, most + 1):
+                    yy, xx = y - step * dy, x - step * dx
+                    if yy < 0 or yy >= height or xx < 0 or xx >= width:
+                        break
+                    if known[yy, xx] >= _ONE:
+                        backward = step if layer[yy, xx, 3] > _ZERO else 0
+                        break
+                if backward == 0:
+                    continue
+                if forward + backward < best_gap:
+                    best, best_gap, best_a, best_b = a, forward + backward, forward, backward
+            if best < 0:
+                continue
+            dy, dx = axes[best, 0], axes[best, 1]
+            ya, xa, yb, xb = y + best_a * dy, x + best_a * dx, y - best_b * dy, x - best_b * dx
+            wa = np.float32(best_b) / np.float32(best_gap)  # the nearer end weighs more
+            wb = _ONE - wa
+            unknown = _ONE - known[y, x]
+            for c in range(layer.shape[2]):
+                out_layer[y, x, c] = layer[y, x, c] + unknown * (wa * layer[ya, xa, c] + wb * layer[yb, xb, c])
+            out_near[y, x] = near[y, x] + unknown * (wa * near[ya, xa] + wb * near[yb, xb])
+            out_known[y, x] = _ONE
+
+
+def bridge_thin_holes(
+    layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, reach_px: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fill the unknown share (1 − ``known``) of pixels in holes at most 2·``reach_px`` wide by interpolating,
+    along the axis (horizontal, vertical or a diagonal) that crosses the hole soonest, between the fully known
+    pixels on its two sides, where the layer is present on both: texture that crosses a thin occluder (a fence
+    bar, a wire) continues behind it instead of being averaged into a ghost of the occluder. A hole at the
+    layer's own silhouette (absent on one side) is left to :func:`pull_push_fill`. Returns (layer, near_share,
+    known) with bridged pixels known."""
+    out_layer, out_near, out_known = layer.copy(), near_share.copy(), np.empty_like(known)
+    by_rows(_bridge_rows, known.shape[0], known.size, layer, near_share, np.ascontiguousarray(known, np.float32),
+            reach_px, _AXES, out_layer, out_near, out_known)  # fmt: skip
+    return out_layer, out_near, out_known
