@@ -24,6 +24,8 @@ Processing"):
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,13 +44,20 @@ from rays_vfx.render.convolve import (
 )
 from rays_vfx.render.edges import EdgeSplit, add_far_fragments, split_edges
 from rays_vfx.render.fill import BRIDGE_REACH_PX, bridge_thin_holes, enlarge, pull_push_fill, reduce_area
-from rays_vfx.render.highlights import add_highlights, highlight_share, restore_highlights, take_highlights
+from rays_vfx.render.highlights import (
+    Highlights,
+    add_highlights,
+    highlight_share,
+    restore_highlights,
+    take_highlights,
+)
 from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, over_held, transmittance
 from rays_vfx.render.layers import extract_interval, interval_boxes, normalise_coverage, over_in_place, split_layer
 from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
 from rays_vfx.render.visibility import (
     MOMENT_GRID_PX,
     MOMENT_MIN_RADIUS_PX,
+    HighlightRays,
     Moments,
     frame_moments,
     layer_moments,
@@ -80,6 +89,8 @@ class RenderSettings:
     max_reduction: int = 8
     #: Composite to first order in the aperture (:mod:`rays_vfx.render.visibility`).
     aperture_moments: bool = True
+    #: Trace HDR highlights' rays through the nearer layers (:class:`~rays_vfx.render.visibility.HighlightRays`).
+    highlight_rays: bool = True
 
     @classmethod
     def naive(cls, *, fill_occluded: bool = True) -> RenderSettings:
@@ -197,6 +208,7 @@ def defocus(
     out = np.zeros((height, width, 4), dtype=np.float32)
     uncovered = np.ones((height, width), np.float32) if holdout is not None else None
     out_moments = frame_moments(height, width, 4) if settings.aperture_moments else None
+    rays = HighlightRays() if settings.highlight_rays and share is not None and holdout is None else None
     empty = True
     for i, window in enumerate(_windows(index, count, margins, settings.crop)):
         if window is None:
@@ -209,8 +221,10 @@ def defocus(
             add_far_fragments(layer, near_share, known, split, far, far_index, far_fraction, i, window)
         pad_to = None if settings.crop else shared_shape
         window_share = None if share is None else np.ascontiguousarray(share[rows, cols])
+        defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start, interval=i,
+                                                             planes=(lo, hi), bank=bank, count=count)  # fmt: skip
         blurred, moments = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to,
-                                         window_share, out_moments is not None)  # fmt: skip
+                                         window_share, out_moments is not None, defer)  # fmt: skip
         held = None if holdout is None else transmittance(holdout, interval_depth_m(bank.diopters, lo, hi), window)
         if out_moments is not None:
             over_moments(blurred, moments, out, out_moments, window, held, uncovered)
@@ -221,6 +235,8 @@ def defocus(
         else:
             over_in_place(blurred, out, window)
         empty = False
+    if rays is not None:
+        rays.scatter(out, index, np.ascontiguousarray(rgba[..., 3]), bank, count)
     if opaque:
         if uncovered is None:
             normalise_coverage(out)
@@ -242,12 +258,14 @@ def blur_interval(
     pad_to: tuple[int, int] | None,
     share: np.ndarray | None = None,
     moments: bool = False,
+    defer: Callable[[Highlights], bool] | None = None,
 ) -> tuple[np.ndarray, Moments | None]:
     """Fill, split and blur one depth interval's layer (H, W, 4): ``near_share`` is the coverage going to the
     near plane (t·A), ``known`` the share of each pixel known for this interval (None: no fill), ``share`` each
     pixel's highlight share (:mod:`rays_vfx.render.highlights`; None: none). Wide kernels run at reduced
-    resolution. Returns the blurred layer at the layer's resolution and, if ``moments`` and the kernels are
-    wider than :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
+    resolution. Highlights of wide kernels go to ``defer`` (it returns whether it takes them) to be traced
+    apart. Returns the blurred layer at the layer's resolution and, if ``moments`` and the kernels are wider than
+    :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
     (:mod:`rays_vfx.render.visibility`; else None)."""
     height, width = layer.shape[:2]
     radius = max(bank.radius_px(lo), bank.radius_px(hi))
@@ -255,7 +273,12 @@ def blur_interval(
     factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
     # HDR highlights are never filled under nearer layers, and never blurred at reduced resolution
     fills = factor == 1 and known is not None and bool((known < 1).any())  # (at reduced resolution: below)
-    highlights = take_highlights(layer, near_share, share) if share is not None and (factor > 1 or fills) else None
+    traced = defer is not None and radius > MOMENT_MIN_RADIUS_PX
+    highlights = None
+    if share is not None and (factor > 1 or fills or traced):
+        highlights = take_highlights(layer, near_share, share)
+    if highlights is not None and traced and defer(highlights):
+        highlights = None
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
         known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)

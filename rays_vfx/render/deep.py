@@ -11,6 +11,8 @@ renders like the equivalent flat image.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from rays_vfx.compiled import _jit_serial, by_rows
@@ -29,7 +31,7 @@ from rays_vfx.render.highlights import highlight_share
 from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, transmittance
 from rays_vfx.render.layers import normalise_coverage
 from rays_vfx.render.planes import assign_intervals, interval_count
-from rays_vfx.render.visibility import frame_moments, under_moments
+from rays_vfx.render.visibility import HighlightRays, frame_moments, under_moments
 
 #: A pixel's samples right behind a surface at most this many intervals nearer are taken as hidden by it (that
 #: surface goes on into their interval beside the pixel); 0: every recorded sample is shown as it is. One interval
@@ -139,6 +141,7 @@ def defocus_deep(
     passing = np.ones((height, width), dtype=np.float32)  # blurred transmittance, for front-to-back compositing
     uncovered = np.ones((height, width), np.float32) if holdout is not None else None
     passing_moments = frame_moments(height, width, 1) if settings.aperture_moments else None
+    rays = HighlightRays() if settings.highlight_rays and settings.highlights and holdout is None else None
     for i in range(count - 1, -1, -1):  # near to far
         first, last = bounds[i], bounds[i + 1]
         if first == last:
@@ -157,8 +160,10 @@ def defocus_deep(
                            rows.start, cols.start)  # fmt: skip
         edges = frame_edges((rows, cols), height, width)
         share = highlight_share(layer) if settings.highlights else None
+        defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start, interval=i,
+                                                             planes=planes[i], bank=bank, count=count)  # fmt: skip
         blurred, moments = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None,
-                                         share, passing_moments is not None)  # fmt: skip
+                                         share, passing_moments is not None, defer)  # fmt: skip
         held = None
         if holdout is not None:
             held = transmittance(holdout, interval_depth_m(bank.diopters, *planes[i]), (rows, cols))
@@ -167,6 +172,8 @@ def defocus_deep(
             nearer_transmittance[rows, cols] *= 1 - layer[..., 3]
         else:
             _under(blurred, layer, out, passing, nearer_transmittance, rows.start, cols.start, held, uncovered)
+    if rays is not None:
+        rays.scatter(out, *_front_surfaces(pixel, index, contribution, height, width), bank, count)
     if passed.max() <= 1e-5:  # the in-focus composite is opaque everywhere
         if uncovered is None:
             normalise_coverage(out)
@@ -229,6 +236,26 @@ def continuing_empty_intervals(bank: DpsfBank) -> int:
     widest = int(np.argmax(steps))
     step_px = bank.radius_px(widest) / steps[widest] if steps[widest] > 0 else 0.0
     return max(1, round(CONTINUING_EMPTY_PX / step_px)) if step_px > 0 else 1
+
+
+@_jit_serial
+def _front_kernel(pixel, index, contribution, front, alpha):  # pragma: no cover - compiled
+    for m in range(pixel.size):
+        p = pixel[m]
+        if index[m] > front[p]:
+            front[p] = index[m]
+            alpha[p] = np.float32(0.0)
+        if index[m] == front[p]:
+            alpha[p] += contribution[m, 3]
+
+
+def _front_surfaces(pixel: np.ndarray, index: np.ndarray, contribution: np.ndarray, height: int, width: int):
+    """(interval (H, W) int32, −1 where none; coverage (H, W)) of each pixel's nearest interval with samples: the
+    surfaces the traced highlights' rays meet."""
+    front = np.full(height * width, -1, np.int32)
+    alpha = np.zeros(height * width, np.float32)
+    _front_kernel(pixel, index.astype(np.int32), contribution, front, alpha)
+    return front.reshape(height, width), np.minimum(alpha, 1).reshape(height, width)
 
 
 @_jit_serial

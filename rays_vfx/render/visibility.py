@@ -24,6 +24,7 @@ makes them, which is at least :data:`MOMENT_MIN_RADIUS_PX`), each pixel reading 
 from __future__ import annotations
 
 from collections.abc import Hashable
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -301,3 +302,80 @@ def under_moments(
 
 _NONE = np.zeros((0, 0, 0), np.float32)
 _NONE_2D = np.zeros((0, 0), np.float32)
+
+
+#: Most ray steps (highlight pixels × kernel taps × nearer intervals) a frame spends tracing its highlights (at
+#: about 1.5 ns a step here); the rest are blurred with their layers.
+HIGHLIGHT_RAY_STEPS = 80_000_000
+
+
+@dataclass
+class HighlightRays:
+    """HDR highlights traced exactly through the nearer layers: each of a highlight's kernel taps is the ray
+    from the light through one point of the aperture, and it reaches its pixel through whatever nearer surfaces
+    that ray meets, unblurred, so an occluder cuts a crisp shadow into the bokeh (a fence bar's across a
+    string light's) where blurring and compositing would dim the whole bokeh a little. A thin-lens ray from a
+    light at pixel q and inverse depth D_h reaching pixel q + o meets inverse depth D at q + o·(1 − (D − D_f)/
+    (D_h − D_f)); the surface there blocks it if it lies at that depth (in that interval). ``steps`` is what is
+    left of :data:`HIGHLIGHT_RAY_STEPS`."""
+
+    steps: int = HIGHLIGHT_RAY_STEPS
+    items: list = field(default_factory=list)
+
+    def defer(self, highlights: Highlights, top: int, left: int, interval: int, planes: tuple[int, int],
+              bank: DpsfBank, count: int) -> bool:  # fmt: skip
+        """Take an interval's ``highlights`` (window at (top, left)) to trace, if the budget allows."""
+        taps = sum(bank.kernels[p].shape[-1] ** 2 for p in planes)
+        work = highlights.pixels.size * taps * max(count - 1 - interval, 1)
+        if work > self.steps:
+            return False
+        self.steps -= work
+        self.items.append((highlights, top, left, interval, planes))
+        return True
+
+    def scatter(self, out: np.ndarray, index: np.ndarray, alpha: np.ndarray, bank: DpsfBank, count: int) -> None:
+        """Add the deferred highlights into ``out`` (H, W, 4), each tap times the transmittance of the nearer
+        surfaces its ray meets: ``index`` (H, W) is each pixel's interval, ``alpha`` (H, W) its coverage."""
+        lo_planes, hi_planes = np.arange(count), np.minimum(np.arange(count) + 1, len(bank.diopters) - 1)
+        middles = 0.5 * (bank.diopters[lo_planes] + bank.diopters[hi_planes])
+        for highlights, top, left, interval, planes in self.items:
+            width = highlights.shape[1]
+            rows = (highlights.pixels // width + top).astype(np.int64)
+            cols = (highlights.pixels % width + left).astype(np.int64)
+            for plane, values in zip(planes, (highlights.far, highlights.near), strict=True):
+                defocus = float(bank.diopters[plane] - bank.focus_diopters)
+                taps = rgba_kernel(bank.kernels[plane])
+                kernel = np.ascontiguousarray(np.broadcast_to(taps, (4, *taps.shape[-2:])), np.float32)
+                nearer = middles[interval + 1 :] - bank.focus_diopters
+                ratios = (nearer / defocus if defocus else np.zeros_like(nearer)).astype(np.float32)
+                _trace(out, rows, cols, values, kernel, ratios, interval + 1, index, alpha)
+
+
+@_jit_serial
+def _trace(out, rows, cols, values, kernel, ratios, first, index, alpha):  # pragma: no cover - compiled
+    height, width = index.shape
+    size = kernel.shape[-1]
+    half = size // 2
+    for n in range(rows.size):
+        for ky in range(size):
+            y_out = rows[n] + ky - half
+            if y_out < 0 or y_out >= height:
+                continue
+            for kx in range(size):
+                x_out = cols[n] + kx - half
+                if x_out < 0 or x_out >= width or kernel[3, ky, kx] <= _ZERO:
+                    continue
+                oy, ox = np.float32(ky - half), np.float32(kx - half)
+                passed = _ONE
+                for j in range(ratios.size):
+                    f = _ONE - ratios[j]
+                    y = int(np.floor(np.float32(rows[n]) + oy * f + np.float32(0.5)))
+                    x = int(np.floor(np.float32(cols[n]) + ox * f + np.float32(0.5)))
+                    if 0 <= y < height and 0 <= x < width and index[y, x] == first + j:
+                        passed *= _ONE - alpha[y, x]
+                        if passed < np.float32(1e-4):
+                            break
+                if passed < np.float32(1e-4):
+                    continue
+                for c in range(4):
+                    out[y_out, x_out, c] += kernel[c, ky, kx] * passed * values[n, c]

@@ -123,3 +123,32 @@ def test_a_blurred_bar_over_an_in_focus_subject_and_a_textured_wall(monkeypatch)
         plain,
         unsigned,
     )  # measured 0.0066, 0.0119, 0.0196
+
+
+def test_a_thin_bar_cuts_a_crisp_shadow_into_a_lights_bokeh():
+    """An HDR light (2×2 px at 60) in a dim wall at 8 m behind a thin dark bar at 1.2 m (3 px, blurred to 20 px):
+    every ray from the light through the part of the lens the bar covers is blocked, so its bokeh shows a dark
+    stripe, with the aperture's edge kept sharp around it. Traced highlights reproduce the stripe (the ray tracer
+    has it at 0.36 of the bokeh's level, blurring and compositing dim the whole bokeh by 10 % instead) and keep
+    the bokeh's edge ramp (10-90 %) within 2 px."""
+    wall = np.zeros((HEIGHT, WIDTH, 4), np.float32)
+    wall[..., :3], wall[..., 3] = 0.05, 1.0
+    wall[30:32, 46:48, :3] = 60.0
+    bar = np.zeros((HEIGHT, WIDTH, 4), np.float32)
+    bar[:, 40:43] = [0.02, 0.02, 0.02, 1.0]
+    layers = [(bar, 1.2), (wall, 8.0)]
+    truth = ray_traced(layers, LENS, WIDTH, 4096)
+    bank = bank_for(np.array([[1.2, 8.0]], np.float32), LENS, width=WIDTH)
+    box = (slice(16, 48), slice(28, 66))
+    errors, stripes = {}, {}
+    for traced in (True, False):
+        out = defocus_deep(deep_layers(layers), bank, RenderSettings(highlight_rays=traced))
+        errors[traced] = float(np.sqrt(((out - truth)[box][..., :3] ** 2).mean()))
+        row = out[31, 30:64, 0]
+        level = np.median(row[row > 0.5])
+        stripes[traced] = row[12:17].min() / level
+        if traced:  # the bokeh's left edge: from 10 % to 90 % of the way up within 2 px
+            rise = (row[:12] - row[0]) / (level - row[0])
+            assert np.argmax(rise > 0.9) - np.argmax(rise > 0.1) <= 2, np.round(rise, 2)
+    assert stripes[True] < 0.6 and stripes[False] > 0.8, stripes  # measured 0.53 against 0.85
+    assert errors[True] < 0.4 * errors[False], errors  # measured 0.020 against 0.072
