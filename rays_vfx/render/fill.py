@@ -131,39 +131,33 @@ _AXES = np.array([(0, 1), (1, 0), (1, 1), (1, -1)], np.int64)
 
 
 @_jit_serial
-def _bridge_rows(layer, near, known, reach, axes, out_layer, out_near, out_known, row0, row1):  # pragma: no cover
+def _steps_to_present(layer, known, y, x, dy, dx, most):  # pragma: no cover - compiled
+    """Steps from (y, x) along (dy, dx) to the first fully known pixel, if the layer is present there (else 0)."""
     height, width = known.shape
+    for step in range(1, most + 1):
+        yy, xx = y + step * dy, x + step * dx
+        if yy < 0 or yy >= height or xx < 0 or xx >= width:
+            return 0
+        if known[yy, xx] >= _ONE:
+            return step if layer[yy, xx, 3] > _ZERO else 0
+    return 0
+
+
+@_jit_serial
+def _bridge_rows(layer, near, known, reach, axes, out_layer, out_near, out_known, row0, row1):  # pragma: no cover
+    width = known.shape[1]
     most = 2 * reach + 1  # steps to a known pixel on either side, the hole at most 2·reach wide
     for y in range(row0, row1):
         for x in range(width):
             out_known[y, x] = known[y, x]
             if known[y, x] >= _ONE:
                 continue
-            best, best_gap = -1, most + 1
-            best_a, best_b = 0, 0
+            best, best_gap, best_a, best_b = -1, most + 1, 0, 0
             for a in range(axes.shape[0]):
                 dy, dx = axes[a, 0], axes[a, 1]
-                forward = 0
-                for step in range(1, most + 1):
-                    yy, xx = y + step * dy, x + step * dx
-                    if yy < 0 or yy >= height or xx < 0 or xx >= width:
-                        break
-                    if known[yy, xx] >= _ONE:
-                        forward = step if layer[yy, xx, 3] > _ZERO else 0
-                        break
-                if forward == 0:
-                    continue
-                backward = 0
-                for step in range(1, most + 1):
-                    yy, xx = y - step * dy, x - step * dx
-                    if yy < 0 or yy >= height or xx < 0 or xx >= width:
-                        break
-                    if known[yy, xx] >= _ONE:
-                        backward = step if layer[yy, xx, 3] > _ZERO else 0
-                        break
-                if backward == 0:
-                    continue
-                if forward + backward < best_gap:
+                forward = _steps_to_present(layer, known, y, x, dy, dx, most)
+                backward = _steps_to_present(layer, known, y, x, -dy, -dx, most) if forward else 0
+                if backward and forward + backward < best_gap:
                     best, best_gap, best_a, best_b = a, forward + backward, forward, backward
             if best < 0:
                 continue

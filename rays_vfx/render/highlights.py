@@ -128,16 +128,23 @@ def _take(layer, near_share, share, pixels, far, near):  # pragma: no cover - co
 
 @_jit_serial
 def _scatter(out, rows, cols, values, kernel):  # pragma: no cover - compiled
+    every_tap = np.ones(kernel.shape[-2:], np.float32)
+    for n in range(rows.size):
+        scatter_weighted(out, rows[n], cols[n], values[n], kernel, every_tap)
+
+
+@_jit_serial
+def scatter_weighted(out, row, col, value, kernel, weight):  # pragma: no cover - compiled
+    """out += kernel · weight · value around (row, col), for a planar (4, k, k) kernel and (k, k) tap weights."""
     height, width = out.shape[:2]
     size = kernel.shape[-1]
     half = size // 2
-    for n in range(rows.size):
-        for ky in range(size):
-            y = rows[n] + ky - half
-            if y < 0 or y >= height:
-                continue
-            for kx in range(size):
-                x = cols[n] + kx - half
-                if 0 <= x < width:
-                    for c in range(4):
-                        out[y, x, c] += kernel[c, ky, kx] * values[n, c]
+    for ky in range(size):
+        y = row + ky - half
+        if y < 0 or y >= height:
+            continue
+        for kx in range(size):
+            x = col + kx - half
+            if 0 <= x < width and weight[ky, kx] > 0:
+                for c in range(4):
+                    out[y, x, c] += kernel[c, ky, kx] * weight[ky, kx] * value[c]

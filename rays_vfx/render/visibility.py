@@ -40,7 +40,7 @@ from rays_vfx.render.convolve import (
     rgba_kernel,
 )
 from rays_vfx.render.fill import enlarge, reduce_area
-from rays_vfx.render.highlights import Highlights, add_highlights
+from rays_vfx.render.highlights import Highlights, add_highlights, scatter_weighted
 from rays_vfx.render.layers import split_layer
 
 #: Layers blurred by kernels up to this radius get no moments (the direct filters' kernels): on the moment grid
@@ -356,26 +356,22 @@ def _trace(out, rows, cols, values, kernel, ratios, first, index, alpha):  # pra
     height, width = index.shape
     size = kernel.shape[-1]
     half = size // 2
+    passed = np.empty((size, size), np.float32)
     for n in range(rows.size):
         for ky in range(size):
-            y_out = rows[n] + ky - half
-            if y_out < 0 or y_out >= height:
-                continue
             for kx in range(size):
-                x_out = cols[n] + kx - half
-                if x_out < 0 or x_out >= width or kernel[3, ky, kx] <= _ZERO:
+                passed[ky, kx] = _ZERO
+                if kernel[3, ky, kx] <= _ZERO:
                     continue
                 oy, ox = np.float32(ky - half), np.float32(kx - half)
-                passed = _ONE
+                through = _ONE
                 for j in range(ratios.size):
                     f = _ONE - ratios[j]
                     y = int(np.floor(np.float32(rows[n]) + oy * f + np.float32(0.5)))
                     x = int(np.floor(np.float32(cols[n]) + ox * f + np.float32(0.5)))
                     if 0 <= y < height and 0 <= x < width and index[y, x] == first + j:
-                        passed *= _ONE - alpha[y, x]
-                        if passed < np.float32(1e-4):
+                        through *= _ONE - alpha[y, x]
+                        if through < np.float32(1e-4):
                             break
-                if passed < np.float32(1e-4):
-                    continue
-                for c in range(4):
-                    out[y_out, x_out, c] += kernel[c, ky, kx] * passed * values[n, c]
+                passed[ky, kx] = through if through >= np.float32(1e-4) else _ZERO
+        scatter_weighted(out, rows[n], cols[n], values[n], kernel, passed)

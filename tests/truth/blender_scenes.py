@@ -113,6 +113,31 @@ SCENES: dict[str, dict] = {
             (-2.5, 19.5, 2.0, 0.1, 40.0),
         ],
     },
+    # a fence far out of focus (55 px blur, 10 px bars) over a sharp checkered subject, string lights behind both
+    # and one just behind the subject's silhouette, a floor receding to the wall; a six-blade aperture at 30°
+    "fence": {
+        "focal_length_mm": 85.0,
+        "f_number": 1.8,
+        "focus_distance_m": 2.5,
+        "blades": 6,
+        "blade_rotation_deg": 30.0,
+        "cards": [
+            ("wall", 12.0, 0.0, 1.0, 40.0, 25.0, "noise"),
+            ("subject", 2.5, 0.08, 1.0, 0.3, 0.36, "checker"),
+        ],
+        "lattice": {
+            "depth_m": 0.7,
+            "x_m": (-0.13, 0.13),
+            "z_m": (0.85, 1.15),
+            "bar_m": 0.006,
+            "pitch_m": 0.032,
+            "rails_z_m": (1.05,),
+            "texture": "paint",
+        },
+        "floor": (0.6, 1.0, 12.0, "noise2"),
+        "highlights": [(x, 9.0, 1.45 + 0.08 * math.sin(2 * x), 0.02, 60.0) for x in (-1.2, -0.8, -0.4, 0.0, 0.4, 0.8)]
+        + [(0.245, 3.0, 1.1, 0.01, 80.0)],
+    },
 }
 
 

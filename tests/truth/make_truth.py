@@ -92,7 +92,7 @@ def pack_rack(raw: Path, out: Path, meta: dict) -> dict:
 
 #: The hard scenes (thin lattice at large blur, HDR lights beside silhouettes, polygonal apertures, a floor at
 #: every depth), rendered at 480×270 and also packed as deep input; the classic two are packed deep too.
-HARD_SCENES = ("lattice", "silhouette")
+HARD_SCENES = ("lattice", "silhouette", "fence")
 HARD_SIZE = (480, 270)
 DEEP_SCENES = ("occluder", "near_focus", *HARD_SCENES)
 
@@ -121,35 +121,38 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=4096)
     parser.add_argument("--out", type=Path, default=DATA, help="where to write (default tests/truth/data)")
     parser.add_argument("--rack-only", action="store_true", help="only (re)make the rack-focus truth")
+    parser.add_argument("--hard-only", help="only (re)make these hard scenes (comma-separated), kept beside the rest")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    hard = args.hard_only.split(",") if args.hard_only else list(HARD_SCENES)
     with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp)
-        scenes = "" if args.rack_only else ",".join(["occluder", "near_focus"])
-        subprocess.run(
-            [args.bpy_python, str(Path(__file__).parent / "blender_scenes.py"), str(raw), "--width",
-             str(args.width), "--height", str(args.height), "--samples", str(args.samples), "--scenes", scenes,
-             "--rack-focus"],
-            check=True,
-        )  # fmt: skip
-        made = json.loads((raw / "blender_scenes.json").read_text())
-        rack = pack_rack(raw, args.out, made.pop("rack"))
+        made, rack = {}, None
+        if not args.hard_only:
+            scenes = "" if args.rack_only else ",".join(["occluder", "near_focus"])
+            _render_scenes(args.bpy_python, raw, (args.width, args.height), args.samples, scenes, rack=True)
+            made = json.loads((raw / "blender_scenes.json").read_text())
+            rack = pack_rack(raw, args.out, made.pop("rack"))
         if not args.rack_only:
-            subprocess.run(
-                [args.bpy_python, str(Path(__file__).parent / "blender_scenes.py"), str(raw), "--width",
-                 str(HARD_SIZE[0]), "--height", str(HARD_SIZE[1]), "--samples", str(args.samples), "--scenes",
-                 ",".join(HARD_SCENES)],
-                check=True,
-            )  # fmt: skip
+            _render_scenes(args.bpy_python, raw, HARD_SIZE, args.samples, ",".join(hard), rack=False)
             made |= json.loads((raw / "blender_scenes.json").read_text())
-            for scene in DEEP_SCENES:
+            for scene in DEEP_SCENES if not args.hard_only else hard:
                 size = HARD_SIZE if scene in HARD_SCENES else (args.width, args.height)
                 pack_deep(args.bpy_python, raw, args.out, scene, size, args.samples)
-        previous = json.loads((args.out / "scenes.json").read_text()) if args.rack_only else {}
-        packed = previous if args.rack_only else {name: pack(raw, args.out, name, meta) for name, meta in made.items()}
-    (args.out / "rack.json").write_text(json.dumps(rack, indent=2) + "\n")
+        kept = args.rack_only or args.hard_only
+        packed = json.loads((args.out / "scenes.json").read_text()) if kept else {}
+        packed |= {name: pack(raw, args.out, name, meta) for name, meta in made.items()}
+    if rack is not None:
+        (args.out / "rack.json").write_text(json.dumps(rack, indent=2) + "\n")
     (args.out / "scenes.json").write_text(json.dumps(packed, indent=2) + "\n")
     print(json.dumps(packed, indent=2))
+
+
+def _render_scenes(bpy_python: str, raw: Path, size: tuple[int, int], samples: int, scenes: str, rack: bool) -> None:
+    """blender_scenes.py for ``scenes`` (comma-separated; and the rack focus) into ``raw``."""
+    command = [bpy_python, str(Path(__file__).parent / "blender_scenes.py"), str(raw), "--width", str(size[0]),
+               "--height", str(size[1]), "--samples", str(samples), "--scenes", scenes]  # fmt: skip
+    subprocess.run(command + (["--rack-focus"] if rack else []), check=True)
 
 
 if __name__ == "__main__":
