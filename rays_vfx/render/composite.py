@@ -59,6 +59,7 @@ from rays_vfx.render.visibility import (
     MOMENT_MIN_RADIUS_PX,
     HighlightRays,
     Moments,
+    Occluders,
     frame_moments,
     layer_moments,
     moment_kernel_sets,
@@ -236,7 +237,7 @@ def defocus(
             over_in_place(blurred, out, window)
         empty = False
     if rays is not None:
-        rays.scatter(out, index, np.ascontiguousarray(rgba[..., 3]), bank, count)
+        rays.scatter(out, Occluders.flat(index, rgba[..., 3]), bank, count)
     if opaque:
         if uncovered is None:
             normalise_coverage(out)
@@ -283,8 +284,9 @@ def blur_interval(
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
         known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
         fills = known is not None and bool((known < 1).any())
-    if fills:  # thin holes bridged first, the rest by the pyramid
-        layer, near_share, known = bridge_thin_holes(layer, near_share, known, max(BRIDGE_REACH_PX // factor, 1))
+    if fills:  # thin holes in sharp layers bridged first, the rest by the pyramid
+        if factor == 1:
+            layer, near_share, known = bridge_thin_holes(layer, near_share, known, BRIDGE_REACH_PX)
         layer, near_share = pull_push_fill([layer, near_share], known)
     if highlights is not None and factor == 1:  # filled without them: now they blur with the layer
         restore_highlights(layer, highlights)

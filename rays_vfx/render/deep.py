@@ -31,7 +31,7 @@ from rays_vfx.render.highlights import highlight_share
 from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, transmittance
 from rays_vfx.render.layers import normalise_coverage
 from rays_vfx.render.planes import assign_intervals, interval_count
-from rays_vfx.render.visibility import HighlightRays, frame_moments, under_moments
+from rays_vfx.render.visibility import HighlightRays, Occluders, frame_moments, under_moments
 
 #: A pixel's samples right behind a surface at most this many intervals nearer are taken as hidden by it (that
 #: surface goes on into their interval beside the pixel); 0: every recorded sample is shown as it is. One interval
@@ -173,7 +173,7 @@ def defocus_deep(
         else:
             _under(blurred, layer, out, passing, nearer_transmittance, rows.start, cols.start, held, uncovered)
     if rays is not None:
-        rays.scatter(out, *_front_surfaces(pixel, index, contribution, height, width), bank, count)
+        rays.scatter(out, _occluders(pixel, index, contribution, height, width), bank, count)
     if passed.max() <= 1e-5:  # the in-focus composite is opaque everywhere
         if uncovered is None:
             normalise_coverage(out)
@@ -239,23 +239,29 @@ def continuing_empty_intervals(bank: DpsfBank) -> int:
 
 
 @_jit_serial
-def _front_kernel(pixel, index, contribution, front, alpha):  # pragma: no cover - compiled
+def _group_kernel(pixel, index, contribution, counts, group_pixel, group_interval, group_alpha):  # noqa: E501  # pragma: no cover
+    groups = 0
     for m in range(pixel.size):
-        p = pixel[m]
-        if index[m] > front[p]:
-            front[p] = index[m]
-            alpha[p] = np.float32(0.0)
-        if index[m] == front[p]:
-            alpha[p] += contribution[m, 3]
+        if m == 0 or pixel[m] != pixel[m - 1] or index[m] != index[m - 1]:
+            group_pixel[groups], group_interval[groups], group_alpha[groups] = pixel[m], index[m], 0.0
+            counts[pixel[m] + 1] += 1
+            groups += 1
+        group_alpha[groups - 1] += contribution[m, 3]
+    return groups
 
 
-def _front_surfaces(pixel: np.ndarray, index: np.ndarray, contribution: np.ndarray, height: int, width: int):
-    """(interval (H, W) int32, −1 where none; coverage (H, W)) of each pixel's nearest interval with samples: the
-    surfaces the traced highlights' rays meet."""
-    front = np.full(height * width, -1, np.int32)
-    alpha = np.zeros(height * width, np.float32)
-    _front_kernel(pixel, index.astype(np.int32), contribution, front, alpha)
-    return front.reshape(height, width), np.minimum(alpha, 1).reshape(height, width)
+def _occluders(pixel: np.ndarray, index: np.ndarray, contribution: np.ndarray, height: int, width: int) -> Occluders:
+    """Every (pixel, interval) group of samples (in interval, then pixel order) with its coverage, by pixel: what
+    traced highlights' rays meet."""
+    n = pixel.size
+    counts = np.zeros(height * width + 1, np.int64)
+    group_pixel, group_interval = np.empty(n, np.int64), np.empty(n, np.int32)
+    group_alpha = np.empty(n, np.float32)
+    groups = _group_kernel(pixel, index.astype(np.int32), contribution, counts, group_pixel, group_interval,
+                           group_alpha)  # fmt: skip
+    by_pixel = np.argsort(group_pixel[:groups], kind="stable")
+    return Occluders((height, width), np.cumsum(counts), group_interval[:groups][by_pixel],
+                     np.minimum(group_alpha[:groups][by_pixel], 1))  # fmt: skip
 
 
 @_jit_serial

@@ -123,9 +123,10 @@ def push_level(enlarged: list[np.ndarray], values: list[np.ndarray], known: np.n
     return enlarged
 
 
-#: Holes up to twice this wide (full-resolution px) are bridged across (:func:`bridge_thin_holes`): on the truth
-#: suite +0.7 dB where a lattice hides a checkered subject, at most −0.1 dB elsewhere; 8 px costs 0.4 dB on a post.
-BRIDGE_REACH_PX = 4
+#: Holes up to twice this wide are bridged across in layers blurred at full resolution (:func:`bridge_thin_holes`):
+#: on the truth suite +0.6 dB where a lattice hides a checkered subject, at most −0.1 dB elsewhere; 6 px costs
+#: 0.5 dB where a sharp post hides a blurred background.
+BRIDGE_REACH_PX = 5
 #: The 4 axes (dy, dx) along which a thin hole is bridged.
 _AXES = np.array([(0, 1), (1, 0), (1, 1), (1, -1)], np.int64)
 

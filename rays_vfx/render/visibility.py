@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Hashable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -333,9 +334,9 @@ class HighlightRays:
         self.items.append((highlights, top, left, interval, planes))
         return True
 
-    def scatter(self, out: np.ndarray, index: np.ndarray, alpha: np.ndarray, bank: DpsfBank, count: int) -> None:
+    def scatter(self, out: np.ndarray, occluders: Occluders, bank: DpsfBank, count: int) -> None:
         """Add the deferred highlights into ``out`` (H, W, 4), each tap times the transmittance of the nearer
-        surfaces its ray meets: ``index`` (H, W) is each pixel's interval, ``alpha`` (H, W) its coverage."""
+        ``occluders`` its ray meets."""
         lo_planes, hi_planes = np.arange(count), np.minimum(np.arange(count) + 1, len(bank.diopters) - 1)
         middles = 0.5 * (bank.diopters[lo_planes] + bank.diopters[hi_planes])
         for highlights, top, left, interval, planes in self.items:
@@ -348,12 +349,28 @@ class HighlightRays:
                 kernel = np.ascontiguousarray(np.broadcast_to(taps, (4, *taps.shape[-2:])), np.float32)
                 nearer = middles[interval + 1 :] - bank.focus_diopters
                 ratios = (nearer / defocus if defocus else np.zeros_like(nearer)).astype(np.float32)
-                _trace(out, rows, cols, values, kernel, ratios, interval + 1, index, alpha)
+                _trace(out, rows, cols, values, kernel, ratios, interval + 1, *occluders)
+
+
+class Occluders(NamedTuple):
+    """What a traced ray can meet: for each pixel of an (H, W) frame (row-major), its surfaces
+    ``interval[starts[p]:starts[p + 1]]`` with their coverage ``alpha`` (one per pixel for a flat frame)."""
+
+    shape: tuple[int, int]
+    starts: np.ndarray
+    interval: np.ndarray
+    alpha: np.ndarray
+
+    @classmethod
+    def flat(cls, index: np.ndarray, alpha: np.ndarray) -> Occluders:
+        """A flat frame's: each pixel's own interval and coverage."""
+        return cls(index.shape, np.arange(index.size + 1, dtype=np.int64), np.ascontiguousarray(index.ravel(),
+                   dtype=np.int32), np.ascontiguousarray(alpha.ravel(), dtype=np.float32))  # fmt: skip
 
 
 @_jit_serial
-def _trace(out, rows, cols, values, kernel, ratios, first, index, alpha):  # pragma: no cover - compiled
-    height, width = index.shape
+def _trace(out, rows, cols, values, kernel, ratios, first, shape, starts, interval, alpha):  # noqa: E501  # pragma: no cover - compiled
+    height, width = shape
     size = kernel.shape[-1]
     half = size // 2
     passed = np.empty((size, size), np.float32)
@@ -369,9 +386,12 @@ def _trace(out, rows, cols, values, kernel, ratios, first, index, alpha):  # pra
                     f = _ONE - ratios[j]
                     y = int(np.floor(np.float32(rows[n]) + oy * f + np.float32(0.5)))
                     x = int(np.floor(np.float32(cols[n]) + ox * f + np.float32(0.5)))
-                    if 0 <= y < height and 0 <= x < width and index[y, x] == first + j:
-                        through *= _ONE - alpha[y, x]
-                        if through < np.float32(1e-4):
-                            break
+                    if 0 <= y < height and 0 <= x < width:
+                        p = y * width + x
+                        for g in range(starts[p], starts[p + 1]):
+                            if interval[g] == first + j:
+                                through *= _ONE - alpha[g]
+                    if through < np.float32(1e-4):
+                        break
                 passed[ky, kx] = through if through >= np.float32(1e-4) else _ZERO
         scatter_weighted(out, rows[n], cols[n], values[n], kernel, passed)

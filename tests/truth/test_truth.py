@@ -20,18 +20,18 @@ from rays_vfx.render.deep import defocus_deep
 
 DATA = Path(__file__).parent / "data"
 SCENES = json.loads((DATA / "scenes.json").read_text())
-#: PSNR floors (dB, overall / edges) per scene and input: measured 2026-12-15 less 1 dB (flat: occluder
-#: 44.2 / 42.3, near_focus 46.8 / 44.1, lattice 38.5 / 37.2, silhouette 43.2 / 37.6; deep: 46.6 / 49.9, 47.2 / 45.0,
-#: 43.6 / 43.8, 46.8 / 41.8). Blender's Defocus on the same flat input: 34.6 / 30.6, 42.0 / 41.2, 24.1 / 22.3,
-#: 33.0 / 27.4.
+#: PSNR floors (dB, overall / edges) per scene and input: measured 2026-12-15 less 1 dB (flat: fence 29.4 / 28.1,
+#: lattice 38.5 / 37.1, near_focus 46.8 / 44.1, occluder 44.2 / 42.3, silhouette 43.2 / 37.6; deep: 45.0 / 43.8,
+#: 44.4 / 45.1, 47.1 / 44.8, 46.6 / 49.9, 46.8 / 41.9). Blender's Defocus on the same flat input: 22.4 / 21.2,
+#: 24.1 / 22.3, 42.0 / 41.2, 34.6 / 30.6, 33.0 / 27.4.
 FLOORS_DB = {
-    "flat": {"occluder": (43.2, 41.3), "near_focus": (45.7, 43.1), "lattice": (37.5, 36.2),
+    "flat": {"fence": (28.4, 27.1), "lattice": (37.5, 36.1), "near_focus": (45.7, 43.1), "occluder": (43.2, 41.3),
              "silhouette": (42.2, 36.6)},
-    "deep": {"occluder": (45.6, 48.9), "near_focus": (46.2, 43.9), "lattice": (42.6, 42.7),
+    "deep": {"fence": (44.0, 42.8), "lattice": (43.4, 44.1), "near_focus": (46.1, 43.8), "occluder": (45.6, 48.9),
              "silhouette": (45.8, 40.8)},
 }  # fmt: skip
 #: How far ahead of Blender's Defocus node rays_vfx must stay on flat input (dB), overall and at edges.
-LEAD_OVER_BLENDER_DB = {"occluder": (3.0, 3.0), "near_focus": (1.0, 1.0), "lattice": (3.0, 3.0),
+LEAD_OVER_BLENDER_DB = {"fence": (3.0, 3.0), "lattice": (3.0, 3.0), "near_focus": (1.0, 1.0), "occluder": (3.0, 3.0),
                         "silhouette": (3.0, 3.0)}  # fmt: skip
 
 
@@ -69,9 +69,10 @@ def _scores(scene: str, kind: str) -> tuple[tuple[float, float], tuple[float, fl
 @pytest.mark.parametrize("kind", ["flat", "deep"])
 @pytest.mark.parametrize("scene", sorted(SCENES))
 def test_against_cycles_truth(scene, kind):
-    """Thin lattice at 46 px blur, HDR lights behind and beside silhouettes, five- and six-blade apertures, floors
-    spanning every depth, a blurred post over fine texture; flat (pinhole + Z) and deep (one sample per object
-    per pixel) input, against Cycles' thin lens."""
+    """Thin lattice at 46 px blur and a fence at 55 px over sharp checkered subjects, string lights behind them,
+    HDR lights behind and beside silhouettes, five- and six-blade apertures, floors spanning every depth, a
+    blurred post over fine texture; flat (pinhole + Z) and deep (one sample per object per pixel) input, against
+    Cycles' thin lens."""
     scores, peer = _scores(scene, kind)
     assert peer == pytest.approx(tuple(SCENES[scene]["blender_defocus_psnr_db"].values()), abs=0.05)
     floors = FLOORS_DB[kind][scene]
