@@ -161,10 +161,12 @@ def frame_edges(region: tuple[slice, slice], height: int, width: int) -> tuple[b
     return (rows.start == 0, rows.stop == height, cols.start == 0, cols.stop == width)
 
 
-def _windows(index: np.ndarray, count: int, margins: list[int], crop: bool) -> list[tuple[slice, slice] | None]:
-    """Per interval: its :func:`window`, the whole frame if not ``crop``, or None if the interval is empty."""
-    height, width = index.shape
-    boxes = interval_boxes(index, count)
+def _windows(
+    boxes: list[tuple[slice, slice] | None], shape: tuple[int, int], margins: list[int], crop: bool
+) -> list[tuple[slice, slice] | None]:
+    """Per interval: the :func:`window` around its box in a ``shape`` frame, the whole frame if not ``crop``, or
+    None if the interval is empty (its box None)."""
+    height, width = shape
     whole = (slice(0, height), slice(0, width))
     return [
         None if box is None else window(box, margin, height, width) if crop else whole
@@ -202,6 +204,7 @@ def defocus(
     planes = bank.diopters
     index, fraction = assign_intervals(diopters, planes)
     count = interval_count(planes)
+    boxes = interval_boxes(index, count)
     bounds = interval_planes(bank)
     reach = bank.max_radius_px
     shared_shape = (next_smooth_size(height + 2 * reach), next_smooth_size(width + 2 * reach))
@@ -209,9 +212,11 @@ def defocus(
     out = np.zeros((height, width, 4), dtype=np.float32)
     uncovered = np.ones((height, width), np.float32) if holdout is not None else None
     out_moments = frame_moments(height, width, 4) if settings.aperture_moments else None
-    rays = HighlightRays() if settings.highlight_rays and share is not None and holdout is None else None
+    rays = None
+    if settings.highlight_rays and share is not None and holdout is None:
+        rays = HighlightRays(Occluders.flat(index, rgba[..., 3], boxes))
     empty = True
-    for i, window in enumerate(_windows(index, count, margins, settings.crop)):
+    for i, window in enumerate(_windows(boxes, (height, width), margins, settings.crop)):
         if window is None:
             continue
         rows, cols = window
@@ -223,7 +228,7 @@ def defocus(
         pad_to = None if settings.crop else shared_shape
         window_share = None if share is None else np.ascontiguousarray(share[rows, cols])
         defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start, interval=i,
-                                                             planes=(lo, hi), bank=bank, count=count)  # fmt: skip
+                                                             planes=(lo, hi), bank=bank)  # fmt: skip
         blurred, moments = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to,
                                          window_share, out_moments is not None, defer)  # fmt: skip
         held = None if holdout is None else transmittance(holdout, interval_depth_m(bank.diopters, lo, hi), window)
@@ -237,7 +242,7 @@ def defocus(
             over_in_place(blurred, out, window)
         empty = False
     if rays is not None:
-        rays.scatter(out, Occluders.flat(index, rgba[..., 3]), bank, count)
+        rays.scatter(out, bank)
     if opaque:
         if uncovered is None:
             normalise_coverage(out)

@@ -141,7 +141,9 @@ def defocus_deep(
     passing = np.ones((height, width), dtype=np.float32)  # blurred transmittance, for front-to-back compositing
     uncovered = np.ones((height, width), np.float32) if holdout is not None else None
     passing_moments = frame_moments(height, width, 1) if settings.aperture_moments else None
-    rays = HighlightRays() if settings.highlight_rays and settings.highlights and holdout is None else None
+    rays = None
+    if settings.highlight_rays and settings.highlights and holdout is None:
+        rays = HighlightRays(_occluders(pixel, index, contribution, height, width, count))
     for i in range(count - 1, -1, -1):  # near to far
         first, last = bounds[i], bounds[i + 1]
         if first == last:
@@ -161,7 +163,7 @@ def defocus_deep(
         edges = frame_edges((rows, cols), height, width)
         share = highlight_share(layer) if settings.highlights else None
         defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start, interval=i,
-                                                             planes=planes[i], bank=bank, count=count)  # fmt: skip
+                                                             planes=planes[i], bank=bank)  # fmt: skip
         blurred, moments = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None,
                                          share, passing_moments is not None, defer)  # fmt: skip
         held = None
@@ -173,7 +175,7 @@ def defocus_deep(
         else:
             _under(blurred, layer, out, passing, nearer_transmittance, rows.start, cols.start, held, uncovered)
     if rays is not None:
-        rays.scatter(out, _occluders(pixel, index, contribution, height, width), bank, count)
+        rays.scatter(out, bank)
     if passed.max() <= 1e-5:  # the in-focus composite is opaque everywhere
         if uncovered is None:
             normalise_coverage(out)
@@ -239,29 +241,35 @@ def continuing_empty_intervals(bank: DpsfBank) -> int:
 
 
 @_jit_serial
-def _group_kernel(pixel, index, contribution, counts, group_pixel, group_interval, group_alpha):  # noqa: E501  # pragma: no cover
+def _group_kernel(pixel, index, contribution, width, counts, group_pixel, group_interval, group_alpha, boxes):  # noqa: E501  # pragma: no cover
     groups = 0
     for m in range(pixel.size):
         if m == 0 or pixel[m] != pixel[m - 1] or index[m] != index[m - 1]:
             group_pixel[groups], group_interval[groups], group_alpha[groups] = pixel[m], index[m], 0.0
             counts[pixel[m] + 1] += 1
             groups += 1
+            y, x, box = pixel[m] // width, pixel[m] % width, boxes[index[m]]
+            if box[1] <= box[0]:
+                box[0], box[1], box[2], box[3] = y, y + 1, x, x + 1
+            else:
+                box[0], box[1] = min(box[0], y), max(box[1], y + 1)
+                box[2], box[3] = min(box[2], x), max(box[3], x + 1)
         group_alpha[groups - 1] += contribution[m, 3]
     return groups
 
 
-def _occluders(pixel: np.ndarray, index: np.ndarray, contribution: np.ndarray, height: int, width: int) -> Occluders:
-    """Every (pixel, interval) group of samples (in interval, then pixel order) with its coverage, by pixel: what
-    traced highlights' rays meet."""
+def _occluders(pixel, index, contribution, height: int, width: int, count: int) -> Occluders:
+    """Every (pixel, interval) group of samples (in interval, then pixel order) with its coverage, by pixel, and
+    each interval's bounding box: what traced highlights' rays meet."""
     n = pixel.size
     counts = np.zeros(height * width + 1, np.int64)
     group_pixel, group_interval = np.empty(n, np.int64), np.empty(n, np.int32)
-    group_alpha = np.empty(n, np.float32)
-    groups = _group_kernel(pixel, index.astype(np.int32), contribution, counts, group_pixel, group_interval,
-                           group_alpha)  # fmt: skip
+    group_alpha, boxes = np.empty(n, np.float32), np.zeros((count, 4), np.int64)
+    groups = _group_kernel(pixel, index.astype(np.int32), contribution, width, counts, group_pixel, group_interval,
+                           group_alpha, boxes)  # fmt: skip
     by_pixel = np.argsort(group_pixel[:groups], kind="stable")
     return Occluders((height, width), np.cumsum(counts), group_interval[:groups][by_pixel],
-                     np.minimum(group_alpha[:groups][by_pixel], 1))  # fmt: skip
+                     np.minimum(group_alpha[:groups][by_pixel], 1), boxes)  # fmt: skip
 
 
 @_jit_serial

@@ -145,13 +145,13 @@ def _steps_to_present(layer, known, y, x, dy, dx, most):  # pragma: no cover - c
 
 
 @_jit_serial
-def _bridge_rows(layer, near, known, reach, axes, out_layer, out_near, out_known, row0, row1):  # pragma: no cover
+def _bridge_rows(layer, near, known, thin, reach, axes, out_layer, out_near, out_known, row0, row1):  # noqa: E501  # pragma: no cover
     width = known.shape[1]
     most = 2 * reach + 1  # steps to a known pixel on either side, the hole at most 2·reach wide
     for y in range(row0, row1):
         for x in range(width):
             out_known[y, x] = known[y, x]
-            if known[y, x] >= _ONE:
+            if not thin[y, x]:
                 continue
             best, best_gap, best_a, best_b = -1, most + 1, 0, 0
             for a in range(axes.shape[0]):
@@ -180,9 +180,15 @@ def bridge_thin_holes(
     along the axis (horizontal, vertical or a diagonal) that crosses the hole soonest, between the fully known
     pixels on its two sides, where the layer is present on both: texture that crosses a thin occluder (a fence
     bar, a wire) continues behind it instead of being averaged into a ghost of the occluder. A hole at the
-    layer's own silhouette (absent on one side) is left to :func:`pull_push_fill`. Returns (layer, near_share,
-    known) with bridged pixels known."""
-    out_layer, out_near, out_known = layer.copy(), near_share.copy(), np.empty_like(known)
+    layer's own silhouette (absent on one side) is left to :func:`pull_push_fill`. ``layer`` and ``near_share``
+    are filled in place (only unknown pixels are written, only known ones read); returns them and the new
+    ``known``, bridged pixels known."""
+    hole = (known < 1).view(np.uint8)
+    square = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * reach_px + 1, 2 * reach_px + 1))
+    thin = cv2.subtract(hole, cv2.morphologyEx(hole, cv2.MORPH_OPEN, square))  # what no such square fits in
+    if not thin.any():
+        return layer, near_share, known
+    out_known = np.empty_like(known)
     by_rows(_bridge_rows, known.shape[0], known.size, layer, near_share, np.ascontiguousarray(known, np.float32),
-            reach_px, _AXES, out_layer, out_near, out_known)  # fmt: skip
-    return out_layer, out_near, out_known
+            thin, reach_px, _AXES, layer, near_share, out_known)  # fmt: skip
+    return layer, near_share, out_known

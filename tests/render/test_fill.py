@@ -23,7 +23,7 @@ def striped_subject_behind_a_bar(bar_px: int):
 def test_texture_continues_behind_a_thin_bar_and_not_past_the_silhouette():
     truth, near, known = striped_subject_behind_a_bar(6)
     hidden = truth * known[..., None]
-    layer, near_out, known_out = bridge_thin_holes(hidden, near * known, known, 4)
+    layer, near_out, known_out = bridge_thin_holes(hidden.copy(), near * known, known, 4)
     bar = (slice(8, 24), slice(18, 24))
     assert np.abs(layer[bar] - truth[bar]).max() < 1e-6  # the stripes go on behind the bar
     assert np.abs(near_out[bar] - near[bar]).max() < 1e-6 and (known_out[bar] == 1).all()
