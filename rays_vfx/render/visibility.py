@@ -56,20 +56,22 @@ Moments = tuple[np.ndarray, np.ndarray]
 
 def moment_kernels(kernel: np.ndarray, sign: float) -> tuple[np.ndarray, np.ndarray]:
     """(K·u′_x, K·u′_y) for a plane's ``kernel`` ((k, k) or (C, k, k), each channel summing to 1) on the ``sign``
-    side of focus (+1 nearer, −1 farther): u′ = sign·C^(−1/2)·x, x the offset from the kernel's centre (px; y
-    down), C = Σ K·x·xᵀ per channel. Zero for a kernel of one pixel (in focus)."""
+    side of focus (+1 nearer, −1 farther): u′ = sign·C^(−1/2)·(x − x̄), x the offset from the kernel's centre (px;
+    y down), x̄ = Σ K·x its centroid (an aperture image's may be off centre), C = Σ K·(x − x̄)(x − x̄)ᵀ, per
+    channel. Zero for a kernel of one pixel (in focus)."""
     planar = kernel.reshape(-1, *kernel.shape[-2:]).astype(np.float64)
     half = kernel.shape[-1] // 2
     y, x = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
     out = np.zeros((2, *planar.shape))
     for c, k in enumerate(planar):
-        cxx, cxy, cyy = (k * x * x).sum(), (k * x * y).sum(), (k * y * y).sum()
+        dx, dy = x - (k * x).sum(), y - (k * y).sum()
+        cxx, cxy, cyy = (k * dx * dx).sum(), (k * dx * dy).sum(), (k * dy * dy).sum()
         values, vectors = np.linalg.eigh(np.array([[cxx, cxy], [cxy, cyy]]))
         if values.min() <= 1e-6:
             continue
         whiten = sign * (vectors / np.sqrt(values)) @ vectors.T  # C^(−1/2), signed
-        out[0, c] = k * (whiten[0, 0] * x + whiten[0, 1] * y)
-        out[1, c] = k * (whiten[1, 0] * x + whiten[1, 1] * y)
+        out[0, c] = k * (whiten[0, 0] * dx + whiten[0, 1] * dy)
+        out[1, c] = k * (whiten[1, 0] * dx + whiten[1, 1] * dy)
     shape = kernel.shape
     return out[0].reshape(shape).astype(np.float32), out[1].reshape(shape).astype(np.float32)
 

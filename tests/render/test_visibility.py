@@ -69,11 +69,14 @@ def rms_against_ray_tracing(layers, moments: bool, margin: int = 20) -> float:
 
 
 def test_moment_kernels_whiten_the_aperture_and_turn_with_the_side_of_focus():
-    for kernel in (aperture_kernel(23.0), aperture_kernel(23.0, blades=6)):
+    disc = aperture_kernel(23.0)
+    off_centre = np.roll(np.pad(disc, 3), 3, axis=1)  # an aperture image's centroid need not be the centre
+    for kernel in (disc, aperture_kernel(23.0, blades=6), off_centre):
         half = kernel.shape[0] // 2
         y, x = np.mgrid[-half : half + 1, -half : half + 1]
+        x, y = x - (kernel * x).sum(), y - (kernel * y).sum()
         mx, my = visibility.moment_kernels(kernel, +1.0)
-        # first moments of the whitened aperture coordinate: E[u'] = 0, E[u' u'^T] = I
+        # the whitened aperture coordinate: E[u'] = 0, E[u' u'^T] = I
         cxx, cyy = (kernel * x * x).sum(), (kernel * y * y).sum()
         assert abs(mx.sum()) < 1e-6 and abs(my.sum()) < 1e-6
         assert (mx * x).sum() == pytest.approx(np.sqrt(cxx), rel=1e-4)
