@@ -60,6 +60,7 @@ from rays_vfx.render.visibility import (
     HighlightRays,
     Moments,
     Occluders,
+    attenuate_moments,
     frame_moments,
     layer_moments,
     moment_kernel_sets,
@@ -232,9 +233,13 @@ def defocus(
         blurred, moments = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to,
                                          window_share, out_moments is not None, defer)  # fmt: skip
         held = None if holdout is None else transmittance(holdout, interval_depth_m(bank.diopters, lo, hi), window)
-        if out_moments is not None:
+        if out_moments is not None and moments is not None:
             over_moments(blurred, moments, out, out_moments, window, held, uncovered)
-        elif held is not None:
+            empty = False
+            continue
+        if out_moments is not None:  # a layer the same for every ray: plain "over", the moments behind it dimmed
+            attenuate_moments(out_moments, blurred[..., 3], window)
+        if held is not None:
             over_held(blurred, held, out, uncovered, window, first=empty)
         elif empty:  # nothing behind yet: the first layer is the result so far
             out[rows, cols] = blurred

@@ -31,7 +31,7 @@ from rays_vfx.render.highlights import highlight_share
 from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, transmittance
 from rays_vfx.render.layers import normalise_coverage
 from rays_vfx.render.planes import assign_intervals, interval_count
-from rays_vfx.render.visibility import HighlightRays, Occluders, frame_moments, under_moments
+from rays_vfx.render.visibility import HighlightRays, Occluders, attenuate_moments, frame_moments, under_moments
 
 #: A pixel's samples right behind a surface at most this many intervals nearer are taken as hidden by it (that
 #: surface goes on into their interval beside the pixel); 0: every recorded sample is shown as it is. One interval
@@ -169,11 +169,13 @@ def defocus_deep(
         held = None
         if holdout is not None:
             held = transmittance(holdout, interval_depth_m(bank.diopters, *planes[i]), (rows, cols))
-        if passing_moments is not None:
+        if moments is not None:
             under_moments(blurred, moments, out, passing, passing_moments, (rows, cols), held, uncovered)
             nearer_transmittance[rows, cols] *= 1 - layer[..., 3]
-        else:
-            _under(blurred, layer, out, passing, nearer_transmittance, rows.start, cols.start, held, uncovered)
+            continue
+        if passing_moments is not None:  # a layer the same for every ray: the transmittance's moments dimmed
+            attenuate_moments(passing_moments, blurred[..., 3], (rows, cols))
+        _under(blurred, layer, out, passing, nearer_transmittance, rows.start, cols.start, held, uncovered)
     if rays is not None:
         rays.scatter(out, bank)
     if passed.max() <= 1e-5:  # the in-focus composite is opaque everywhere

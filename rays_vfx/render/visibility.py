@@ -36,13 +36,11 @@ from rays_vfx.render.convolve import (
     Edges,
     SpectrumCache,
     convolve_direct,
-    convolve_fft_sets,
     reduced_kernel,
     rgba_kernel,
 )
 from rays_vfx.render.fill import enlarge, reduce_area
 from rays_vfx.render.highlights import Highlights, add_highlights, scatter_weighted
-from rays_vfx.render.layers import split_layer
 
 #: Layers blurred by kernels up to this radius get no moments (the direct filters' kernels): on the moment grid
 #: they are too coarse to help (down to 2 px they cost up to 1.3 dB on the truth suite).
@@ -128,16 +126,13 @@ def layer_moments(
     taken out of the layer, at full resolution)."""
     grid = MOMENT_GRID_PX
     coarse = max(factor, grid)
-    if blurred is None:
+    if blurred is None:  # a narrow interval: both planes' moment kernels blended by its mean share of each
         if coarse > factor:
             layer = reduce_area(layer, coarse // factor, edges)
             near_share = reduce_area(near_share, coarse // factor, edges)
-        layers = [layer] if lo == hi else list(split_layer(layer, near_share))
-        kernel_sets, key_sets = moment_kernel_sets(bank, (lo, hi)[: len(layers)], coarse, cache)
-        if max(k.shape[-1] for k in kernel_sets[0]) // 2 <= DIRECT_MAX_RADIUS_PX:
-            blurred = [convolve_direct(layers, kernels, edges) for kernels in kernel_sets]
-        else:
-            blurred = convolve_fft_sets(layers, kernel_sets, key_sets, edges, cache)
+        share = float(near_share.sum() / max(float(layer[..., 3].sum()), 1e-6))
+        kernel_sets, _ = moment_kernel_sets(bank, (lo, hi), coarse, cache)
+        blurred = [convolve_direct([layer], [_blend(*kernels, share)], edges) for kernels in kernel_sets]
     on_grid = grid_shape(*shape)
     moments = [enlarge(m, coarse // grid, on_grid) if coarse > grid else m for m in blurred]
     if highlights is not None:
@@ -148,6 +143,17 @@ def layer_moments(
         for kernels, keys, m in zip(*moment_kernel_sets(bank, (lo, hi), grid, cache), moments, strict=True):
             add_highlights(m, gridded, kernels, keys, edges, cache)
     return moments[0], moments[1]
+
+
+def _blend(far: np.ndarray, near: np.ndarray, share: float) -> np.ndarray:
+    """(1 − share)·far + share·near for centred kernels of odd sizes, the smaller padded with zeros."""
+    size = max(far.shape[-1], near.shape[-1])
+
+    def padded(kernel: np.ndarray) -> np.ndarray:
+        grow = (size - kernel.shape[-1]) // 2
+        return np.pad(kernel, [(0, 0)] * (kernel.ndim - 2) + [(grow, grow), (grow, grow)])
+
+    return ((1 - share) * padded(far) + share * padded(near)).astype(np.float32)
 
 
 def frame_moments(height: int, width: int, channels: int) -> Moments:
@@ -301,6 +307,20 @@ def under_moments(
     by_rows(_under_pixels, cells[0], pixels, layer, lx, ly, out, transmit, *transmit_moments, held, uncovered, sums,
             rows.start, cols.start)  # fmt: skip
     by_rows(_under_grid, cells[0], cells[0] * cells[1], lx, ly, *transmit_moments, sums, rows.start, cols.start)
+
+
+def attenuate_moments(moments: Moments, alpha: np.ndarray, region: tuple[slice, slice]) -> None:
+    """The moments on the grid under ``region`` ·= 1 − ``alpha`` (the region's coverage, averaged over each grid
+    cell), in place: what compositing a layer without moments over or in front of them leaves of them."""
+    rows, cols = region
+    grid = MOMENT_GRID_PX
+    # a window ends off the grid only at the frame's bottom and right edges: their edge is repeated there
+    coverage = reduce_area(np.ascontiguousarray(alpha, dtype=np.float32), grid, (False, True, False, True))
+    cells = (slice(rows.start // grid, rows.start // grid + coverage.shape[0]),
+             slice(cols.start // grid, cols.start // grid + coverage.shape[1]))  # fmt: skip
+    passing = 1 - coverage
+    for m in moments:
+        m[cells] *= passing[..., None] if m.ndim == 3 else passing
 
 
 _NONE = np.zeros((0, 0, 0), np.float32)
