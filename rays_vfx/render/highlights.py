@@ -1,10 +1,13 @@
-"""HDR highlights, blurred apart: the share of each bright pixel's light above :data:`HIGHLIGHT_LEVEL` × its
-coverage is kept out of the hidden-surface fill (which would spread it under nearer layers: a glow the truth
-does not have) and out of the reduced-resolution path (which softens a bokeh's edge), and blurred on its own at
-full resolution with the same kernels.
+"""HDR highlights, blurred apart: the colour of each bright pixel is kept out of the hidden-surface fill (which
+would spread it under nearer layers: a glow the truth does not have) and out of the reduced-resolution path
+(which softens a bokeh's edge), and blurred on its own at full resolution with the same kernels. Its coverage
+stays in its layer, so it still hides what lies behind it. All of its colour is taken, not only what exceeds
+the threshold: the rest, blurred softer, showed as a faint ring around each bokeh (0.3 % of a light's energy
+beyond its disc).
 
-The share is one number per pixel, decided by the beauty: the same fraction of every channel is taken, so AOVs
-blurred with the beauty's share stay the beauty's linear companions (a diffuse pass half the beauty stays half).
+The share taken is one number per pixel (1 for a highlight, else 0), decided by the beauty: the same fraction of
+every channel is taken, so AOVs blurred with the beauty's share stay the beauty's linear companions (a diffuse
+pass half the beauty stays half).
 """
 
 from __future__ import annotations
@@ -16,8 +19,8 @@ import numpy as np
 from rays_vfx.compiled import EPS, _jit_serial
 from rays_vfx.render.convolve import Edges, SpectrumCache, convolve_fft
 
-#: Premultiplied colour above this (scene-linear) × coverage is a highlight's; a pixel is a highlight where its
-#: brightest channel exceeds that by as much again.
+#: A pixel is a highlight where its brightest premultiplied channel exceeds this (scene-linear) × (its coverage
+#: + 1).
 HIGHLIGHT_LEVEL = 1.0
 #: Highlights are scattered kernel by kernel while (pixels × kernel area) is below this many times the window's
 #: pixels (a few lights); past it, one full-resolution FFT is cheaper.
@@ -25,8 +28,8 @@ SCATTER_MAX_WORK = 64
 
 
 def highlight_share(rgba: np.ndarray) -> np.ndarray | None:
-    """Per pixel of premultiplied ``rgba`` (H, W, 4), the fraction of its colour that is highlight: the share
-    above :data:`HIGHLIGHT_LEVEL` × alpha of its brightest channel (0 elsewhere); None where nothing is that
+    """Per pixel of premultiplied ``rgba`` (H, W, 4), the fraction of its colour blurred apart as highlight: 1
+    where its brightest channel exceeds :data:`HIGHLIGHT_LEVEL` × (alpha + 1), else 0; None where nothing is that
     bright."""
     share = np.empty(rgba.shape[:2], np.float32)
     count = _share(np.ascontiguousarray(rgba, dtype=np.float32), np.float32(HIGHLIGHT_LEVEL), share)
@@ -89,7 +92,7 @@ def _share(rgba, level, share):  # pragma: no cover - compiled
             brightest = max(rgba[y, x, 0], rgba[y, x, 1], rgba[y, x, 2])
             keep = level * rgba[y, x, 3]
             if brightest > keep + level:
-                share[y, x] = np.float32(1) - keep / brightest
+                share[y, x] = np.float32(1)
                 count += 1
             else:
                 share[y, x] = 0

@@ -39,7 +39,7 @@ def level(request, monkeypatch):
 
 def test_bokeh_edge_stays_sharp_through_the_reduced_path(level):
     """The hexagon's edge ramp (10 → 90 % of the plateau, across a flat side) spans at most 2 px, as the
-    full-resolution kernel's does, and at most 0.5 % of the light lies over 1 px outside the kernel's support."""
+    full-resolution kernel's does, and at most 0.1 % of the light lies over 1 px outside the kernel's support."""
     rgba, depth = _light_scene()
     bank = _bank(depth)
     kernel = bank.kernels[0]
@@ -55,7 +55,7 @@ def test_bokeh_edge_stays_sharp_through_the_reduced_path(level):
     support[80 - half - 1 : 80 + half + 2, 96 - half - 1 : 96 + half + 2] = grown
     outside = out[~support].clip(0).sum() / out.clip(0).sum()
     if level == "highlights apart":
-        assert ramp <= 2 and outside < 5e-3, (ramp, outside)
+        assert ramp <= 2 and outside < 1e-3, (ramp, outside)  # measured 3e-4
     else:  # the test can fail: the reduced path alone softens the edge
         assert ramp > 2 or outside >= 5e-3
 
