@@ -195,6 +195,8 @@ def defocus(
         split = frame_edge_split(rgba, depth_m, bank)
     if not settings.split_edges:
         split = None
+    if split is not None and share is not None:
+        share = split.with_far_highlights(share)
     if split is not None:  # each edge pixel: its near fragment in place, its far one added to its own interval
         near, far = split.fragments(rgba)
         rgba, depth_m = rgba.copy(), depth_m.copy()

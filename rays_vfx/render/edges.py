@@ -51,6 +51,15 @@ class EdgeSplit:
     near_sharper: np.ndarray
     shape: tuple[int, int]
 
+    def with_far_highlights(self, share: np.ndarray) -> np.ndarray:
+        """The highlight ``share`` (H, W) with the edge pixels whose far side holds a highlight taken too: their
+        far fragment has that side's colour (a light beside a silhouette), which must not be filled or blurred
+        softer (:mod:`rays_vfx.render.highlights`)."""
+        far_side = (_neighbours(share[..., None], self.pixels)[..., 0] * self.far).max(axis=1)
+        out = share.copy()
+        out.reshape(-1)[self.pixels] = np.maximum(share.reshape(-1)[self.pixels], far_side)
+        return out
+
     def fragments(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(near, far) fragments (N, C) of ``image`` (H, W, C) at the edge pixels, by this split's geometry."""
         centre = image.reshape(-1, image.shape[-1])[self.pixels]

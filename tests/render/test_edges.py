@@ -79,3 +79,22 @@ def test_texture_without_a_depth_edge_is_never_split():
     rgba = np.concatenate([rng.random((H, W, 3)), np.ones((H, W, 1))], -1).astype(np.float32)
     depth = np.broadcast_to(np.linspace(2.0, 2.4, H, dtype=np.float32)[:, None], (H, W)).copy()
     assert split_edges(rgba, depth, 0.03, 0.5) is None
+
+
+def test_an_edge_pixel_beside_a_light_has_its_far_fragment_blurred_as_a_highlight():
+    """A card's anti-aliased edge over an HDR light: the mixed pixel's far fragment has the light's colour, so it
+    is taken as highlight (kept out of the fill and the reduced path) although the mixed pixel itself is not
+    bright enough to be one; pixels with no light on their far side keep their share."""
+    from rays_vfx.render.highlights import highlight_share
+
+    rgba, depth = _edge_frame(0.9, 2.0)
+    light = np.array([10.0, 9.0, 8.0, 1.0], np.float32)
+    rgba[20:30, 41:] = light
+    rgba[20:30, 40] = 0.9 * CARD + 0.1 * light  # brightest channel 1.81: below the highlight threshold, 2
+    share = highlight_share(rgba)
+    assert share[25, 40] == 0 and share[25, 41] == 1
+    split = split_edges(rgba, depth, 0.03, 0.5)
+    widened = split.with_far_highlights(share)
+    assert (widened[20:30, 40] == 1).all()
+    assert (widened[:15, 40] == 0).all() and (widened[40:, 40] == 0).all()  # their far side is the plain wall
+    assert (widened >= share).all() and np.array_equal(widened[:, 42:], share[:, 42:])
