@@ -91,7 +91,8 @@ class RenderSettings:
     max_reduction: int = 8
     #: Composite to first order in the aperture (:mod:`rays_vfx.render.visibility`).
     aperture_moments: bool = True
-    #: Trace HDR highlights' rays through the nearer layers (:class:`~rays_vfx.render.visibility.HighlightRays`).
+    #: Trace HDR highlights' rays through the nearer layers (:class:`~rays_vfx.render.visibility.HighlightRays`;
+    #: not with a holdout, whose highlights blur with their layers).
     highlight_rays: bool = True
 
     @classmethod
