@@ -19,6 +19,9 @@ approximation of the same order.
 
 Means stay per pixel; moments live on a grid of :data:`MOMENT_GRID_PX` (they vary as slowly as the blur that
 makes them, which is at least :data:`MOMENT_MIN_RADIUS_PX`), each pixel reading its cell's.
+
+HDR highlights, where first order is least enough (a thin bar across a light's bokeh blocks the middle of the
+lens, not one side), are traced ray by ray instead (:class:`HighlightRays`).
 """
 
 from __future__ import annotations
