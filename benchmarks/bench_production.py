@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
+from production_shot import add_shot_arguments, shot_arguments  # (beside this file)
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests" / "truth"))
@@ -116,26 +117,13 @@ def _marginal(source: str, usd: Path, work: Path, frames: int, suffix: str, repe
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--bpy-python", required=True, help="a Python with bpy==5.0.1")
-    parser.add_argument("--scene", default="silhouette")
-    parser.add_argument("--width", type=int, default=1920)
-    parser.add_argument("--height", type=int, default=1080)
-    parser.add_argument("--frames", type=int, default=8)
-    parser.add_argument("--near-m", type=float, default=3.0)
-    parser.add_argument("--far-m", type=float, default=5.0)
-    parser.add_argument("--focal-length-mm", type=float)
-    parser.add_argument("--f-number", type=float)
-    parser.add_argument("--blender-frames", type=int, default=3)
+    add_shot_arguments(parser)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-deep", action="store_true", help="skip the deep sequence")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         work, raw = Path(tmp), Path(tmp) / "raw"
-        lens = [f"--{name}" for name in ("focal-length-mm", "f-number") if getattr(args, name.replace("-", "_"))]
-        values = [str(getattr(args, flag[2:].replace("-", "_"))) for flag in lens]
-        blender = [args.bpy_python, str(HERE / "blender_production.py"), str(raw), "--scene", args.scene,
-                   "--width", str(args.width), "--height", str(args.height), "--frames", str(args.frames),
-                   "--near-m", str(args.near_m), "--far-m", str(args.far_m), "--blender-frames",
-                   str(args.blender_frames), *[x for pair in zip(lens, values, strict=True) for x in pair]]  # fmt: skip
+        blender = [args.bpy_python, str(HERE / "blender_production.py"), str(raw), *shot_arguments(args)]
         subprocess.run(blender + ([] if args.no_deep else ["--objects"]), check=True, capture_output=True)
         meta = json.loads((raw / "production.json").read_text())
         _multilayer(raw, work / "frame.exr")

@@ -24,23 +24,18 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "truth"))
 
 import blender_scenes as bs  # noqa: E402  (needs the path above)
+from production_shot import add_shot_arguments  # noqa: E402  (beside this file)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("outdir", type=Path)
-    parser.add_argument("--scene", default="silhouette", choices=sorted(bs.SCENES))
-    parser.add_argument("--width", type=int, default=1920)
-    parser.add_argument("--height", type=int, default=1080)
-    parser.add_argument("--frames", type=int, default=8)
-    parser.add_argument("--near-m", type=float, default=3.0)
-    parser.add_argument("--far-m", type=float, default=5.0)
-    parser.add_argument("--focal-length-mm", type=float)
-    parser.add_argument("--f-number", type=float)
+    add_shot_arguments(parser)
     parser.add_argument("--samples", type=int, default=16, help="pinhole samples (timing only needs the pixels)")
     parser.add_argument("--objects", action="store_true", help="also each object alone, for the deep frame")
-    parser.add_argument("--blender-frames", type=int, default=3, help="frames of the pull Defocus is timed on")
     args = parser.parse_args()
+    if args.scene not in bs.SCENES:
+        parser.error(f"--scene: one of {', '.join(sorted(bs.SCENES))}")
     args.outdir.mkdir(parents=True, exist_ok=True)
     spec = dict(bs.SCENES[args.scene])
     spec |= {"focal_length_mm": args.focal_length_mm or spec["focal_length_mm"]}

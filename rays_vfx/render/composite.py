@@ -218,7 +218,7 @@ def defocus(
     out_moments = frame_moments(height, width, 4) if settings.aperture_moments else None
     rays = None
     if settings.highlight_rays and share is not None and holdout is None:
-        rays = HighlightRays(Occluders.flat(index, rgba[..., 3], boxes))
+        rays = HighlightRays(functools.partial(Occluders.flat, index, rgba[..., 3], boxes))
     empty = True
     for i, window in enumerate(_windows(boxes, (height, width), margins, settings.crop)):
         if window is None:

@@ -143,7 +143,7 @@ def defocus_deep(
     passing_moments = frame_moments(height, width, 1) if settings.aperture_moments else None
     rays = None
     if settings.highlight_rays and settings.highlights and holdout is None:
-        rays = HighlightRays(_occluders(pixel, index, contribution, height, width, count))
+        rays = HighlightRays(functools.partial(_occluders, pixel, index, contribution, height, width, count))
     for i in range(count - 1, -1, -1):  # near to far
         first, last = bounds[i], bounds[i + 1]
         if first == last:

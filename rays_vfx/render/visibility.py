@@ -26,7 +26,8 @@ lens, not one side), are traced ray by ray instead (:class:`HighlightRays`).
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+import functools
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -169,22 +170,18 @@ def frame_moments(height: int, width: int, channels: int) -> Moments:
 def _over_pixels(front, fx, fy, back, gx, gy, held, uncovered, sums, top, left, row0, row1):  # noqa: E501  # pragma: no cover
     height, width = front.shape[:2]
     grid = MOMENT_GRID_PX
-    moments, scaled = fx.shape[0] > 0, held.shape[0] > 0
+    scaled = held.shape[0] > 0
     g_top, g_left = top // grid, left // grid
     for cy in range(row0, row1):
         for y in range(cy * grid, min(cy * grid + grid, height)):
             for x in range(width):
                 cx = x // grid
-                a = front[y, x, 3]
-                ax = fx[cy, cx, 3] if moments else _ZERO
-                ay = fy[cy, cx, 3] if moments else _ZERO
+                a, ax, ay = front[y, x, 3], fx[cy, cx, 3], fy[cy, cx, 3]
                 keep = held[y, x] if scaled else _ONE
                 for c in range(4):
                     m = back[top + y, left + x, c]
-                    seen = keep * front[y, x, c] + (_ONE - a) * m
-                    if moments:
-                        seen -= ax * gx[g_top + cy, g_left + cx, c] + ay * gy[g_top + cy, g_left + cx, c]
-                    back[top + y, left + x, c] = seen
+                    correction = ax * gx[g_top + cy, g_left + cx, c] + ay * gy[g_top + cy, g_left + cx, c]
+                    back[top + y, left + x, c] = keep * front[y, x, c] + (_ONE - a) * m - correction
                     sums[cy, cx, c] += m
                 sums[cy, cx, 4] += a
                 sums[cy, cx, 5] += keep
@@ -195,29 +192,23 @@ def _over_pixels(front, fx, fy, back, gx, gy, held, uncovered, sums, top, left, 
 
 @_jit_serial
 def _over_grid(fx, fy, gx, gy, sums, top, left, row0, row1):  # pragma: no cover - compiled
-    moments = fx.shape[0] > 0
     g_top, g_left = top // MOMENT_GRID_PX, left // MOMENT_GRID_PX
     for cy in range(row0, row1):
         for cx in range(sums.shape[1]):
             inverse = _ONE / sums[cy, cx, 6]
             transmit = _ONE - sums[cy, cx, 4] * inverse
             keep = sums[cy, cx, 5] * inverse
-            ax = fx[cy, cx, 3] if moments else _ZERO
-            ay = fy[cy, cx, 3] if moments else _ZERO
+            ax, ay = fx[cy, cx, 3], fy[cy, cx, 3]
             y, x = g_top + cy, g_left + cx
             for c in range(4):
                 m = sums[cy, cx, c] * inverse
-                if moments:
-                    gx[y, x, c] = keep * fx[cy, cx, c] + transmit * gx[y, x, c] - m * ax
-                    gy[y, x, c] = keep * fy[cy, cx, c] + transmit * gy[y, x, c] - m * ay
-                else:
-                    gx[y, x, c] = transmit * gx[y, x, c]
-                    gy[y, x, c] = transmit * gy[y, x, c]
+                gx[y, x, c] = keep * fx[cy, cx, c] + transmit * gx[y, x, c] - m * ax
+                gy[y, x, c] = keep * fy[cy, cx, c] + transmit * gy[y, x, c] - m * ay
 
 
 def over_moments(
     front: np.ndarray,
-    front_moments: Moments | None,
+    front_moments: Moments,
     back: np.ndarray,
     back_moments: Moments,
     region: tuple[slice, slice],
@@ -225,46 +216,39 @@ def over_moments(
     uncovered: np.ndarray | None = None,
 ) -> None:
     """back ← front over back within ``region``, to first order in the aperture, in place: premultiplied RGBA
-    means (``back`` the whole frame's, ``front`` the region's) with their moments on the moment grid (``front``'s
-    None: none, a layer the same for every ray). ``held`` (a holdout's transmittance over the region) scales
-    what the front layer brings, and ``uncovered`` (H, W) ·= 1 − front.a, as
-    :func:`rays_vfx.render.holdout.over_held` does. Means are updated per pixel with the moments interpolated
-    there, moments per grid cell from the cell's mean coverage and colour."""
+    means (``back`` the whole frame's, ``front`` the region's) with their moments on the moment grid (a layer
+    without moments goes by plain "over" and :func:`attenuate_moments`). ``held`` (a holdout's transmittance
+    over the region) scales what the front layer brings, and ``uncovered`` (H, W) ·= 1 − front.a, as
+    :func:`rays_vfx.render.holdout.over_held` does. Means are updated per pixel with their cell's moments,
+    moments per grid cell from the cell's mean coverage and colour."""
     rows, cols = region
     cells = grid_shape(*front.shape[:2])
-    fx, fy = front_moments if front_moments is not None else (_NONE, _NONE)
     held, uncovered = (_NONE_2D, _NONE_2D) if held is None else (held, uncovered)
     sums = np.zeros((*cells, 7), np.float32)
     pixels = front.shape[0] * front.shape[1]
-    by_rows(_over_pixels, cells[0], pixels, front, fx, fy, back, *back_moments, held, uncovered, sums, rows.start,
-            cols.start)  # fmt: skip
-    by_rows(_over_grid, cells[0], cells[0] * cells[1], fx, fy, *back_moments, sums, rows.start, cols.start)
+    by_rows(_over_pixels, cells[0], pixels, front, *front_moments, back, *back_moments, held, uncovered, sums,
+            rows.start, cols.start)  # fmt: skip
+    by_rows(_over_grid, cells[0], cells[0] * cells[1], *front_moments, *back_moments, sums, rows.start, cols.start)
 
 
 @_jit_serial
 def _under_pixels(layer, lx, ly, out, transmit, tx, ty, held, uncovered, sums, top, left, row0, row1):  # noqa: E501  # pragma: no cover
     height, width = layer.shape[:2]
     grid = MOMENT_GRID_PX
-    moments, scaled = lx.shape[0] > 0, held.shape[0] > 0
+    scaled = held.shape[0] > 0
     g_top, g_left = top // grid, left // grid
     for cy in range(row0, row1):
         for y in range(cy * grid, min(cy * grid + grid, height)):
             for x in range(width):
                 cx = x // grid
                 t = transmit[top + y, left + x]
+                tmx, tmy = tx[g_top + cy, g_left + cx], ty[g_top + cy, g_left + cx]
                 keep = held[y, x] if scaled else _ONE
                 a = layer[y, x, 3]
-                passed = t * (_ONE - a)
-                if moments:
-                    tmx, tmy = tx[g_top + cy, g_left + cx], ty[g_top + cy, g_left + cx]
-                    for c in range(4):
-                        seen = t * layer[y, x, c] + tmx * lx[cy, cx, c] + tmy * ly[cy, cx, c]
-                        out[top + y, left + x, c] += keep * seen
-                    passed -= tmx * lx[cy, cx, 3] + tmy * ly[cy, cx, 3]
-                else:
-                    for c in range(4):
-                        out[top + y, left + x, c] += keep * t * layer[y, x, c]
-                transmit[top + y, left + x] = passed
+                for c in range(4):
+                    seen = t * layer[y, x, c] + tmx * lx[cy, cx, c] + tmy * ly[cy, cx, c]
+                    out[top + y, left + x, c] += keep * seen
+                transmit[top + y, left + x] = t * (_ONE - a) - (tmx * lx[cy, cx, 3] + tmy * ly[cy, cx, 3])
                 sums[cy, cx, 0] += t
                 sums[cy, cx, 1] += a
                 sums[cy, cx, 2] += _ONE
@@ -274,22 +258,19 @@ def _under_pixels(layer, lx, ly, out, transmit, tx, ty, held, uncovered, sums, t
 
 @_jit_serial
 def _under_grid(lx, ly, tx, ty, sums, top, left, row0, row1):  # pragma: no cover - compiled
-    moments = lx.shape[0] > 0
     g_top, g_left = top // MOMENT_GRID_PX, left // MOMENT_GRID_PX
     for cy in range(row0, row1):
         for cx in range(sums.shape[1]):
             inverse = _ONE / sums[cy, cx, 2]
             t, passing = sums[cy, cx, 0] * inverse, _ONE - sums[cy, cx, 1] * inverse
             y, x = g_top + cy, g_left + cx
-            ax = lx[cy, cx, 3] if moments else _ZERO
-            ay = ly[cy, cx, 3] if moments else _ZERO
-            tx[y, x] = passing * tx[y, x] - t * ax
-            ty[y, x] = passing * ty[y, x] - t * ay
+            tx[y, x] = passing * tx[y, x] - t * lx[cy, cx, 3]
+            ty[y, x] = passing * ty[y, x] - t * ly[cy, cx, 3]
 
 
 def under_moments(
     layer: np.ndarray,
-    layer_moments: Moments | None,
+    layer_moments: Moments,
     out: np.ndarray,
     transmit: np.ndarray,
     transmit_moments: Moments,
@@ -298,18 +279,18 @@ def under_moments(
     uncovered: np.ndarray | None = None,
 ) -> None:
     """Front to back, to first order in the aperture, in place: out += held·E[T·layer], T ← T·(1 − layer.a),
-    for ``layer``'s means over ``region`` with their moments on the moment grid (None: none) and the frame's
-    transmittance ``T`` so far (H, W) with its moments; ``uncovered`` (H, W) ·= 1 − layer.a where a holdout
-    is ``held``."""
+    for ``layer``'s means over ``region`` with their moments on the moment grid (a layer without moments goes by
+    the plain pass and :func:`attenuate_moments`) and the frame's transmittance ``T`` so far (H, W) with its
+    moments; ``uncovered`` (H, W) ·= 1 − layer.a where a holdout is ``held``."""
     rows, cols = region
     cells = grid_shape(*layer.shape[:2])
-    lx, ly = layer_moments if layer_moments is not None else (_NONE, _NONE)
     held, uncovered = (_NONE_2D, _NONE_2D) if held is None else (held, uncovered)
     sums = np.zeros((*cells, 3), np.float32)
     pixels = layer.shape[0] * layer.shape[1]
-    by_rows(_under_pixels, cells[0], pixels, layer, lx, ly, out, transmit, *transmit_moments, held, uncovered, sums,
-            rows.start, cols.start)  # fmt: skip
-    by_rows(_under_grid, cells[0], cells[0] * cells[1], lx, ly, *transmit_moments, sums, rows.start, cols.start)
+    by_rows(_under_pixels, cells[0], pixels, layer, *layer_moments, out, transmit, *transmit_moments, held,
+            uncovered, sums, rows.start, cols.start)  # fmt: skip
+    by_rows(_under_grid, cells[0], cells[0] * cells[1], *layer_moments, *transmit_moments, sums, rows.start,
+            cols.start)  # fmt: skip
 
 
 def attenuate_moments(moments: Moments, alpha: np.ndarray, region: tuple[slice, slice]) -> None:
@@ -326,7 +307,6 @@ def attenuate_moments(moments: Moments, alpha: np.ndarray, region: tuple[slice, 
         m[cells] *= passing[..., None] if m.ndim == 3 else passing
 
 
-_NONE = np.zeros((0, 0, 0), np.float32)
 _NONE_2D = np.zeros((0, 0), np.float32)
 
 
@@ -375,21 +355,27 @@ class HighlightRays:
     across a string light's) where blurring and compositing would dim the whole bokeh a little. A thin-lens ray
     from a light at pixel q and inverse depth D_h reaching pixel q + o meets inverse depth D at
     q + o·(1 − (D − D_f)/(D_h − D_f)); the surface there blocks it if it lies at that depth (in that interval).
-    ``steps`` is what is left of :data:`HIGHLIGHT_RAY_STEPS`."""
+    ``steps`` is what is left of :data:`HIGHLIGHT_RAY_STEPS`; ``find_occluders`` is called once, when the first
+    highlight is deferred (a frame without highlights never builds them)."""
 
-    occluders: Occluders
+    find_occluders: Callable[[], Occluders]
     steps: int = HIGHLIGHT_RAY_STEPS
     items: list = field(default_factory=list)
+
+    @functools.cached_property
+    def occluders(self) -> Occluders:
+        return self.find_occluders()
 
     def defer(self, highlights: Highlights, top: int, left: int, interval: int, planes: tuple[int, int],
               bank: DpsfBank) -> bool:  # fmt: skip
         """Take an interval's ``highlights`` (window at (top, left)) to trace, if the budget allows."""
         taps = sum(bank.kernels[p].shape[-1] ** 2 for p in planes)
-        work = highlights.pixels.size * taps * max(self.occluders.nonempty(interval + 1).size, 1)
+        nearer = self.occluders.nonempty(interval + 1)
+        work = highlights.pixels.size * taps * max(nearer.size, 1)
         if work > self.steps:
             return False
         self.steps -= work
-        self.items.append((highlights, top, left, interval, planes))
+        self.items.append((highlights, top, left, nearer, planes))
         return True
 
     def scatter(self, out: np.ndarray, bank: DpsfBank) -> None:
@@ -398,11 +384,10 @@ class HighlightRays:
         count = len(self.occluders.boxes)
         lo_planes, hi_planes = np.arange(count), np.minimum(np.arange(count) + 1, len(bank.diopters) - 1)
         middles = 0.5 * (bank.diopters[lo_planes] + bank.diopters[hi_planes])
-        for highlights, top, left, interval, planes in self.items:
+        for highlights, top, left, nearer, planes in self.items:
             width = highlights.shape[1]
             rows = (highlights.pixels // width + top).astype(np.int64)
             cols = (highlights.pixels % width + left).astype(np.int64)
-            nearer = self.occluders.nonempty(interval + 1)
             for plane, values in zip(planes, (highlights.far, highlights.near), strict=True):
                 defocus = float(bank.diopters[plane] - bank.focus_diopters)
                 taps = rgba_kernel(bank.kernels[plane])
