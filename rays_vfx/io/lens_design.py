@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,7 @@ def _trace(path: str, _mtime: int, _size: int) -> LensDesign:
         from rayoptics.raytr.opticalspec import Field
     except ImportError:
         raise InputError(f"{path}: tracing a lens prescription needs rayoptics (pip install rayoptics)") from None
+    _quiet_codev_reader()
     try:
         model = open_model(path)
         spec = model["optical_spec"]
@@ -77,6 +79,15 @@ def _trace(path: str, _mtime: int, _size: int) -> LensDesign:
     digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12]
     return LensDesign(f"{Path(path).name} (sha1 {digest})", efl, epd, tuple(f * largest for f in FIELD_FRACTIONS),
                       channels, focused, tuple(masks), extent)  # type: ignore[arg-type]  # fmt: skip
+
+
+def _quiet_codev_reader() -> None:
+    """rayoptics' CODE V reader logs to ``cv_cmd_proc.log`` in the working directory; drop that file handler so a
+    render leaves the user's directory as it was (the reader's messages still reach ``logging``)."""
+    from rayoptics.codev import cmdproc
+
+    for handler in [h for h in cmdproc.logger.handlers if isinstance(h, logging.FileHandler)]:
+        cmdproc.logger.removeHandler(handler)
 
 
 def _fit(px: np.ndarray, py: np.ndarray, opd_um: np.ndarray, epd_mm: float, source: str) -> Wavefront:

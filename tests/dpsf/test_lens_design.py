@@ -80,3 +80,12 @@ def test_opening_wider_than_the_design_is_refused(design):
     lens = RealLens(ThinLens(50.0, 1.4, 2.0, 36.0), design=design, design_name=design.name)
     with pytest.raises(InputError, match="opens wider"):
         real_lens_kernels(lens, [0.05], 640, (0.0, 0.0))
+
+
+def test_tracing_leaves_the_working_directory_as_it_was(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    from rays_vfx.io.lens_design import _trace
+
+    _trace.cache_clear()
+    read_lens_design(DESIGN)
+    assert list(tmp_path.iterdir()) == []  # rayoptics' CODE V reader would leave cv_cmd_proc.log here
