@@ -43,7 +43,7 @@ from rays_vfx.render.convolve import (
     rgba_kernel,
 )
 from rays_vfx.render.edges import EdgeSplit, add_far_fragments, split_edges
-from rays_vfx.render.fill import BRIDGE_REACH_PX, bridge_thin_holes, enlarge, pull_push_fill, reduce_area
+from rays_vfx.render.fill import BRIDGE_REACH_PX, enlarge, fill_thin_holes, pull_push_fill, reduce_area
 from rays_vfx.render.highlights import (
     Highlights,
     add_highlights,
@@ -299,7 +299,7 @@ def blur_interval(
         fills = known is not None and bool((known < 1).any())
     if fills:  # thin holes in sharp layers bridged first, the rest by the pyramid
         if factor == 1:
-            layer, near_share, known = bridge_thin_holes(layer, near_share, known, BRIDGE_REACH_PX)
+            layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX)
         layer, near_share = pull_push_fill([layer, near_share], known)
     if highlights is not None and factor == 1:  # filled without them: now they blur with the layer
         restore_highlights(layer, highlights)

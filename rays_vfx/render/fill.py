@@ -1,13 +1,18 @@
-"""Hidden-surface fill: thin holes bridged by interpolation across them, a pull-push pyramid (normalised
+"""Hidden-surface fill: thin holes filled with the layer's own repeating texture where it has one, else bridged
+by interpolation across them, a pull-push pyramid (normalised
 convolution at every scale) that extends a layer under the nearer layers that hide it, and the area-reduce /
 bilinear-enlarge pair that moves layers between resolutions. The pyramid's steps are single passes compiled with
 numba, small levels on one thread."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+import scipy.fft
 
 from rays_vfx.compiled import _ONE, _QUARTER, _ZERO, EPS, _jit_serial, by_rows
+from rays_vfx.fft import FFT_WORKERS
 from rays_vfx.render.opencv import cv2
 
 
@@ -123,7 +128,7 @@ def push_level(enlarged: list[np.ndarray], values: list[np.ndarray], known: np.n
     return enlarged
 
 
-#: Holes up to twice this wide are bridged across in layers blurred at full resolution (:func:`bridge_thin_holes`):
+#: Holes up to twice this wide are bridged across in layers blurred at full resolution (:func:`fill_thin_holes`):
 #: on the truth suite +0.6 dB where a lattice hides a checkered subject, at most −0.1 dB elsewhere; 6 px costs
 #: 0.5 dB where a sharp post hides a blurred background.
 BRIDGE_REACH_PX = 5
@@ -132,16 +137,23 @@ _AXES = np.array([(0, 1), (1, 0), (1, 1), (1, -1)], np.int64)
 
 
 @_jit_serial
-def _steps_to_present(layer, known, y, x, dy, dx, most):  # pragma: no cover - compiled
-    """Steps from (y, x) along (dy, dx) to the first fully known pixel, if the layer is present there (else 0)."""
+def _steps_to_known(layer, known, y, x, dy, dx, most):  # pragma: no cover - compiled
+    """Steps from (y, x) along (dy, dx) to the first fully known pixel: positive if the layer is present there,
+    negative if it is known absent, 0 if there is none within ``most`` steps or the frame's edge comes first."""
     height, width = known.shape
     for step in range(1, most + 1):
         yy, xx = y + step * dy, x + step * dx
         if yy < 0 or yy >= height or xx < 0 or xx >= width:
             return 0
         if known[yy, xx] >= _ONE:
-            return step if layer[yy, xx, 3] > _ZERO else 0
+            return step if layer[yy, xx, 3] > _ZERO else -step
     return 0
+
+
+@_jit_serial
+def _steps_to_present(layer, known, y, x, dy, dx, most):  # pragma: no cover - compiled
+    """Steps from (y, x) along (dy, dx) to the first fully known pixel, if the layer is present there (else 0)."""
+    return max(_steps_to_known(layer, known, y, x, dy, dx, most), 0)
 
 
 @_jit_serial
@@ -173,22 +185,219 @@ def _bridge_rows(layer, near, known, thin, reach, axes, out_layer, out_near, out
             out_known[y, x] = _ONE
 
 
-def bridge_thin_holes(
+@_jit_serial
+def _surround_rows(layer, known, thin, reach, axes, out, row0, row1):  # pragma: no cover - compiled
+    """How much of each ``thin`` pixel the layer is expected to cover, from the first fully known pixels both ways
+    along the one of ``axes`` that crosses the hole soonest (holes at most 2·reach wide): 1 where the layer is
+    present at both ends (the pixels :func:`_bridge_rows` bridges), 0 where it is absent at both (its
+    silhouette runs on across the hole), and where it is present at one end only (its silhouette lies along the
+    hole) the absent end's share of the crossing: the expected coverage for an edge anywhere in it."""
+    most = 2 * reach + 1
+    for y in range(row0, row1):
+        for x in range(known.shape[1]):
+            out[y, x] = _ZERO
+            if not thin[y, x]:
+                continue
+            gap = 2 * most + 1
+            for a in range(axes.shape[0]):
+                dy, dx = axes[a, 0], axes[a, 1]
+                ahead = _steps_to_known(layer, known, y, x, dy, dx, most)
+                behind = _steps_to_known(layer, known, y, x, -dy, -dx, most) if ahead else 0
+                if behind == 0 or abs(ahead) + abs(behind) >= gap:
+                    continue
+                gap = abs(ahead) + abs(behind)
+                if ahead > 0 and behind > 0:
+                    out[y, x] = _ONE
+                elif ahead < 0 and behind < 0:
+                    out[y, x] = _ZERO
+                else:
+                    out[y, x] = np.float32(-min(ahead, behind)) / np.float32(gap)
+
+
+def fill_thin_holes(
     layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, reach_px: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fill the unknown share (1 − ``known``) of pixels in holes at most 2·``reach_px`` wide by interpolating,
-    along the axis (horizontal, vertical or a diagonal) that crosses the hole soonest, between the fully known
-    pixels on its two sides, where the layer is present on both: texture that crosses a thin occluder (a fence
-    bar, a wire) continues behind it instead of being averaged into a ghost of the occluder. A hole at the
-    layer's own silhouette (absent on one side) is left to :func:`pull_push_fill`. ``layer`` and ``near_share``
-    are filled in place (only unknown pixels are written, only known ones read); returns them and the new
-    ``known``, bridged pixels known."""
-    hole = (known < 1).view(np.uint8)
-    square = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * reach_px + 1, 2 * reach_px + 1))
-    thin = cv2.subtract(hole, cv2.morphologyEx(hole, cv2.MORPH_OPEN, square))  # what no such square fits in
+    """Fill the unknown share (1 − ``known``) of pixels in thin holes (a fence bar, a wire) of a layer: first
+    with the layer's own repeating texture (:func:`continue_texture`) in holes up to 2 × each of
+    :data:`TEXTURE_REACHES_PX` wide, narrowest first; then, in holes at most 2·``reach_px`` wide, by
+    interpolating along the axis (horizontal, vertical or a diagonal) that crosses the hole soonest between the
+    fully known pixels on its two sides, where the layer is present on both. Texture that crosses a thin
+    occluder continues behind it instead of being averaged into a ghost of the occluder. What neither fills (a
+    wider hole, a silhouette with no texture to continue) is left to :func:`pull_push_fill`. ``layer`` and
+    ``near_share`` are filled in place (only unknown pixels are written, only known ones read); returns them and
+    the new ``known``, filled pixels known."""
+    if not (known < 1).any():
+        return layer, near_share, known
+    given = np.ascontiguousarray(known, dtype=np.float32)
+    known = given.copy()
+    hidden = (known < TEXTURE_MOST_KNOWN).view(np.uint8)  # mostly hidden (a hole's rim is bridged)
+    widest = cv2.bitwise_and(_thin((known < 1).view(np.uint8), max(TEXTURE_REACHES_PX)), hidden)
+    if widest.any():
+        repeats = LayerRepeats.around(layer, known, widest)
+        coverage = np.empty_like(known)
+        by_rows(_surround_rows, known.shape[0], known.size, layer, known, widest, max(TEXTURE_REACHES_PX), _AXES,
+                coverage)  # fmt: skip
+        for reach in TEXTURE_REACHES_PX:
+            thin = cv2.bitwise_and(_thin((known < 1).view(np.uint8), reach), widest)
+            if thin.any():
+                continue_texture(layer, near_share, known, np.where(thin > 0, coverage, 0), reach, repeats)
+    # the rest bridged across the holes as given (a texture-filled pixel is no end of a crossing)
+    thin = cv2.bitwise_and(_thin((given < 1).view(np.uint8), reach_px), (known < 1).view(np.uint8))
     if not thin.any():
         return layer, near_share, known
-    out_known = np.empty_like(known)
-    by_rows(_bridge_rows, known.shape[0], known.size, layer, near_share, np.ascontiguousarray(known, np.float32),
-            thin, reach_px, _AXES, layer, near_share, out_known)  # fmt: skip
-    return layer, near_share, out_known
+    bridged = np.empty_like(known)
+    by_rows(_bridge_rows, known.shape[0], known.size, layer, near_share, given, thin, reach_px, _AXES, layer,
+            near_share, bridged)  # fmt: skip
+    return layer, near_share, np.maximum(bridged, known)
+
+
+def _thin(hole: np.ndarray, reach_px: int) -> np.ndarray:
+    """The pixels of ``hole`` (uint8) that no square 2·``reach_px`` + 1 wide inside it covers."""
+    square = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * reach_px + 1, 2 * reach_px + 1))
+    return cv2.subtract(hole, cv2.morphologyEx(hole, cv2.MORPH_OPEN, square))
+
+
+#: Hole half-widths (px) filled with a repeating texture, in turn: holes up to 10, 24 and 48 px wide (a fence bar
+#: at 480 px across to one at 1920).
+TEXTURE_REACHES_PX = (5, 12, 24)
+#: Pixels known to at least this share (a hole's anti-aliased rim) are bridged, not filled with a repeat.
+TEXTURE_MOST_KNOWN = 0.5
+#: Repeats of a texture searched for, in px each way (at least 4 × the hole's half-width): a checker of squares up
+#: to 32 px, a weave, a brick course.
+REPEAT_REACH_PX = 64
+#: Candidate repeats tried per hole pixel (the deepest minima of the layer's masked self-difference).
+REPEAT_CANDIDATES = 8
+#: A repeat is used where its mean squared prediction error in the window is at most this share of what two
+#: unrelated pixels of the window differ by (2 × the window's variance).
+REPEAT_FIT = 0.05
+
+
+def continue_texture(
+    layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, coverage: np.ndarray, reach_px: int,
+    repeats: LayerRepeats,
+) -> None:  # fmt: skip
+    """Fill the unknown share of pixels of thin holes (at most 2·``reach_px`` wide) with the layer's own
+    texture one repeat away, at the ``coverage`` expected of the layer there (1 inside it, a ramp where its
+    silhouette lies under the hole, 0: not filled), where the layer repeats (statistics of patch offsets: He &
+    Sun 2012, "Statistics of Patch Offsets for Image Completion"): the candidates are the layer's
+    :data:`REPEAT_CANDIDATES` deepest repeats at least 2·``reach_px`` + 2 long (``repeats``); each hole pixel
+    takes the candidate that best predicts the known pixels within 2·``reach_px`` of it, if it predicts them
+    within :data:`REPEAT_FIT` over at least half of them and its source is fully known and present. A check
+    edge hidden under a fence bar comes back where the checker puts it, not as a ramp. ``layer``,
+    ``near_share`` and ``known`` are written in place (filled pixels become known)."""
+    offsets = repeats.difference.repeats(2 * reach_px + 2, REPEAT_CANDIDATES)  # it must carry a pixel out
+    targets = coverage > 0
+    if not offsets or not targets.any():
+        return
+    window = 2 * reach_px  # half-width: past the widest thin hole (2·reach_px) on both sides
+    rows, cols = _around(targets, window)
+    value, source = repeats.view(rows, cols)
+    size = (2 * window + 1,) * 2
+    box = lambda a: cv2.boxFilter(a, -1, size, normalize=False, borderType=cv2.BORDER_CONSTANT)  # noqa: E731
+    count = np.maximum(box(source), 1)
+    mean = box(source * value) / count
+    spread = 2 * np.maximum(box(source * value * value) / count - mean * mean, 0)
+    best = np.full(value.shape, np.inf, np.float32)
+    choice = np.full(value.shape, -1, np.int64)
+    targets = targets[rows, cols]
+    for k, (dy, dx) in enumerate(offsets):
+        other, other_source = repeats.view(rows, cols, dy, dx)
+        both = source * other_source
+        overlap = box(both)
+        error = box(both * (value - other) ** 2) / np.maximum(overlap, 1)
+        fits = (error <= REPEAT_FIT * spread) & (overlap >= 0.5 * count)
+        usable = targets & (other_source > 0) & (error < best) & fits
+        best[usable], choice[usable] = error[usable], k
+    ys, xs = np.nonzero(choice >= 0)
+    if ys.size == 0:
+        return
+    dy, dx = np.asarray(offsets)[choice[ys, xs]].T
+    ys, xs = ys + rows.start, xs + cols.start
+    unknown = ((1 - known[ys, xs]) * coverage[ys, xs])[:, None]
+    layer[ys, xs] += unknown * layer[ys + dy, xs + dx]
+    near_share[ys, xs] += unknown[:, 0] * near_share[ys + dy, xs + dx]
+    known[ys, xs] = 1
+
+
+@dataclass(frozen=True)
+class SelfDifference:
+    """A masked image's mean squared difference from itself shifted by every (dy, dx) up to ``reach`` each way
+    (``error``, indexed [dy % (2·reach + 1), dx % (2·reach + 1)]; inf where the overlap holds under a quarter of
+    the masked pixels), and what two unrelated pixels differ by (``unrelated``: 2 × the variance)."""
+
+    error: np.ndarray
+    unrelated: float
+    reach: int
+
+    def repeats(self, shortest: int, count: int) -> list[tuple[int, int]]:
+        """The ``count`` shifts, ``shortest`` ≤ max(|dy|, |dx|), at which the image best matches itself: local
+        minima (5×5) of ``error`` below half of ``unrelated``, the shorter first among exact ties."""
+        taps = np.r_[0 : self.reach + 1, -self.reach : 0]
+        dy, dx = np.meshgrid(taps, taps, indexing="ij")
+        valid = (np.maximum(np.abs(dy), np.abs(dx)) >= shortest) & (self.error < 0.5 * self.unrelated)
+        scored = np.where(valid, self.error, np.inf).astype(np.float32)
+        minima = valid & (scored <= cv2.erode(scored, np.ones((5, 5), np.uint8)))
+        tie = 1e-4 * self.unrelated * np.hypot(dy, dx)[minima] / self.reach
+        order = np.argsort(scored[minima] + tie)[:count]
+        return [(int(a), int(b)) for a, b in zip(dy[minima][order], dx[minima][order], strict=True)]
+
+
+def self_difference(value: np.ndarray, mask: np.ndarray, reach: int) -> SelfDifference:
+    """:class:`SelfDifference` of ``value`` weighted by ``mask``, for every shift at once from FFT correlations:
+    Σ m·m′(v − v′)² = C(mv², m) + C(m, mv²) − 2 C(mv, mv), where C(f, g)(s) = Σ f(x) g(x + s)."""
+    height, width = value.shape
+    shape = (scipy.fft.next_fast_len(height + reach), scipy.fft.next_fast_len(width + reach, real=True))
+    spectra = [scipy.fft.rfft2(a, s=shape, workers=FFT_WORKERS) for a in (mask, mask * value, mask * value * value)]
+    correlate = lambda f, g: scipy.fft.irfft2(np.conj(f) * g, s=shape, workers=FFT_WORKERS)  # noqa: E731
+    taps = np.r_[0 : reach + 1, -reach:0]  # shifts 0…reach then −reach…−1, as the correlation lays them out
+    pick = np.ix_(taps % shape[0], taps % shape[1])
+    overlap = correlate(spectra[0], spectra[0])[pick]
+    squares = correlate(spectra[2], spectra[0])[pick]  # Σ m v² m′
+    cross = correlate(spectra[1], spectra[1])[pick]
+    squares_shifted = np.roll(squares[::-1, ::-1], 1, axis=(0, 1))  # the same sum at −s: Σ m m′ v′²
+    total = max(float(overlap[0, 0]), 1.0)
+    error = (squares + squares_shifted - 2 * cross) / np.maximum(overlap, 1)
+    mean = float(spectra[1][0, 0].real) / total
+    unrelated = 2 * max(float(squares[0, 0]) / total - mean * mean, 0.0)
+    return SelfDifference(np.where(overlap >= 0.25 * total, error, np.inf), unrelated, reach)
+
+
+@dataclass(frozen=True)
+class LayerRepeats:
+    """A layer's compressed luminance L/(1 + L) (so an HDR highlight neither dominates the search nor is copied
+    by it unless it repeats) and its fully known, present pixels, zero-padded so that any shift up to the
+    search's reach reads a view, and the :class:`SelfDifference` of the part around its holes."""
+
+    value: np.ndarray
+    source: np.ndarray
+    top: int  # layer row and column of value[0, 0]
+    left: int
+    difference: SelfDifference
+
+    @classmethod
+    def around(cls, layer: np.ndarray, known: np.ndarray, holes: np.ndarray) -> LayerRepeats:
+        """Of ``layer`` around ``holes`` (the widest holes to be filled)."""
+        reach = max(REPEAT_REACH_PX, 4 * max(TEXTURE_REACHES_PX))
+        margin = reach + 2 * max(TEXTURE_REACHES_PX)  # the search's reach and a fit window's
+        rows, cols = _around(holes, margin)
+        luminance = layer[rows, cols, :3].mean(axis=-1)
+        value = luminance / (1 + np.maximum(luminance, 0))
+        source = ((known[rows, cols] >= 1) & (layer[rows, cols, 3] > 0)).astype(np.float32)
+        difference = self_difference(value, source, reach)
+        pad = ((margin, margin), (margin, margin))
+        top, left = rows.start - margin, cols.start - margin
+        return cls(np.pad(value, pad), np.pad(source, pad), top, left, difference)
+
+    def view(self, rows: slice, cols: slice, dy: int = 0, dx: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """(value, source) at layer ``rows``, ``cols`` shifted by (dy, dx) (within the margin)."""
+        y, x = rows.start + dy - self.top, cols.start + dx - self.left
+        height, width = rows.stop - rows.start, cols.stop - cols.start
+        return self.value[y : y + height, x : x + width], self.source[y : y + height, x : x + width]
+
+
+def _around(mask: np.ndarray, margin: int) -> tuple[slice, slice]:
+    """The rows and columns of ``mask``'s nonzero pixels, widened by ``margin`` within the array."""
+    ys, xs = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+    height, width = mask.shape
+    return (slice(max(ys[0] - margin, 0), min(ys[-1] + margin + 1, height)),
+            slice(max(xs[0] - margin, 0), min(xs[-1] + margin + 1, width)))  # fmt: skip
