@@ -134,6 +134,23 @@ def push_level(enlarged: list[np.ndarray], values: list[np.ndarray], known: np.n
 BRIDGE_REACH_PX = 5
 #: The 4 axes (dy, dx) along which a thin hole is bridged.
 _AXES = np.array([(0, 1), (1, 0), (1, 1), (1, -1)], np.int64)
+#: Hole half-widths (px) filled with a repeating texture, in turn: holes up to 10, 24 and 48 px wide (a fence bar
+#: at 480 px across to one at 1920).
+TEXTURE_REACHES_PX = (5, 12, 24)
+#: Pixels known to at least this share (a hole's anti-aliased rim) are bridged, not filled with a repeat.
+TEXTURE_MOST_KNOWN = 0.5
+#: Thin holes of fewer pixels than this (a speck, a bead) are bridged: a repeat search costs more than they gain.
+TEXTURE_MIN_PX = 256
+#: Repeats of a texture searched for, in px each way (at least 4 × the hole's half-width): a checker of squares up
+#: to 32 px, a weave, a brick course.
+REPEAT_REACH_PX = 64
+#: How far repeats are searched for (px): at least 4 × the widest hole's half-width.
+_REPEAT_SEARCH_PX = max(REPEAT_REACH_PX, 4 * max(TEXTURE_REACHES_PX))
+#: Candidate repeats tried per hole pixel (the deepest minima of the layer's masked self-difference).
+REPEAT_CANDIDATES = 8
+#: A repeat is used where its mean squared prediction error in the window is at most this share of what two
+#: unrelated pixels of the window differ by (2 × the window's variance).
+REPEAT_FIT = 0.05
 
 
 @_jit_serial
@@ -226,23 +243,18 @@ def fill_thin_holes(
     wider hole, a silhouette with no texture to continue) is left to :func:`pull_push_fill`. ``layer`` and
     ``near_share`` are filled in place (only unknown pixels are written, only known ones read); returns them and
     the new ``known``, filled pixels known."""
-    if not (known < 1).any():
+    hole = known < 1
+    if not hole.any():
         return layer, near_share, known
     given = np.ascontiguousarray(known, dtype=np.float32)
     known = given.copy()
-    hidden = (known < TEXTURE_MOST_KNOWN).view(np.uint8)  # mostly hidden (a hole's rim is bridged)
-    widest = cv2.bitwise_and(_thin((known < 1).view(np.uint8), max(TEXTURE_REACHES_PX)), hidden)
-    if widest.any():
-        repeats = LayerRepeats.around(layer, known, widest)
-        coverage = np.empty_like(known)
-        by_rows(_surround_rows, known.shape[0], known.size, layer, known, widest, max(TEXTURE_REACHES_PX), _AXES,
-                coverage)  # fmt: skip
-        for reach in TEXTURE_REACHES_PX:
-            thin = cv2.bitwise_and(_thin((known < 1).view(np.uint8), reach), widest)
-            if thin.any():
-                continue_texture(layer, near_share, known, np.where(thin > 0, coverage, 0), reach, repeats)
+    hidden = (given < TEXTURE_MOST_KNOWN).view(np.uint8)  # mostly hidden (a hole's rim is bridged)
+    widest = _large_parts(cv2.bitwise_and(_thin(hole.view(np.uint8), max(TEXTURE_REACHES_PX)), hidden))
+    if widest is not None:  # in the window holding every repeat's source and every fit's window
+        rows, cols = _around(widest, _REPEAT_SEARCH_PX + 2 * max(TEXTURE_REACHES_PX))
+        fill_with_repeats(layer[rows, cols], near_share[rows, cols], known[rows, cols], widest[rows, cols])
     # the rest bridged across the holes as given (a texture-filled pixel is no end of a crossing)
-    thin = cv2.bitwise_and(_thin((given < 1).view(np.uint8), reach_px), (known < 1).view(np.uint8))
+    thin = cv2.bitwise_and(_thin(hole.view(np.uint8), reach_px), (known < 1).view(np.uint8))
     if not thin.any():
         return layer, near_share, known
     bridged = np.empty_like(known)
@@ -251,25 +263,41 @@ def fill_thin_holes(
     return layer, near_share, np.maximum(bridged, known)
 
 
+def fill_with_repeats(layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, holes: np.ndarray) -> None:
+    """:func:`continue_texture` in the ``holes`` (uint8: thin, mostly hidden pixels of large enough parts) up to
+    each of :data:`TEXTURE_REACHES_PX`, narrowest first, at the coverage :func:`_surround_rows` expects there.
+    ``layer``, ``near_share`` and ``known`` (views of a window holding every source a repeat may read) are
+    written in place."""
+    holes = np.ascontiguousarray(holes)
+    layer_now, known_now = np.ascontiguousarray(layer), np.ascontiguousarray(known)
+    repeats = LayerRepeats.around(layer_now, known_now, holes)
+    coverage = np.empty(known.shape, np.float32)
+    widest = max(TEXTURE_REACHES_PX)
+    by_rows(_surround_rows, known.shape[0], known.size, layer_now, known_now, holes, widest, _AXES, coverage)
+    for reach in TEXTURE_REACHES_PX:
+        thin = cv2.bitwise_and(_thin((known < 1).view(np.uint8), reach), holes)
+        if thin.any():
+            continue_texture(layer, near_share, known, np.where(thin > 0, coverage, 0), reach, repeats)
+
+
+def _large_parts(mask: np.ndarray) -> np.ndarray | None:
+    """The 8-connected parts of ``mask`` (uint8) of at least :data:`TEXTURE_MIN_PX` pixels (None if none)."""
+    if cv2.countNonZero(mask) < TEXTURE_MIN_PX:
+        return None
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    large = np.nonzero(stats[:, cv2.CC_STAT_AREA] >= TEXTURE_MIN_PX)[0]
+    large = large[large > 0]  # label 0: the background
+    if large.size == 0:
+        return None
+    keep = np.zeros(count, np.uint8)
+    keep[large] = 1
+    return keep[labels]
+
+
 def _thin(hole: np.ndarray, reach_px: int) -> np.ndarray:
     """The pixels of ``hole`` (uint8) that no square 2·``reach_px`` + 1 wide inside it covers."""
     square = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * reach_px + 1, 2 * reach_px + 1))
     return cv2.subtract(hole, cv2.morphologyEx(hole, cv2.MORPH_OPEN, square))
-
-
-#: Hole half-widths (px) filled with a repeating texture, in turn: holes up to 10, 24 and 48 px wide (a fence bar
-#: at 480 px across to one at 1920).
-TEXTURE_REACHES_PX = (5, 12, 24)
-#: Pixels known to at least this share (a hole's anti-aliased rim) are bridged, not filled with a repeat.
-TEXTURE_MOST_KNOWN = 0.5
-#: Repeats of a texture searched for, in px each way (at least 4 × the hole's half-width): a checker of squares up
-#: to 32 px, a weave, a brick course.
-REPEAT_REACH_PX = 64
-#: Candidate repeats tried per hole pixel (the deepest minima of the layer's masked self-difference).
-REPEAT_CANDIDATES = 8
-#: A repeat is used where its mean squared prediction error in the window is at most this share of what two
-#: unrelated pixels of the window differ by (2 × the window's variance).
-REPEAT_FIT = 0.05
 
 
 def continue_texture(
@@ -377,7 +405,7 @@ class LayerRepeats:
     @classmethod
     def around(cls, layer: np.ndarray, known: np.ndarray, holes: np.ndarray) -> LayerRepeats:
         """Of ``layer`` around ``holes`` (the widest holes to be filled)."""
-        reach = max(REPEAT_REACH_PX, 4 * max(TEXTURE_REACHES_PX))
+        reach = _REPEAT_SEARCH_PX
         margin = reach + 2 * max(TEXTURE_REACHES_PX)  # the search's reach and a fit window's
         rows, cols = _around(holes, margin)
         luminance = layer[rows, cols, :3].mean(axis=-1)
