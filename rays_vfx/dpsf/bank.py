@@ -87,9 +87,18 @@ class DpsfBank:
         return max(self.radius_px(i) for i in range(len(self.kernels)))
 
     @functools.cached_property
+    def kernel_keys(self) -> tuple[str, ...]:
+        """Content hash of each plane's kernel: the cache key of its spectra, so that a kernel met again (the next
+        frame of a rack focus, whose planes keep their blurs) reuses them."""
+        return tuple(hashlib.sha1(np.ascontiguousarray(k).tobytes()).hexdigest() for k in self.kernels)
+
+    def side(self, plane: int) -> float:
+        """+1 for a plane nearer than the focus, −1 farther, 0 at it."""
+        return float(np.sign(self.diopters[plane] - self.focus_diopters))
+
+    @functools.cached_property
     def key(self) -> str:
-        """Content hash of the bank (planes, kernels, method): the cache key of its kernel spectra (hashed once:
-        a 1080p frame asks for it once per kernel spectrum)."""
+        """Content hash of the bank (planes, kernels, method): two banks with one key render alike."""
         digest = hashlib.sha1(self.method.encode())
         digest.update(np.ascontiguousarray(self.diopters).tobytes())
         for kernel in self.kernels:

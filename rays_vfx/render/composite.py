@@ -305,7 +305,7 @@ def blur_interval(
         restore_highlights(layer, highlights)
         highlights = None
     kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
-    keys = [(bank.key, lo, factor), (bank.key, hi, factor)]
+    keys = [(bank.kernel_keys[lo], factor), (bank.kernel_keys[hi], factor)]
     direct = radius // factor <= settings.direct_max_radius_px
     # direct filtering needs the frame border's edge repeated around the layer: the split writes it there
     margin = max(k.shape[-1] // 2 for k in kernels) if direct else 0
@@ -326,7 +326,7 @@ def blur_interval(
         blurred = enlarge(blurred, factor, (height, width))
     if highlights is not None:
         add_highlights(blurred, highlights, [rgba_kernel(bank.kernels[p]) for p in (lo, hi)],
-                       [(bank.key, lo, 1), (bank.key, hi, 1)], edges, cache)  # fmt: skip
+                       [(bank.kernel_keys[lo], 1), (bank.kernel_keys[hi], 1)], edges, cache)  # fmt: skip
     if not with_moments:
         return blurred, None
     return blurred, layer_moments(layer, near_share, bank, lo, hi, factor, (height, width), edges, cache, highlights,

@@ -90,11 +90,10 @@ def plane_moments(bank: DpsfBank, plane: int, factor: int, cache: SpectrumCache)
     (kept in ``cache``)."""
 
     def build() -> tuple[np.ndarray, np.ndarray]:
-        sign = float(np.sign(bank.diopters[plane] - bank.focus_diopters))
-        moments = moment_kernels(bank.kernels[plane], sign)
+        moments = moment_kernels(bank.kernels[plane], bank.side(plane))
         return tuple(rgba_kernel(reduced_signed_kernel(k, factor)) for k in moments)  # type: ignore[return-value]
 
-    return cache.get(("moment kernels", bank.key, plane, factor), build)
+    return cache.get(("moment kernels", bank.kernel_keys[plane], bank.side(plane), factor), build)
 
 
 def grid_shape(height: int, width: int) -> tuple[int, int]:
@@ -108,7 +107,8 @@ def moment_kernel_sets(
     """The x and the y :func:`plane_moments` kernels of ``planes`` (one set each) for layers at 1/``factor``
     resolution, and their spectrum keys."""
     kernels = [[plane_moments(bank, p, factor, cache)[axis] for p in planes] for axis in (0, 1)]
-    return kernels, [[(bank.key, p, factor, "moment", axis) for p in planes] for axis in (0, 1)]
+    keys = [[(bank.kernel_keys[p], bank.side(p), factor, "moment", axis) for p in planes] for axis in (0, 1)]
+    return kernels, keys
 
 
 def layer_moments(

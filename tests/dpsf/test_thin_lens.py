@@ -79,6 +79,21 @@ def test_bank_kernels_follow_the_lens_and_step_bounds_the_blur_change():
     assert bank.key != thin_lens_bank(ThinLens(50.0, 2.8, 2.0, 36.0), width, planes).key
 
 
+def test_a_rack_focus_meets_the_same_kernels_again():
+    """Planes anchored on the focus keep their blurs as the focus moves (the blur is A·|D − D_f|), so the next
+    frame's kernels are this frame's, content for content, and their spectra can be reused."""
+    width = 1920
+    banks = []
+    for focus_m in (2.0, 2.5):
+        lens = ThinLens(85.0, 1.4, focus_m, 36.0, blades=5)
+        step = plane_step_diopters(lens, width, coc_step_px=1.5)
+        planes = uniform_planes(0.1, 1.2, step, anchor_diopters=lens.focus_diopters, max_planes=512)
+        banks.append(thin_lens_bank(lens, width, planes))
+    first, second = ({(key, bank.side(p)) for p, key in enumerate(bank.kernel_keys)} for bank in banks)
+    assert len(first & second) >= 0.8 * min(len(first), len(second))
+    assert len(set(banks[0].kernel_keys)) > 0.9 * len(banks[0].kernel_keys)  # distinct blurs, distinct keys
+
+
 @pytest.mark.parametrize("blades, squeeze", [(0, 1.0), (6, 1.0), (5, 1.0), (0, 2.0), (7, 1.33)])
 @pytest.mark.parametrize("diameter_px", [2.3, 9.0, 31.7, 88.0])
 def test_only_edge_pixels_need_subsamples(blades, squeeze, diameter_px):
