@@ -43,7 +43,14 @@ from rays_vfx.render.convolve import (
     rgba_kernel,
 )
 from rays_vfx.render.edges import EdgeSplit, add_far_fragments, split_edges
-from rays_vfx.render.fill import BRIDGE_REACH_PX, enlarge, fill_thin_holes, pull_push_fill, reduce_area
+from rays_vfx.render.fill import (
+    BRIDGE_REACH_PX,
+    TextureBudget,
+    enlarge,
+    fill_thin_holes,
+    pull_push_fill,
+    reduce_area,
+)
 from rays_vfx.render.highlights import (
     Highlights,
     add_highlights,
@@ -219,6 +226,7 @@ def defocus(
     rays = None
     if settings.highlight_rays and share is not None and holdout is None:
         rays = HighlightRays(functools.partial(Occluders.flat, index, rgba[..., 3], boxes))
+    texture = TextureBudget()
     empty = True
     for i, window in enumerate(_windows(boxes, (height, width), margins, settings.crop)):
         if window is None:
@@ -234,7 +242,7 @@ def defocus(
         defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start, interval=i,
                                                              planes=(lo, hi), bank=bank)  # fmt: skip
         blurred, moments = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to,
-                                         window_share, out_moments is not None, defer)  # fmt: skip
+                                         window_share, out_moments is not None, defer, texture)  # fmt: skip
         held = None if holdout is None else transmittance(holdout, interval_depth_m(bank.diopters, lo, hi), window)
         if out_moments is not None and moments is not None:
             over_moments(blurred, moments, out, out_moments, window, held, uncovered)
@@ -273,12 +281,15 @@ def blur_interval(
     share: np.ndarray | None = None,
     moments: bool = False,
     defer: Callable[[Highlights], bool] | None = None,
+    texture: TextureBudget | None = None,
 ) -> tuple[np.ndarray, Moments | None]:
     """Fill, split and blur one depth interval's layer (H, W, 4): ``near_share`` is the coverage going to the
     near plane (t·A), ``known`` the share of each pixel known for this interval (None: no fill), ``share`` each
     pixel's highlight share (:mod:`rays_vfx.render.highlights`; None: none). Wide kernels run at reduced
-    resolution. Highlights of wide kernels go to ``defer`` (it returns whether it takes them) to be traced
-    apart. Returns the blurred layer at the layer's resolution and, if ``moments`` and the kernels are wider than
+    resolution. Highlights of wide kernels go to ``defer`` (it returns whether it takes them) to be traced apart.
+    Thin holes in sharp layers get the layer's repeating texture while the frame's ``texture`` budget lasts
+    (None: only bridged; a deep image records what its thin occluders hide). Returns the blurred layer at the
+    layer's resolution and, if ``moments`` and the kernels are wider than
     :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
     (:mod:`rays_vfx.render.visibility`; else None)."""
     height, width = layer.shape[:2]
@@ -299,7 +310,7 @@ def blur_interval(
         fills = known is not None and bool((known < 1).any())
     if fills:  # thin holes in sharp layers bridged first, the rest by the pyramid
         if factor == 1:
-            layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX)
+            layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, texture)
         layer, near_share = pull_push_fill([layer, near_share], known)
     if highlights is not None and factor == 1:  # filled without them: now they blur with the layer
         restore_highlights(layer, highlights)

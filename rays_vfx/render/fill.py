@@ -141,6 +141,9 @@ TEXTURE_REACHES_PX = (5, 12, 24)
 TEXTURE_MOST_KNOWN = 0.5
 #: Thin holes of fewer pixels than this (a speck, a bead) are bridged: a repeat search costs more than they gain.
 TEXTURE_MIN_PX = 256
+#: Most pixels a frame's texture fills may work on (the windows around their holes, each about 0.1 µs a pixel
+#: here); past it, holes are bridged. A full-width rail across many sharp layers would otherwise cost 0.1 s each.
+TEXTURE_BUDGET_PX = 4_000_000
 #: Repeats of a texture searched for, in px each way (at least 4 × the hole's half-width): a checker of squares up
 #: to 32 px, a weave, a brick course.
 REPEAT_REACH_PX = 64
@@ -231,16 +234,31 @@ def _surround_rows(layer, known, thin, reach, axes, out, row0, row1):  # pragma:
                     out[y, x] = np.float32(-min(ahead, behind)) / np.float32(gap)
 
 
+@dataclass
+class TextureBudget:
+    """What is left of a frame's :data:`TEXTURE_BUDGET_PX`."""
+
+    pixels: int = TEXTURE_BUDGET_PX
+
+    def take(self, pixels: int) -> bool:
+        """Spend ``pixels`` if that many are left."""
+        if pixels > self.pixels:
+            return False
+        self.pixels -= pixels
+        return True
+
+
 def fill_thin_holes(
-    layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, reach_px: int
+    layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, reach_px: int, budget: TextureBudget | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fill the unknown share (1 − ``known``) of pixels in thin holes (a fence bar, a wire) of a layer: first
     with the layer's own repeating texture (:func:`continue_texture`) in holes up to 2 × each of
     :data:`TEXTURE_REACHES_PX` wide, narrowest first; then, in holes at most 2·``reach_px`` wide, by
     interpolating along the axis (horizontal, vertical or a diagonal) that crosses the hole soonest between the
     fully known pixels on its two sides, where the layer is present on both. Texture that crosses a thin
-    occluder continues behind it instead of being averaged into a ghost of the occluder. What neither fills (a
-    wider hole, a silhouette with no texture to continue) is left to :func:`pull_push_fill`. ``layer`` and
+    occluder continues behind it instead of being averaged into a ghost of the occluder. Texture is continued
+    while ``budget`` lasts (None: never). What neither fills (a wider hole, a silhouette with no texture to
+    continue) is left to :func:`pull_push_fill`. ``layer`` and
     ``near_share`` are filled in place (only unknown pixels are written, only known ones read); returns them and
     the new ``known``, filled pixels known."""
     hole = known < 1
@@ -248,11 +266,14 @@ def fill_thin_holes(
         return layer, near_share, known
     given = np.ascontiguousarray(known, dtype=np.float32)
     known = given.copy()
-    hidden = (given < TEXTURE_MOST_KNOWN).view(np.uint8)  # mostly hidden (a hole's rim is bridged)
-    widest = _large_parts(cv2.bitwise_and(_thin(hole.view(np.uint8), max(TEXTURE_REACHES_PX)), hidden))
-    if widest is not None:  # in the window holding every repeat's source and every fit's window
+    widest = None
+    if budget is not None and budget.pixels > 0:
+        hidden = (given < TEXTURE_MOST_KNOWN).view(np.uint8)  # mostly hidden (a hole's rim is bridged)
+        widest = _large_parts(cv2.bitwise_and(_thin(hole.view(np.uint8), max(TEXTURE_REACHES_PX)), hidden))
+    if widest is not None and budget is not None:  # in the window holding every repeat's source and fit window
         rows, cols = _around(widest, _REPEAT_SEARCH_PX + 2 * max(TEXTURE_REACHES_PX))
-        fill_with_repeats(layer[rows, cols], near_share[rows, cols], known[rows, cols], widest[rows, cols])
+        if budget.take((rows.stop - rows.start) * (cols.stop - cols.start)):
+            fill_with_repeats(layer[rows, cols], near_share[rows, cols], known[rows, cols], widest[rows, cols])
     # the rest bridged across the holes as given (a texture-filled pixel is no end of a crossing)
     thin = cv2.bitwise_and(_thin(hole.view(np.uint8), reach_px), (known < 1).view(np.uint8))
     if not thin.any():
