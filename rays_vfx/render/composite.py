@@ -288,8 +288,8 @@ def blur_interval(
     pixel's highlight share (:mod:`rays_vfx.render.highlights`; None: none). Wide kernels run at reduced
     resolution. Highlights of wide kernels go to ``defer`` (it returns whether it takes them) to be traced apart.
     Thin holes in sharp layers get the layer's repeating texture while the frame's ``texture`` budget lasts
-    (None: only bridged; a deep image records what its thin occluders hide). Returns the blurred layer at the
-    layer's resolution and, if ``moments`` and the kernels are wider than
+    (None: they are only bridged). Returns the blurred layer at the layer's resolution and, if ``moments`` and
+    the kernels are wider than
     :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
     (:mod:`rays_vfx.render.visibility`; else None)."""
     height, width = layer.shape[:2]

@@ -27,6 +27,7 @@ from rays_vfx.render.composite import (
     window,
 )
 from rays_vfx.render.convolve import SpectrumCache
+from rays_vfx.render.fill import TextureBudget
 from rays_vfx.render.highlights import highlight_share
 from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, transmittance
 from rays_vfx.render.layers import normalise_coverage
@@ -144,6 +145,7 @@ def defocus_deep(
     rays = None
     if settings.highlight_rays and settings.highlights and holdout is None:
         rays = HighlightRays(functools.partial(_occluders, pixel, index, contribution, height, width, count))
+    texture = TextureBudget()
     for i in range(count - 1, -1, -1):  # near to far
         first, last = bounds[i], bounds[i + 1]
         if first == last:
@@ -165,7 +167,7 @@ def defocus_deep(
         defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start, interval=i,
                                                              planes=planes[i], bank=bank)  # fmt: skip
         blurred, moments = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None,
-                                         share, passing_moments is not None, defer)  # fmt: skip
+                                         share, passing_moments is not None, defer, texture)  # fmt: skip
         held = None
         if holdout is not None:
             held = transmittance(holdout, interval_depth_m(bank.diopters, *planes[i]), (rows, cols))
