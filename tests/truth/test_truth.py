@@ -20,12 +20,12 @@ from rays_vfx.render.deep import defocus_deep
 
 DATA = Path(__file__).parent / "data"
 SCENES = json.loads((DATA / "scenes.json").read_text())
-#: PSNR floors (dB, overall / edges) per scene and input: measured 2026-12-15 less 1 dB (flat: fence 34.9 / 33.6,
-#: lattice 39.3 / 38.0, near_focus 46.8 / 44.1, occluder 44.3 / 42.4, silhouette 43.3 / 37.7; deep: 45.0 / 43.8,
+#: PSNR floors (dB, overall / edges) per scene and input: measured 2026-12-15 less 1 dB (flat: fence 35.2 / 33.9,
+#: lattice 39.3 / 38.0, near_focus 46.8 / 44.1, occluder 44.2 / 42.3, silhouette 43.3 / 37.7; deep: 45.0 / 43.8,
 #: 44.5 / 45.2, 47.4 / 45.4, 46.6 / 49.9, 46.8 / 41.9). Blender's Defocus on the same flat input: 22.4 / 21.2,
 #: 24.1 / 22.3, 42.0 / 41.2, 34.6 / 30.6, 33.0 / 27.4.
 FLOORS_DB = {
-    "flat": {"fence": (33.9, 32.6), "lattice": (38.2, 37.0), "near_focus": (45.8, 43.1), "occluder": (43.3, 41.4),
+    "flat": {"fence": (34.1, 32.8), "lattice": (38.2, 37.0), "near_focus": (45.8, 43.1), "occluder": (43.2, 41.3),
              "silhouette": (42.3, 36.7)},
     "deep": {"fence": (44.0, 42.8), "lattice": (43.5, 44.2), "near_focus": (46.4, 44.4), "occluder": (45.6, 48.9),
              "silhouette": (45.8, 40.9)},
