@@ -18,6 +18,7 @@ Renders go to ``renders/`` (the shot prims name their outputs there); nothing ge
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -60,6 +61,7 @@ def write_frame(path: Path, rgba: np.ndarray, depth: np.ndarray) -> Path:
     spec.attribute("compression", "zip")
     spec.attribute("oiio:ColorSpace", "ACEScg")  # procedural colours, authored as ACEScg (the shots say so too)
     spec.attribute("rays:description", "rays_vfx example: procedural scene, planar depth in metres")
+    spec.attribute("DateTime", "")  # no date: a regenerated input is the same file, byte for byte
     path.parent.mkdir(parents=True, exist_ok=True)
     write_parts(path, [spec], [np.concatenate([rgba, depth[..., None]], axis=-1)])
     return path
@@ -75,11 +77,13 @@ def new_stage(path: Path, meters_per_unit: float) -> Usd.Stage:
     return stage
 
 
-def shot_prim(stage: Usd.Stage, *, input: str, output: str, frames: str, camera: str, eye: str | None = None) -> None:
+def shot_prim(stage: Usd.Stage, *, input: str, output: Path, frames: str, camera: str, eye: str | None = None) -> None:
+    """The stage's RaysShotAPI prim; ``output`` is written relative to the stage's folder, so the checkout can
+    live anywhere."""
     shot = stage.DefinePrim("/Shot", "Scope")
     shot.ApplyAPI("RaysShotAPI")
     shot.GetAttribute("rays:shot:input").Set(input)
-    shot.GetAttribute("rays:shot:output").Set(output)
+    shot.GetAttribute("rays:shot:output").Set(os.path.relpath(output, Path(stage.GetRootLayer().realPath).parent))
     shot.GetAttribute("rays:shot:frames").Set(frames)
     shot.GetAttribute("rays:shot:inputColorspace").Set("ACEScg")
     shot.GetAttribute("rays:shot:outputColorspace").Set("ACEScg")
@@ -104,7 +108,7 @@ def tin_toy(outdir: Path, width: int = 640, height: int = 360) -> Path:
         keys[frame] = 1 / (near_d + (far_d - near_d) * eased)
     author_camera(stage, "/World/Cam", focal_length_mm=100.0, horizontal_aperture_mm=film_mm,
                   vertical_aperture_mm=film_mm * height / width, f_number=2.8, focus_distance_m=keys)  # fmt: skip
-    shot_prim(stage, input="scene.exr", output=str(RENDERS / "tin_toy" / "tin_toy.####.exr"), frames="1001-1048",
+    shot_prim(stage, input="scene.exr", output=RENDERS / "tin_toy" / "tin_toy.####.exr", frames="1001-1048",
               camera="/World/Cam")  # fmt: skip
     stage.GetRootLayer().Save()
     return outdir / "tin_toy" / "shot.usda"
@@ -134,7 +138,7 @@ def room(outdir: Path, width: int = 640, height: int = 360) -> Path:
     author_camera(stage, "/World/Cam", focal_length_mm=focal_mm, horizontal_aperture_mm=36.0,
                   vertical_aperture_mm=36.0 * height / width, f_number=0.0, focus_distance_m=2.0)  # fmt: skip
     author_patients(stage, accommodation_d=0.5)
-    shot_prim(stage, input="room.exr", output=str(RENDERS / "room" / "room.exr"), frames="1", camera="/World/Cam",
+    shot_prim(stage, input="room.exr", output=RENDERS / "room" / "room.exr", frames="1", camera="/World/Cam",
               eye="/Patients/AberrationFree")  # fmt: skip
     stage.GetRootLayer().Save()
     return outdir / "room" / "room.usda"
@@ -179,7 +183,7 @@ def snellen(outdir: Path, width: int = 960, height: int = 540) -> Path:
     author_camera(stage, "/World/Cam", focal_length_mm=focal_mm, horizontal_aperture_mm=36.0,
                   vertical_aperture_mm=36.0 * height / width, f_number=0.0, focus_distance_m=6.0)  # fmt: skip
     author_patients(stage, accommodation_d=1 / 6)
-    shot_prim(stage, input="chart.exr", output=str(RENDERS / "snellen" / "chart.exr"), frames="1",
+    shot_prim(stage, input="chart.exr", output=RENDERS / "snellen" / "chart.exr", frames="1",
               camera="/World/Cam", eye="/Patients/AberrationFree")  # fmt: skip
     stage.GetRootLayer().Save()
     return outdir / "snellen" / "snellen.usda"
