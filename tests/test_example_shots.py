@@ -53,3 +53,13 @@ def test_example_shots_pass_usds_own_validators(shots, name):
     validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
     errors = UsdValidation.ValidationContext(validators).Validate(Usd.Stage.Open(str(shots / name)))
     assert [e.GetMessage() for e in errors] == []
+
+
+@pytest.mark.parametrize("name", ["tin_toy/shot.usda", "room/room.usda", "snellen/snellen.usda"])
+def test_the_committed_shots_render_into_this_checkouts_renders_folder(name):
+    """The stages name their outputs relative to themselves, so a checkout anywhere renders into its own renders/."""
+    root = Path(__file__).parents[1]
+    stage = open_stage(root / "example_shots" / name)
+    shot = find_shot(stage)
+    assert not Path(shot.GetAttribute("rays:shot:output").Get()).is_absolute()
+    assert Path(shot_settings(shot).output).resolve().is_relative_to((root / "renders").resolve())
