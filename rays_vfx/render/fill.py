@@ -141,10 +141,11 @@ TEXTURE_REACHES_PX = (5, 12, 24)
 TEXTURE_MOST_KNOWN = 0.5
 #: Thin holes of fewer pixels than this (a speck, a bead) are bridged: a repeat search costs more than they gain.
 TEXTURE_MIN_PX = 256
-#: Most pixels a frame's texture fills may work on (the windows around their holes, about 0.15 µs a pixel here:
-#: at most 0.3 s a frame); past it, holes are bridged. A rail across a 1080p frame in front of many sharp layers
-#: (or a deep image's tilted floor, each interval's strip continuing under the next) costs 0.1 s a layer.
-TEXTURE_BUDGET_PX = 2_000_000
+#: Most pixels a frame's texture fills may work on (the windows around their holes, about 0.2 µs a pixel here:
+#: at most 0.2-0.25 s a frame; a 1080p subject behind a fence needs 0.7 M); past it, holes are bridged. A rail
+#: across a 1080p frame in front of many sharp layers (or a deep image's tilted floor, each interval's strip
+#: continuing under the next) costs about 0.1 s a layer.
+TEXTURE_BUDGET_PX = 1_000_000
 #: Repeats of a texture searched for, in px each way (at least 4 × the hole's half-width): a checker of squares up
 #: to 32 px, a weave, a brick course.
 REPEAT_REACH_PX = 64
