@@ -11,7 +11,8 @@ Processing"):
 1. Each depth interval's layer is the premultiplied RGBA of its pixels, split linearly between its two planes
    (see :mod:`rays_vfx.render.planes`).
 2. The part of each pixel claimed by *nearer* planes is unknown for plane i. Where a thin occluder (a fence
-   bar, a wire) hides it, with the plane's surface on both sides, it is interpolated across the occluder; the
+   bar, a wire) hides it, it is filled with the plane's own repeating texture, or interpolated across the
+   occluder where the plane's surface lies on both sides (:func:`~rays_vfx.render.fill.fill_thin_holes`); the
    rest is filled by a pull-push pyramid (normalised convolution at every scale) from the pixels where plane i
    is known to be present or absent, so the plane's colour *and coverage* continue under the occluder as far as
    its neighbourhood suggests.

@@ -151,6 +151,8 @@ TEXTURE_BUDGET_PX = 1_000_000
 REPEAT_REACH_PX = 64
 #: How far repeats are searched for (px): at least 4 × the widest hole's half-width.
 _REPEAT_SEARCH_PX = max(REPEAT_REACH_PX, 4 * max(TEXTURE_REACHES_PX))
+#: How far past its holes a layer's repeats are read (px): the search's reach and a fit window's.
+_REPEAT_MARGIN_PX = _REPEAT_SEARCH_PX + 2 * max(TEXTURE_REACHES_PX)
 #: Candidate repeats tried per hole pixel (the deepest minima of the layer's masked self-difference).
 REPEAT_CANDIDATES = 8
 #: A repeat is used where its mean squared prediction error in the window is at most this share of what two
@@ -255,35 +257,36 @@ def fill_thin_holes(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fill the unknown share (1 − ``known``) of pixels in thin holes (a fence bar, a wire) of a layer: first
     with the layer's own repeating texture (:func:`continue_texture`) in holes up to 2 × each of
-    :data:`TEXTURE_REACHES_PX` wide, narrowest first; then, in holes at most 2·``reach_px`` wide, by
-    interpolating along the axis (horizontal, vertical or a diagonal) that crosses the hole soonest between the
-    fully known pixels on its two sides, where the layer is present on both. Texture that crosses a thin
-    occluder continues behind it instead of being averaged into a ghost of the occluder. Texture is continued
-    while ``budget`` lasts (None: never). What neither fills (a wider hole, a silhouette with no texture to
-    continue) is left to :func:`pull_push_fill`. ``layer`` and
-    ``near_share`` are filled in place (only unknown pixels are written, only known ones read); returns them and
-    the new ``known``, filled pixels known."""
+    :data:`TEXTURE_REACHES_PX` wide, narrowest first, while ``budget`` lasts (None: never); then, in holes at
+    most 2·``reach_px`` wide, by interpolating along the axis (horizontal, vertical or a diagonal) that crosses
+    the hole soonest between the fully known pixels on its two sides, where the layer is present on both.
+    Texture that crosses a thin occluder continues behind it instead of being averaged into a ghost of the
+    occluder. What neither fills (a wider hole, a silhouette with no texture to continue) is left to
+    :func:`pull_push_fill`. ``layer`` and ``near_share`` are filled in place (only unknown pixels are written,
+    only known ones read); returns them and the new ``known``, filled pixels known."""
     hole = known < 1
     if not hole.any():
         return layer, near_share, known
     given = np.ascontiguousarray(known, dtype=np.float32)
-    known = given.copy()
+    known = given
     widest = None
     if budget is not None and budget.pixels > 0:
         hidden = (given < TEXTURE_MOST_KNOWN).view(np.uint8)  # mostly hidden (a hole's rim is bridged)
         widest = _large_parts(cv2.bitwise_and(_thin(hole.view(np.uint8), max(TEXTURE_REACHES_PX)), hidden))
-    if widest is not None and budget is not None:  # in the window holding every repeat's source and fit window
-        rows, cols = _around(widest, _REPEAT_SEARCH_PX + 2 * max(TEXTURE_REACHES_PX))
+    if widest is not None:  # in the window holding every repeat's source and fit window
+        rows, cols = _around(widest, _REPEAT_MARGIN_PX)
         if budget.take((rows.stop - rows.start) * (cols.stop - cols.start)):
+            known = given.copy()
             fill_with_repeats(layer[rows, cols], near_share[rows, cols], known[rows, cols], widest[rows, cols])
-    # the rest bridged across the holes as given (a texture-filled pixel is no end of a crossing)
-    thin = cv2.bitwise_and(_thin(hole.view(np.uint8), reach_px), (known < 1).view(np.uint8))
+    thin = _thin(hole.view(np.uint8), reach_px)
+    if known is not given:  # the rest bridged across the holes as given (a texture-filled pixel is no end of one)
+        thin = cv2.bitwise_and(thin, (known < 1).view(np.uint8))
     if not thin.any():
         return layer, near_share, known
     bridged = np.empty_like(known)
     by_rows(_bridge_rows, known.shape[0], known.size, layer, near_share, given, thin, reach_px, _AXES, layer,
             near_share, bridged)  # fmt: skip
-    return layer, near_share, np.maximum(bridged, known)
+    return layer, near_share, bridged if known is given else np.maximum(bridged, known)
 
 
 def fill_with_repeats(layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, holes: np.ndarray) -> None:
@@ -293,7 +296,7 @@ def fill_with_repeats(layer: np.ndarray, near_share: np.ndarray, known: np.ndarr
     written in place."""
     holes = np.ascontiguousarray(holes)
     layer_now, known_now = np.ascontiguousarray(layer), np.ascontiguousarray(known)
-    repeats = LayerRepeats.around(layer_now, known_now, holes)
+    repeats = LayerRepeats.of(layer_now, known_now)
     coverage = np.empty(known.shape, np.float32)
     widest = max(TEXTURE_REACHES_PX)
     by_rows(_surround_rows, known.shape[0], known.size, layer_now, known_now, holes, widest, _AXES, coverage)
@@ -417,31 +420,26 @@ def self_difference(value: np.ndarray, mask: np.ndarray, reach: int) -> SelfDiff
 class LayerRepeats:
     """A layer's compressed luminance L/(1 + L) (so an HDR highlight neither dominates the search nor is copied
     by it unless it repeats) and its fully known, present pixels, zero-padded so that any shift up to the
-    search's reach reads a view, and the :class:`SelfDifference` of the part around its holes."""
+    search's reach reads a view, and their :class:`SelfDifference`."""
 
     value: np.ndarray
     source: np.ndarray
-    top: int  # layer row and column of value[0, 0]
-    left: int
     difference: SelfDifference
 
     @classmethod
-    def around(cls, layer: np.ndarray, known: np.ndarray, holes: np.ndarray) -> LayerRepeats:
-        """Of ``layer`` around ``holes`` (the widest holes to be filled)."""
-        reach = _REPEAT_SEARCH_PX
-        margin = reach + 2 * max(TEXTURE_REACHES_PX)  # the search's reach and a fit window's
-        rows, cols = _around(holes, margin)
-        luminance = layer[rows, cols, :3].mean(axis=-1)
+    def of(cls, layer: np.ndarray, known: np.ndarray) -> LayerRepeats:
+        """Of ``layer`` (a window reaching :data:`_REPEAT_MARGIN_PX` past its holes, or to the frame's edge)."""
+        luminance = layer[..., :3].mean(axis=-1)
         value = luminance / (1 + np.maximum(luminance, 0))
-        source = ((known[rows, cols] >= 1) & (layer[rows, cols, 3] > 0)).astype(np.float32)
-        difference = self_difference(value, source, reach)
+        source = ((known >= 1) & (layer[..., 3] > 0)).astype(np.float32)
+        difference = self_difference(value, source, _REPEAT_SEARCH_PX)
+        margin = _REPEAT_MARGIN_PX
         pad = ((margin, margin), (margin, margin))
-        top, left = rows.start - margin, cols.start - margin
-        return cls(np.pad(value, pad), np.pad(source, pad), top, left, difference)
+        return cls(np.pad(value, pad), np.pad(source, pad), difference)
 
     def view(self, rows: slice, cols: slice, dy: int = 0, dx: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(value, source) at layer ``rows``, ``cols`` shifted by (dy, dx) (within the margin)."""
-        y, x = rows.start + dy - self.top, cols.start + dx - self.left
+        y, x = rows.start + dy + _REPEAT_MARGIN_PX, cols.start + dx + _REPEAT_MARGIN_PX
         height, width = rows.stop - rows.start, cols.stop - cols.start
         return self.value[y : y + height, x : x + width], self.source[y : y + height, x : x + width]
 
