@@ -7,21 +7,29 @@ function, so results agree with them to the last bit or to rounding.
 
 Passes are compiled serial, over a range of rows, and without the GIL; :func:`by_rows` shares a window's rows
 among the cores on threads. Serial code compiles three to four times faster than numba's ``parallel=True``
-(whose parfor passes cost 0.3-1 s a kernel): a fresh machine's first render compiles in about 2 s instead of 8.
-Compiled code is cached in the user's cache folder (:func:`cache_folder`), so only the first run on a machine
-pays even that. Importing this module starts no thread.
+(whose parfor passes cost 0.3-1 s a kernel). Compiled code is cached in the user's cache folder
+(:func:`cache_folder`), so only the first run on a machine pays for compiling, and it pays about half: each pass declares the argument types it is compiled for, and
+:func:`compiling_ahead` has a second process compile them from a frame's last pass backwards while the render
+compiles from its first (960×540: 5.2 → 3.0 s more than a warm run; 1080p at 85 mm: 5.8 → 2.7 s). Importing
+this module starts no thread or process.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
-from collections.abc import Callable
+import subprocess
+import sys
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import numba
 import numpy as np
-from numba.core import caching
+from numba.core import caching, sigutils
+from numba.core.registry import CPUDispatcher
 
 #: Smallest coverage divided by (premultiplied colour over a vanishing alpha is left at zero weight).
 EPS = np.float32(1e-6)
@@ -70,22 +78,102 @@ class _UserCache(caching.FunctionCache):
     _impl_class = _UserCacheImpl
 
 
-def _compiler(parallel: bool) -> Callable[[Callable], Callable]:
+@dataclass(frozen=True)
+class CompiledPass:
+    """A compiled pass and the argument types it is compiled for (numba signature strings, "(f4[:, ::1], i8)")."""
+
+    dispatcher: CPUDispatcher
+    argument_types: tuple[str, ...]
+
+    @property
+    def name(self) -> str:
+        return f"{self.dispatcher.py_func.__module__}:{self.dispatcher.py_func.__name__}"
+
+    def is_cached(self) -> bool:
+        """Whether the cache holds every declared signature for this source (or there is no cache to fill)."""
+        cache = self.dispatcher._cache
+        if not isinstance(cache, _UserCache):
+            return True
+        held = {key[0] for key in cache._cache_file._load_index()}  # empty where the source changed
+        return all(arguments in held for arguments in self.signatures())
+
+    def signatures(self) -> list[tuple]:
+        """The declared argument types as numba types: a first call with such arguments looks up this key."""
+        return [sigutils.normalize_signature(types)[0] for types in self.argument_types]
+
+    def compile(self) -> None:
+        for arguments in self.signatures():
+            self.dispatcher.compile(arguments)
+
+
+#: Every compiled pass that declares its argument types, in the order their modules define them.
+PASSES: list[CompiledPass] = []
+
+
+def _compiler(parallel: bool) -> Callable[..., Callable[[Callable], Callable]]:
     """numba.njit with the compiled code cached on disk in :func:`cache_folder`, or, where that is not writable,
-    compiled afresh in each process."""
+    compiled afresh in each process. Called with the argument types the pass is compiled for (numba signature
+    strings), so that :func:`compiling_ahead` can compile it before its first call."""
 
-    def compile_function(function: Callable) -> Callable:
-        dispatcher = numba.njit(parallel=parallel, nogil=True)(function)
-        try:
-            dispatcher._cache = _UserCache(function)  # what cache=True does, with our locator
-        except RuntimeError:  # numba: "cannot cache function ...: no locator available"
-            pass
-        return dispatcher
+    def declare(*argument_types: str) -> Callable[[Callable], Callable]:
+        def compile_function(function: Callable) -> Callable:
+            dispatcher = numba.njit(parallel=parallel, nogil=True)(function)
+            try:
+                dispatcher._cache = _UserCache(function)  # what cache=True does, with our locator
+            except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+                pass
+            if argument_types:
+                PASSES.append(CompiledPass(dispatcher, argument_types))
+            return dispatcher
 
-    return compile_function
+        return compile_function
+
+    return declare
 
 
 _jit_serial = _compiler(parallel=False)
+
+
+def compile_passes(names: Sequence[str]) -> None:
+    """Compile (into the cache) the passes named "module:function", in that order."""
+    for name in names:
+        module, _ = name.split(":")
+        importlib.import_module(module)
+    by_name = {compiled.name: compiled for compiled in PASSES}
+    for name in names:
+        by_name[name].compile()
+
+
+def ahead_order(call_order: Sequence[str]) -> list[CompiledPass]:
+    """The passes in the order to compile them ahead: those named in ``call_order`` ("module:function", the
+    order a frame first calls them) last called first, then the others (for inputs that not every frame has)."""
+    by_name = {compiled.name: compiled for compiled in PASSES}
+    called = [by_name[name] for name in reversed(call_order) if name in by_name]
+    return called + [compiled for compiled in PASSES if compiled.name not in call_order]
+
+
+@contextmanager
+def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | None]:
+    """While the block runs, a second process compiles the passes the cache lacks into it, in
+    :func:`ahead_order`, while this one compiles them as a frame first calls them: on a fresh cache the two meet
+    about half way, and the first frame waits for half the compilation. The process is stopped when the block
+    ends (what it finished stays cached). Yields it, or None where the cache holds every pass (or
+    ``$RAYS_COMPILE_AHEAD`` is 0)."""
+    cold = [compiled.name for compiled in ahead_order(call_order) if not compiled.is_cached()]
+    if not cold or os.environ.get("RAYS_COMPILE_AHEAD") == "0":
+        yield None
+        return
+    package_parent = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [package_parent, os.environ.get("PYTHONPATH")])))
+    command = "import sys; from rays_vfx.compiled import compile_passes; compile_passes(sys.argv[1:])"
+    process = subprocess.Popen([sys.executable, "-c", command, *cold], env=env, stdin=subprocess.DEVNULL,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        yield process
+    finally:
+        if process.poll() is None:
+            process.terminate()
+        process.wait()
 
 
 #: Row ranges of fewer pixels than this run on the calling thread: handing them to another costs more.

@@ -226,7 +226,7 @@ def _unzipped(blocks: list[tuple[bytes, bool]]) -> list[np.ndarray]:
     return [out[a : a + n] for a, n in zip(starts, sizes, strict=True)]
 
 
-@_jit_serial
+@_jit_serial("(Array(u1, 1, 'C', readonly=True), i8[::1], i8[::1], b1[::1], u1[::1], i8, i8)")
 def _undo_zip(packed, starts, sizes, zipped, out, first, stop):  # pragma: no cover - compiled
     for k in range(first, stop):
         start, size = starts[k], sizes[k]

@@ -19,6 +19,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 from rays_vfx.cache import ByteCache, share_bytes
+from rays_vfx.compiled import compiling_ahead
 from rays_vfx.errors import InputError
 from rays_vfx.io.color import check_output_format
 from rays_vfx.io.exr import is_complete, recorded_attribute
@@ -28,6 +29,7 @@ from rays_vfx.pipeline.frame import FrameReport, shared_banks, shared_spectra
 from rays_vfx.pipeline.graph import Graph
 from rays_vfx.pipeline.node import Node
 from rays_vfx.pipeline.writer import BackgroundWriter, delivering
+from rays_vfx.render.composite import FRAME_CALL_ORDER
 
 FrameStatus = tuple[int, str, FrameReport | None]
 _RESULTS: list[ByteCache] = []
@@ -67,7 +69,8 @@ def _frames(graph: Graph, frames: list[int], overwrite: bool) -> Iterator[FrameS
     names = writers(graph)
     ahead = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rays-read-ahead")
     prefetched: tuple[int, Future] | None = None
-    with BackgroundWriter() as writer, delivering(writer.submit), ahead:  # write N − 1 and read N + 1 beside N
+    # write N − 1 and read N + 1 beside N; on a fresh install, the compiled passes are compiled on both cores
+    with compiling_ahead(FRAME_CALL_ORDER), BackgroundWriter() as writer, delivering(writer.submit), ahead:
         for position, frame in enumerate(frames):
             targets = {name: graph.nodes[name].writes(frame)[0] for name in names}
             for target in targets.values():

@@ -135,6 +135,15 @@ def window(box: tuple[slice, slice], margin: int, height: int, width: int) -> tu
     )
 
 
+#: The compiled passes in the order a frame first calls them ("module:function"; rays_vfx.compiled.compiling_ahead
+#: compiles them ahead from the last).
+FRAME_CALL_ORDER = tuple(f"rays_vfx.render.{name}" for name in (
+    "highlights:_share", "planes:_assign", "layers:_row_extents", "layers:_extract", "edges:_add", "highlights:_count",
+    "highlights:_take", "fill:_pull_known_rows", "fill:_pull_values_rows", "fill:_push_rows", "layers:_split",
+    "convolve:_pad_planar", "convolve:_multiply_add", "highlights:_scatter", "visibility:_over_pixels",
+    "visibility:_over_grid", "fill:_bridge_rows", "fill:_surround_rows", "layers:_over", "visibility:_trace",
+    "visibility:_scatter_passed", "layers:_normalise",
+))  # fmt: skip
 #: Largest depth discontinuity (diopters) left unsplit where a plane step is wider (small frames).
 EDGE_GAP_DIOPTERS = 0.03
 

@@ -178,7 +178,7 @@ def convolve_direct(
     return np.ascontiguousarray(total).reshape(height, width, channels)
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], i8, b1, b1, b1, b1, f4[:, :, ::1], i8, i8)")
 def _pad_planar(layer, radius, top, bottom, left, right, out, row0, row1):  # pragma: no cover - compiled
     height, width, channels = layer.shape
     padded_width = out.shape[2]
@@ -214,7 +214,7 @@ def pad_planar(
     return out
 
 
-@_jit_serial
+@_jit_serial("(c8[:, :, ::1], c8[:, :, ::1], c8[:, :, ::1], i8, i8)")
 def _multiply_add(total, spectrum, kernel, row0, row1):  # pragma: no cover - compiled
     channels, rows, cols = spectrum.shape
     kernel_channels = kernel.shape[0]

@@ -64,7 +64,7 @@ def slice_volumes(deep: DeepFrame, step_diopters: float) -> tuple[np.ndarray, np
     return pixel, rgba, depth
 
 
-@_jit_serial
+@_jit_serial("(f4[::1], f4[::1], f4, i8, i8[::1])")
 def _slice_counts(z, zback, step, most, counts):  # pragma: no cover - compiled
     for j in range(z.size):
         if zback[j] > z[j]:
@@ -74,7 +74,7 @@ def _slice_counts(z, zback, step, most, counts):  # pragma: no cover - compiled
             counts[j] = 1
 
 
-@_jit_serial
+@_jit_serial("(i8[::1], f4[:, ::1], f4[::1], f4[::1], i8[::1], i8[::1], i8[::1], f4[:, ::1], f4[::1])")
 def _slice_fill(pixel, rgba, z, zback, counts, offsets, out_pixel, out_rgba, out_depth):  # pragma: no cover
     for j in range(z.size):
         base, k = offsets[j], counts[j]
@@ -104,7 +104,7 @@ def _window(pixel: np.ndarray, height: int, width: int, margin: int) -> tuple[sl
     return window((slice(top, bottom + 1), slice(left, right + 1)), margin, height, width)
 
 
-@_jit_serial
+@_jit_serial("(i8[::1], i8)")
 def _box(pixel, width):  # pragma: no cover - compiled
     top, bottom, left, right = pixel[0] // width, pixel[-1] // width, width, 0  # pixels are in row-major order
     for p in pixel:
@@ -188,7 +188,10 @@ def defocus_deep(
     return out
 
 
-@_jit_serial
+@_jit_serial(
+    "(b1[:, ::1], f4[:, ::1], i4[:, ::1], i4[:, ::1], i4, i4, i4, f4[:, :, ::1], f4[:, ::1], i8, i8, "
+    "f4[:, ::1], i8, i8)",
+)
 def _known_kernel(
     present, nearer, seen, farthest, interval, reach, empty_reach, layer, near, top, left, known, row0, row1
 ):  # noqa: E501  # pragma: no cover
@@ -244,7 +247,7 @@ def continuing_empty_intervals(bank: DpsfBank) -> int:
     return max(1, round(CONTINUING_EMPTY_PX / step_px)) if step_px > 0 else 1
 
 
-@_jit_serial
+@_jit_serial("(i8[::1], i4[::1], f4[:, ::1], i8, i8[::1], i8[::1], i4[::1], f4[::1], i8[:, ::1])")
 def _group_kernel(pixel, index, contribution, width, counts, group_pixel, group_interval, group_alpha, boxes):  # noqa: E501  # pragma: no cover
     groups = 0
     for m in range(pixel.size):
@@ -276,7 +279,7 @@ def _occluders(pixel, index, contribution, height: int, width: int, count: int) 
                      np.minimum(group_alpha[:groups][by_pixel], 1), boxes)  # fmt: skip
 
 
-@_jit_serial
+@_jit_serial("(i8[::1], i4[::1], i4[::1])")
 def _farthest_kernel(pixel, index, farthest):  # pragma: no cover - compiled
     for m in range(pixel.size):
         farthest[pixel[m]] = min(farthest[pixel[m]], index[m])
@@ -289,7 +292,9 @@ def _farthest_interval(pixel: np.ndarray, index: np.ndarray, height: int, width:
     return farthest.reshape(height, width)
 
 
-@_jit_serial
+@_jit_serial(
+    "(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], f4[:, ::1], i8, i8, f4[:, ::1], f4[:, ::1], i8, i8)",
+)
 def _under_kernel(
     blurred, layer, out, transmittance, nearer, top, left, held, uncovered, row0, row1
 ):  # pragma: no cover
@@ -319,7 +324,7 @@ def _under(blurred, layer, out, transmittance, nearer, top: int, left: int, held
             uncovered)  # fmt: skip
 
 
-@_jit_serial
+@_jit_serial("(i8[::1], f4[::1], i8[::1], i8, i8, i8[::1], i8[::1])")
 def _order_kernel(pixel, depth, index, count, pixels, order, bounds):  # pragma: no cover - compiled
     n = pixel.size
     # counting sort by pixel
@@ -367,7 +372,7 @@ def _interval_pixel_depth_order(
     return order, bounds
 
 
-@_jit_serial
+@_jit_serial("(f4[:, ::1], i8[::1], i8[::1], i4[::1], f4[:, ::1], f8[::1])")
 def _transmit_kernel(rgba, order, pixel, index, contribution, passed):  # pragma: no cover - compiled
     n = order.size
     transmit = np.float32(1.0)
@@ -393,7 +398,7 @@ def _front_to_back(
     return contribution, passed
 
 
-@_jit_serial
+@_jit_serial("(i8[::1], f4[:, ::1], f4[::1], i8, i8, i8, f4[:, :, ::1], f4[:, ::1], b1[:, ::1])")
 def _accumulate_kernel(where, values, fraction, top, left, width, layer, near, present):  # pragma: no cover
     for m in range(where.size):
         y = where[m] // width - top

@@ -128,7 +128,9 @@ def _mean(around: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return (around * weight).sum(axis=1) / np.maximum(weight.sum(axis=1), 1.0)
 
 
-@_jit_serial
+@_jit_serial(
+    "(f4[:, :, ::1], f4[:, ::1], f4[:, ::1], i8[::1], f4[:, ::1], i4[::1], f4[::1], i8, i8, i8, i8, i8, i8)",
+)
 def _add(layer, near_share, known, pixels, values, index, fraction, interval, top, left, width, first, stop):  # noqa: E501  # pragma: no cover
     height, span = layer.shape[:2]
     for k in range(first, stop):

@@ -63,7 +63,7 @@ def enlarge(image: np.ndarray, factor: int, shape: tuple[int, ...]) -> np.ndarra
     return enlarged.reshape(shape[0], shape[1], *image.shape[2:])
 
 
-@_jit_serial
+@_jit_serial("(f4[:, ::1], f4[:, ::1], f4[:, ::1], i8, i8)")
 def _pull_known_rows(known, coarse, gain, first, stop):  # pragma: no cover - compiled
     height, width = known.shape
     for y in range(first, stop):
@@ -80,7 +80,7 @@ def _pull_known_rows(known, coarse, gain, first, stop):  # pragma: no cover - co
             coarse[y, x] = mean * g
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8)")
 def _pull_values_rows(values, gain, coarse, first, stop):  # pragma: no cover - compiled
     height, width, channels = values.shape
     for y in range(first, stop):
@@ -96,7 +96,7 @@ def _pull_values_rows(values, gain, coarse, first, stop):  # pragma: no cover - 
                 coarse[y, x, c] = (top + bottom * row_weight) * scale
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8)")
 def _push_rows(enlarged, values, known, first, stop):  # pragma: no cover - compiled
     width, channels = values.shape[1:]
     for y in range(first, stop):
@@ -160,7 +160,7 @@ REPEAT_CANDIDATES = 8
 REPEAT_FIT = 0.05
 
 
-@_jit_serial
+@_jit_serial()
 def _steps_to_known(layer, known, y, x, dy, dx, most):  # pragma: no cover - compiled
     """Steps from (y, x) along (dy, dx) to the first fully known pixel: positive if the layer is present there,
     negative if it is known absent, 0 if there is none within ``most`` steps or the frame's edge comes first."""
@@ -174,13 +174,16 @@ def _steps_to_known(layer, known, y, x, dy, dx, most):  # pragma: no cover - com
     return 0
 
 
-@_jit_serial
+@_jit_serial()
 def _steps_to_present(layer, known, y, x, dy, dx, most):  # pragma: no cover - compiled
     """Steps from (y, x) along (dy, dx) to the first fully known pixel, if the layer is present there (else 0)."""
     return max(_steps_to_known(layer, known, y, x, dy, dx, most), 0)
 
 
-@_jit_serial
+@_jit_serial(
+    "(f4[:, :, ::1], f4[:, ::1], f4[:, ::1], u1[:, ::1], i8, i8[:, ::1], f4[:, :, ::1], f4[:, ::1], "
+    "f4[:, ::1], i8, i8)",
+)
 def _bridge_rows(layer, near, known, thin, reach, axes, out_layer, out_near, out_known, row0, row1):  # noqa: E501  # pragma: no cover
     width = known.shape[1]
     most = 2 * reach + 1  # steps to a known pixel on either side, the hole at most 2·reach wide
@@ -209,7 +212,7 @@ def _bridge_rows(layer, near, known, thin, reach, axes, out_layer, out_near, out
             out_known[y, x] = _ONE
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4[:, ::1], u1[:, ::1], i8, i8[:, ::1], f4[:, ::1], i8, i8)")
 def _surround_rows(layer, known, thin, reach, axes, out, row0, row1):  # pragma: no cover - compiled
     """How much of each ``thin`` pixel the layer is expected to cover, from the first fully known pixels both ways
     along the one of ``axes`` that crosses the hole soonest (holes at most 2·reach wide): 1 where the layer is

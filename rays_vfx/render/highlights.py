@@ -84,7 +84,7 @@ def add_highlights(out: np.ndarray, highlights: Highlights, kernels: list[np.nda
     out += convolve_fft(dense, kernels, keys, edges, cache)
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4, f4[:, ::1])")
 def _share(rgba, level, share):  # pragma: no cover - compiled
     count = 0
     for y in range(rgba.shape[0]):
@@ -99,7 +99,7 @@ def _share(rgba, level, share):  # pragma: no cover - compiled
     return count
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4[:, ::1])")
 def _count(layer, share):  # pragma: no cover - compiled
     count = 0
     for y in range(layer.shape[0]):
@@ -109,7 +109,7 @@ def _count(layer, share):  # pragma: no cover - compiled
     return count
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4[:, ::1], f4[:, ::1], i8[::1], f4[:, ::1], f4[:, ::1])")
 def _take(layer, near_share, share, pixels, far, near):  # pragma: no cover - compiled
     n = 0
     width = layer.shape[1]
@@ -129,14 +129,14 @@ def _take(layer, near_share, share, pixels, far, near):  # pragma: no cover - co
             n += 1
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], i8[::1], i8[::1], f4[:, ::1], f4[:, :, ::1])")
 def _scatter(out, rows, cols, values, kernel):  # pragma: no cover - compiled
     every_tap = np.ones(kernel.shape[-2:], np.float32)
     for n in range(rows.size):
         scatter_weighted(out, rows[n], cols[n], values[n], kernel, every_tap)
 
 
-@_jit_serial
+@_jit_serial()
 def scatter_weighted(out, row, col, value, kernel, weight):  # pragma: no cover - compiled
     """out += kernel · weight · value around (row, col), for a planar (4, k, k) kernel and (k, k) tap weights."""
     height, width = out.shape[:2]

@@ -43,7 +43,7 @@ def holdout_from_samples(
                    np.ascontiguousarray(np.clip(alpha[order], 0, 1), np.float32))  # fmt: skip
 
 
-@_jit_serial
+@_jit_serial("(i8[::1], f4[::1], f4[::1], f4[::1], f4, i8, i8, i8, f4[:, ::1], i8, i8)")
 def _transmittance(
     starts, front, back, alpha, depth_m, top, left, width, out, row0, row1
 ):  # pragma: no cover - compiled
@@ -79,7 +79,7 @@ def interval_depth_m(plane_diopters: np.ndarray, lo: int, hi: int) -> float:
     return 1.0 / middle if middle > 0 else float("inf")
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4[:, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8, b1, i8, i8)")
 def _over_held(front, held, back, uncovered, top, left, first, row0, row1):  # pragma: no cover - compiled
     for y in range(row0, row1):
         for x in range(front.shape[1]):
@@ -101,7 +101,7 @@ def over_held(
     by_rows(_over_held, front.shape[0], held.size, front, held, back, uncovered, rows.start, cols.start, first)
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4[:, ::1], i8, i8)")
 def _normalise(image, uncovered, row0, row1):  # pragma: no cover - compiled
     for y in range(row0, row1):
         for x in range(image.shape[1]):

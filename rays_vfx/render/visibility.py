@@ -166,7 +166,10 @@ def frame_moments(height: int, width: int, channels: int) -> Moments:
     return np.zeros(shape, np.float32), np.zeros(shape, np.float32)
 
 
-@_jit_serial
+@_jit_serial(
+    "(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], "
+    "f4[:, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8, i8, i8)",
+)
 def _over_pixels(front, fx, fy, back, gx, gy, held, uncovered, sums, top, left, row0, row1):  # noqa: E501  # pragma: no cover
     height, width = front.shape[:2]
     grid = MOMENT_GRID_PX
@@ -190,7 +193,7 @@ def _over_pixels(front, fx, fy, back, gx, gy, held, uncovered, sums, top, left, 
                     uncovered[top + y, left + x] *= _ONE - a
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], i8, i8, i8, i8)")
 def _over_grid(fx, fy, gx, gy, sums, top, left, row0, row1):  # pragma: no cover - compiled
     g_top, g_left = top // MOMENT_GRID_PX, left // MOMENT_GRID_PX
     for cy in range(row0, row1):
@@ -231,7 +234,10 @@ def over_moments(
     by_rows(_over_grid, cells[0], cells[0] * cells[1], *front_moments, *back_moments, sums, rows.start, cols.start)
 
 
-@_jit_serial
+@_jit_serial(
+    "(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], f4[:, ::1], f4[:, ::1], "
+    "f4[:, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8, i8, i8)",
+)
 def _under_pixels(layer, lx, ly, out, transmit, tx, ty, held, uncovered, sums, top, left, row0, row1):  # noqa: E501  # pragma: no cover
     height, width = layer.shape[:2]
     grid = MOMENT_GRID_PX
@@ -256,7 +262,7 @@ def _under_pixels(layer, lx, ly, out, transmit, tx, ty, held, uncovered, sums, t
                     uncovered[top + y, left + x] *= _ONE - a
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8, i8, i8)")
 def _under_grid(lx, ly, tx, ty, sums, top, left, row0, row1):  # pragma: no cover - compiled
     g_top, g_left = top // MOMENT_GRID_PX, left // MOMENT_GRID_PX
     for cy in range(row0, row1):
@@ -403,7 +409,10 @@ class HighlightRays:
                     _scatter_passed(out, rows[part], cols[part], np.ascontiguousarray(values[part]), kernel, passed)
 
 
-@_jit_serial
+@_jit_serial(
+    "(i8[::1], i8[::1], f4[:, :, ::1], f4[::1], i4[::1], UniTuple(i8, 2), i8[::1], i4[::1], f4[::1], "
+    "i8[:, ::1], f4[:, :, ::1], i8, i8)",
+)
 def _trace(rows, cols, kernel, ratios, nearer, shape, starts, interval, alpha, boxes, passed, row0, row1):  # noqa: E501  # pragma: no cover - compiled
     height, width = shape
     size = kernel.shape[-1]
@@ -431,7 +440,7 @@ def _trace(rows, cols, kernel, ratios, nearer, shape, starts, interval, alpha, b
                 passed[n, ky, kx] = through if through >= np.float32(1e-4) else _ZERO
 
 
-@_jit_serial
+@_jit_serial("(f4[:, :, ::1], i8[::1], i8[::1], f4[:, ::1], f4[:, :, ::1], f4[:, :, ::1])")
 def _scatter_passed(out, rows, cols, values, kernel, passed):  # pragma: no cover - compiled
     for n in range(rows.size):
         scatter_weighted(out, rows[n], cols[n], values[n], kernel, passed[n])

@@ -1,5 +1,10 @@
 """The compiled per-pixel passes against the plain numpy expressions they stand for."""
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -158,7 +163,7 @@ def test_compiles_without_a_writable_cache(monkeypatch, tmp_path):
     def add_one(x):
         return x + 1
 
-    function = compiled._compiler(parallel=False)(add_one)
+    function = compiled._compiler(parallel=False)()(add_one)
     assert function(np.float32(1)) == 2 and function._cache.__class__.__name__ == "NullCache"
 
 
@@ -168,10 +173,57 @@ def test_compiled_passes_are_cached_in_the_users_cache_folder_not_the_package(mo
     def add_two(x):
         return x + 2
 
-    function = compiled._compiler(parallel=False)(add_two)
+    function = compiled._compiler(parallel=False)()(add_two)
     assert function(np.float32(1)) == 3
     assert list((tmp_path / "numba").rglob("*.nbi"))
     assert compiled.cache_folder() == tmp_path / "numba"
     monkeypatch.delenv("RAYS_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert compiled.cache_folder() == tmp_path / "xdg" / "rays_vfx" / "numba"
+
+
+COMPILE_AHEAD_CHECK = """
+from pathlib import Path
+
+import numpy as np
+from rays_vfx import compiled
+from rays_vfx.io.deep import DeepFrame
+from rays_vfx.optics.lens import ThinLens
+from rays_vfx.pipeline.executors import FRAME_CALL_ORDER
+from rays_vfx.render.composite import defocus
+from rays_vfx.render.deep import defocus_deep
+from rays_vfx.render.holdout import holdout_from_samples
+from rays_vfx.synthetic import card_scene
+from tests.render.test_composite import bank_for
+
+assert set(FRAME_CALL_ORDER) <= {p.name for p in compiled.PASSES}, "a name in FRAME_CALL_ORDER is not a pass"
+with compiled.compiling_ahead(FRAME_CALL_ORDER) as process:
+    assert process is not None and process.wait(timeout=600) == 0
+assert all(p.is_cached() for p in compiled.PASSES)
+with compiled.compiling_ahead(FRAME_CALL_ORDER) as process:
+    assert process is None  # nothing left to compile
+rgba, depth = card_scene(320, 180, highlights=40)
+rgba[..., :3] *= 8.0  # HDR highlights: traced at large blur
+for focus_m in (1.2, 3.0, 12.0):  # near, middle and far focus: every pass a flat frame has
+    bank = bank_for(depth, ThinLens(85.0, 1.4, focus_m, 36.0, 6, 0.0), step_px=1.5, width=320)
+    defocus(rgba, depth, bank)
+    pixel = np.arange(depth.size, dtype=np.int64)
+    deep = DeepFrame(Path("cards.exr"), 180, 320, pixel, rgba.reshape(-1, 4).copy(), depth.reshape(-1).copy(),
+                     depth.reshape(-1).copy())
+    held = holdout_from_samples(pixel[:5000], np.full(5000, 0.5, np.float32), np.full(5000, 2.0, np.float32),
+                                np.full(5000, 2.0, np.float32), 180, 320)
+    defocus_deep(deep, bank, holdout=held)
+missed = {p.name: list(p.dispatcher.stats.cache_misses) for p in compiled.PASSES if p.dispatcher.stats.cache_misses}
+assert not missed, f"compiled at first call, not ahead (argument types not declared?): {missed}"
+print("ok", sum(1 for p in compiled.PASSES if p.dispatcher.stats.cache_hits))
+"""
+
+
+def test_compiling_ahead_fills_a_fresh_cache_with_what_frames_then_call(tmp_path):
+    """On a fresh cache the second process compiles every pass, with the argument types a frame's first calls
+    then look up (a flat frame at three focus distances, a deep one with a holdout): no pass compiles again."""
+    env = dict(os.environ, RAYS_CACHE_DIR=str(tmp_path))
+    done = subprocess.run([sys.executable, "-c", COMPILE_AHEAD_CHECK], cwd=Path(__file__).parents[2], env=env,
+                          capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert int(done.stdout.split()[-1]) >= 20  # passes loaded from the cache
