@@ -6,12 +6,13 @@ pass over the window. Arithmetic is float32 and in the same order as the array e
 function, so results agree with them to the last bit or to rounding.
 
 Passes are compiled serial, over a range of rows, and without the GIL; :func:`by_rows` shares a window's rows
-among the cores on threads. Serial code compiles three to four times faster than numba's ``parallel=True``
-(whose parfor passes cost 0.3-1 s a kernel). Compiled code is cached in the user's cache folder
-(:func:`cache_folder`), so only the first run on a machine pays for compiling, and it pays about half: each pass declares the argument types it is compiled for, and
-:func:`compiling_ahead` has a second process compile them from a frame's last pass backwards while the render
-compiles from its first (960×540: 5.2 → 3.0 s more than a warm run; 1080p at 85 mm: 5.8 → 2.7 s). Importing
-this module starts no thread or process.
+among the cores on threads, and :func:`side_by_side` shares whole pieces of work (a frame's depth intervals)
+among them where rows alone leave a core idle. Serial code compiles three to four times faster than numba's
+``parallel=True`` (whose parfor passes cost 0.3-1 s a kernel). Compiled code is cached in the user's cache
+folder (:func:`cache_folder`), so only the first run on a machine pays for compiling, and it pays about half:
+each pass declares the argument types it is compiled for, and :func:`compiling_ahead` has a second process
+compile them from a frame's last pass backwards while the render compiles from its first (960×540: 5.2 → 3.0 s
+more than a warm run; 1080p at 85 mm: 5.8 → 2.7 s). Importing this module starts no thread or process.
 """
 
 from __future__ import annotations
@@ -20,8 +21,10 @@ import importlib
 import os
 import subprocess
 import sys
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor
+import threading
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -179,6 +182,9 @@ def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | No
 #: Row ranges of fewer pixels than this run on the calling thread: handing them to another costs more.
 PARALLEL_MIN_PIXELS = 1 << 16
 _POOL: list[ThreadPoolExecutor] = []
+_SIDE_POOL: list[ThreadPoolExecutor] = []
+#: Set in threads whose passes run serially (:func:`side_by_side`'s): by_rows keeps them on the calling thread.
+_SERIAL = threading.local()
 
 
 def _cores() -> int:
@@ -189,7 +195,7 @@ def by_rows(kernel: Callable, rows: int, pixels: int, *args) -> list:
     """Run a compiled row-range pass ``kernel(*args, first, stop)`` over rows [0, ``rows``): on the calling
     thread for fewer than :data:`PARALLEL_MIN_PIXELS` ``pixels``, else one band of rows per core, the calling
     thread taking the first. Returns each band's result (counts to be summed, say)."""
-    bands = min(_cores(), rows) if pixels >= PARALLEL_MIN_PIXELS else 1
+    bands = min(_cores(), rows) if pixels >= PARALLEL_MIN_PIXELS and not getattr(_SERIAL, "on", False) else 1
     if bands <= 1:
         return [kernel(*args, 0, rows)]
     if not _POOL:
@@ -197,3 +203,39 @@ def by_rows(kernel: Callable, rows: int, pixels: int, *args) -> list:
     bounds = [rows * k // bands for k in range(bands + 1)]
     others = [_POOL[0].submit(kernel, *args, bounds[k], bounds[k + 1]) for k in range(1, bands)]
     return [kernel(*args, bounds[0], bounds[1])] + [band.result() for band in others]
+
+
+def _serial_thread() -> None:
+    _SERIAL.on = True
+
+
+def side_by_side(
+    items: Iterable[tuple[object, Callable[[], object], int]], ahead: int, most_weight: int
+) -> Iterator[tuple[object, object]]:
+    """(tag, work()) for each (tag, work, weight) of ``items``, in order, the works run one per core at a time
+    while the caller takes the next item (its preparation) and uses the results before: at most ``ahead`` works,
+    and while more than one, at most ``most_weight`` of their weights (the memory they hold, say), are pending.
+    Inside a work, and in the caller while it iterates, passes run serially (:func:`by_rows`), so the cores
+    share whole works instead of rows. A work's exception is raised when its result is due."""
+    if not _SIDE_POOL:
+        _SIDE_POOL.append(ThreadPoolExecutor(max_workers=_cores(), thread_name_prefix="rays-side",
+                                             initializer=_serial_thread))  # fmt: skip
+    pending: deque[tuple[object, Future, int]] = deque()
+    held = 0
+    was_serial = getattr(_SERIAL, "on", False)
+    _SERIAL.on = True
+    try:
+        for tag, work, weight in items:
+            pending.append((tag, _SIDE_POOL[0].submit(work), weight))
+            held += weight
+            while len(pending) > ahead or (len(pending) > 1 and held > most_weight):
+                tag_done, done, weight_done = pending.popleft()
+                held -= weight_done
+                yield tag_done, done.result()
+        while pending:
+            tag_done, done, _ = pending.popleft()
+            yield tag_done, done.result()
+    finally:
+        _SERIAL.on = was_serial
+        for _, future, _ in pending:
+            future.cancel()

@@ -26,12 +26,12 @@ Processing"):
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
-from rays_vfx.compiled import EPS
+from rays_vfx.compiled import EPS, side_by_side
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.fft import next_smooth_size
 from rays_vfx.render.convolve import (
@@ -144,6 +144,13 @@ FRAME_CALL_ORDER = tuple(f"rays_vfx.render.{name}" for name in (
     "visibility:_over_grid", "fill:_bridge_rows", "fill:_surround_rows", "layers:_over", "visibility:_trace",
     "visibility:_scatter_passed", "layers:_normalise",
 ))  # fmt: skip
+#: A blurred interval: the layer and its aperture moments (None: a layer the same for every ray).
+Blurred = tuple[np.ndarray, Moments | None]
+#: Intervals blurred ahead of the one being composited, one per core at a time (compiled.side_by_side), and the
+#: most window pixels they may hold, in frames: intervals differ in cost, so a core that finishes a small one
+#: takes the next instead of waiting (1080p, 50 mm: 2 ahead 0.81 s a frame, 6 0.72-0.77 s, 12 0.74 s).
+INTERVALS_AHEAD = 12
+FRAMES_AHEAD = 2
 #: Largest depth discontinuity (diopters) left unsplit where a plane step is wider (small frames).
 EDGE_GAP_DIOPTERS = 0.03
 
@@ -237,22 +244,29 @@ def defocus(
     if settings.highlight_rays and share is not None and holdout is None:
         rays = HighlightRays(functools.partial(Occluders.flat, index, rgba[..., 3], boxes))
     texture = TextureBudget()
+
+    def prepared() -> Iterator[tuple[tuple[int, tuple[slice, slice]], Callable[[], Blurred], int]]:
+        """Each interval's layer, taken and prepared in order (what draws on the frame's budgets)."""
+        for i, window in enumerate(_windows(boxes, (height, width), margins, settings.crop)):
+            if window is None:
+                continue
+            rows, cols = window
+            lo, hi = bounds[i]
+            layer, near_share, known = extract_interval(rgba, index, fraction, i, window, settings.fill_occluded)
+            if split is not None:
+                add_far_fragments(layer, near_share, known, split, far, far_index, far_fraction, i, window)
+            window_share = None if share is None else np.ascontiguousarray(share[rows, cols])
+            defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start,
+                                                                 interval=i, planes=(lo, hi), bank=bank)  # fmt: skip
+            rest = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache,
+                                 frame_edges(window, height, width), None if settings.crop else shared_shape,
+                                 window_share, out_moments is not None, defer, texture)  # fmt: skip
+            yield (i, window), rest, layer.shape[0] * layer.shape[1]
+
     empty = True
-    for i, window in enumerate(_windows(boxes, (height, width), margins, settings.crop)):
-        if window is None:
-            continue
+    for (i, window), (blurred, moments) in side_by_side(prepared(), INTERVALS_AHEAD, FRAMES_AHEAD * height * width):
         rows, cols = window
         lo, hi = bounds[i]
-        edges = frame_edges(window, height, width)
-        layer, near_share, known = extract_interval(rgba, index, fraction, i, window, settings.fill_occluded)
-        if split is not None:
-            add_far_fragments(layer, near_share, known, split, far, far_index, far_fraction, i, window)
-        pad_to = None if settings.crop else shared_shape
-        window_share = None if share is None else np.ascontiguousarray(share[rows, cols])
-        defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start, interval=i,
-                                                             planes=(lo, hi), bank=bank)  # fmt: skip
-        blurred, moments = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to,
-                                         window_share, out_moments is not None, defer, texture)  # fmt: skip
         held = None if holdout is None else transmittance(holdout, interval_depth_m(bank.diopters, lo, hi), window)
         if out_moments is not None and moments is not None:
             over_moments(blurred, moments, out, out_moments, window, held, uncovered)
@@ -292,17 +306,16 @@ def blur_interval(
     moments: bool = False,
     defer: Callable[[Highlights], bool] | None = None,
     texture: TextureBudget | None = None,
-) -> tuple[np.ndarray, Moments | None]:
+) -> Callable[[], Blurred]:
     """Fill, split and blur one depth interval's layer (H, W, 4): ``near_share`` is the coverage going to the
     near plane (t·A), ``known`` the share of each pixel known for this interval (None: no fill), ``share`` each
     pixel's highlight share (:mod:`rays_vfx.render.highlights`; None: none). Wide kernels run at reduced
     resolution. Highlights of wide kernels go to ``defer`` (it returns whether it takes them) to be traced apart.
     Thin holes in sharp layers get the layer's repeating texture while the frame's ``texture`` budget lasts
-    (None: they are only bridged). Returns the blurred layer at the layer's resolution and, if ``moments`` and
-    the kernels are wider than
-    :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
+    (None: they are only bridged). What draws on those budgets is done now (in interval order); returns the
+    rest, to run on any thread: it gives the blurred layer at the layer's resolution and, if ``moments`` and
+    the kernels are wider than :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
     (:mod:`rays_vfx.render.visibility`; else None)."""
-    height, width = layer.shape[:2]
     radius = max(bank.radius_px(lo), bank.radius_px(hi))
     # both kernels run at one resolution, so the smaller one decides how far it may drop
     factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
@@ -314,13 +327,39 @@ def blur_interval(
         highlights = take_highlights(layer, near_share, share)
     if highlights is not None and traced and defer(highlights):
         highlights = None
+    if fills and factor == 1:  # thin holes in sharp layers bridged first
+        layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, texture)
+    if highlights is not None and factor == 1 and not fills:  # none taken for a fill: back at once, in place
+        restore_highlights(layer, highlights)
+        highlights = None
+    return functools.partial(_finish_blur, layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to,
+                             moments, highlights, factor, fills, radius)  # fmt: skip
+
+
+def _finish_blur(
+    layer: np.ndarray,
+    near_share: np.ndarray,
+    known: np.ndarray | None,
+    bank: DpsfBank,
+    lo: int,
+    hi: int,
+    settings: RenderSettings,
+    cache: SpectrumCache,
+    edges: tuple[bool, bool, bool, bool],
+    pad_to: tuple[int, int] | None,
+    moments: bool,
+    highlights: Highlights | None,
+    factor: int,
+    fills: bool,
+    radius: int,
+) -> Blurred:
+    """The rest of :func:`blur_interval`, after what draws on the frame's budgets."""
+    height, width = layer.shape[:2]
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
         known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
         fills = known is not None and bool((known < 1).any())
-    if fills:  # thin holes in sharp layers bridged first, the rest by the pyramid
-        if factor == 1:
-            layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, texture)
+    if fills:  # thin holes in sharp layers bridged first (above), the rest by the pyramid
         layer, near_share = pull_push_fill([layer, near_share], known)
     if highlights is not None and factor == 1:  # filled without them: now they blur with the layer
         restore_highlights(layer, highlights)

@@ -12,13 +12,17 @@ renders like the equivalent flat image.
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from rays_vfx.compiled import _jit_serial, by_rows
+from rays_vfx.compiled import _jit_serial, by_rows, side_by_side
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.io.deep import DeepFrame
 from rays_vfx.render.composite import (
+    FRAMES_AHEAD,
+    INTERVALS_AHEAD,
+    Blurred,
     RenderSettings,
     blur_interval,
     frame_edges,
@@ -146,38 +150,45 @@ def defocus_deep(
     if settings.highlight_rays and settings.highlights and holdout is None:
         rays = HighlightRays(functools.partial(_occluders, pixel, index, contribution, height, width, count))
     texture = TextureBudget()
-    for i in range(count - 1, -1, -1):  # near to far
-        first, last = bounds[i], bounds[i + 1]
-        if first == last:
-            continue
-        where = pixel[first:last]
-        rows, cols = _window(where, height, width, margins[i]) if settings.crop else whole
-        shape = (rows.stop - rows.start, cols.stop - cols.start)
-        layer = np.zeros((*shape, 4), np.float32)
-        near_share = np.zeros(shape, np.float32)
-        present = np.zeros(shape, np.bool_)
-        _accumulate(where, contribution[first:last], fraction[first:last], rows.start, cols.start, width, layer,
-                    near_share, present)  # fmt: skip
-        known = None
-        if settings.fill_occluded:
-            known = _known(present, nearer_transmittance, seen, farthest, i, empty_reach, layer, near_share,
-                           rows.start, cols.start)  # fmt: skip
-        edges = frame_edges((rows, cols), height, width)
-        share = highlight_share(layer) if settings.highlights else None
-        defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start, interval=i,
-                                                             planes=planes[i], bank=bank)  # fmt: skip
-        blurred, moments = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache, edges, None,
-                                         share, passing_moments is not None, defer, texture)  # fmt: skip
+
+    def prepared() -> Iterator[tuple[tuple[int, tuple[slice, slice]], Callable[[], Blurred], int]]:
+        """Each interval's layer, near to far, taken and prepared in order (what draws on the frame's budgets,
+        and the unblurred transmittance the next one's known share reads)."""
+        for i in range(count - 1, -1, -1):
+            first, last = bounds[i], bounds[i + 1]
+            if first == last:
+                continue
+            where = pixel[first:last]
+            rows, cols = _window(where, height, width, margins[i]) if settings.crop else whole
+            shape = (rows.stop - rows.start, cols.stop - cols.start)
+            layer = np.zeros((*shape, 4), np.float32)
+            near_share = np.zeros(shape, np.float32)
+            present = np.zeros(shape, np.bool_)
+            _accumulate(where, contribution[first:last], fraction[first:last], rows.start, cols.start, width,
+                        layer, near_share, present)  # fmt: skip
+            known = None
+            if settings.fill_occluded:
+                known = _known(present, nearer_transmittance, seen, farthest, i, empty_reach, layer, near_share,
+                               rows.start, cols.start)  # fmt: skip
+            share = highlight_share(layer) if settings.highlights else None
+            defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start,
+                                                                 interval=i, planes=planes[i], bank=bank)  # fmt: skip
+            rest = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache,
+                                 frame_edges((rows, cols), height, width), None, share, passing_moments is not None,
+                                 defer, texture)  # fmt: skip
+            nearer_transmittance[rows, cols] *= 1 - layer[..., 3]  # (the layer as filled, before its blur)
+            yield (i, (rows, cols)), rest, shape[0] * shape[1]
+
+    for (i, region), (blurred, moments) in side_by_side(prepared(), INTERVALS_AHEAD, FRAMES_AHEAD * height * width):
         held = None
         if holdout is not None:
-            held = transmittance(holdout, interval_depth_m(bank.diopters, *planes[i]), (rows, cols))
+            held = transmittance(holdout, interval_depth_m(bank.diopters, *planes[i]), region)
         if moments is not None:
-            under_moments(blurred, moments, out, passing, passing_moments, (rows, cols), held, uncovered)
-            nearer_transmittance[rows, cols] *= 1 - layer[..., 3]
+            under_moments(blurred, moments, out, passing, passing_moments, region, held, uncovered)
             continue
         if passing_moments is not None:  # a layer the same for every ray: the transmittance's moments dimmed
-            attenuate_moments(passing_moments, blurred[..., 3], (rows, cols))
-        _under(blurred, layer, out, passing, nearer_transmittance, rows.start, cols.start, held, uncovered)
+            attenuate_moments(passing_moments, blurred[..., 3], region)
+        _under(blurred, out, passing, region[0].start, region[1].start, held, uncovered)
     if rays is not None:
         rays.scatter(out, bank)
     if passed.max() <= 1e-5:  # the in-focus composite is opaque everywhere
@@ -292,12 +303,8 @@ def _farthest_interval(pixel: np.ndarray, index: np.ndarray, height: int, width:
     return farthest.reshape(height, width)
 
 
-@_jit_serial(
-    "(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], f4[:, ::1], i8, i8, f4[:, ::1], f4[:, ::1], i8, i8)",
-)
-def _under_kernel(
-    blurred, layer, out, transmittance, nearer, top, left, held, uncovered, row0, row1
-):  # pragma: no cover
+@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8, f4[:, ::1], f4[:, ::1], i8, i8)")
+def _under_kernel(blurred, out, transmittance, top, left, held, uncovered, row0, row1):  # pragma: no cover
     scaled = held.shape[0] > 0
     for y in range(row0, row1):
         for x in range(blurred.shape[1]):
@@ -310,18 +317,16 @@ def _under_kernel(
             for c in range(4):
                 out[top + y, left + x, c] += t_held * blurred[y, x, c]
             transmittance[top + y, left + x] = t * (np.float32(1.0) - blurred[y, x, 3])
-            nearer[top + y, left + x] *= np.float32(1.0) - layer[y, x, 3]
 
 
-def _under(blurred, layer, out, transmittance, nearer, top: int, left: int, held=None, uncovered=None) -> None:
+def _under(blurred, out, transmittance, top: int, left: int, held=None, uncovered=None) -> None:
     """Front to back, in place over a window at (top, left): out += T·held·blurred (``held``: a holdout's
     transmittance over the window, None: 1), then T ·= 1 − blurred.a (the blurred transmittance so far; and
-    ``uncovered``, the coverage left without the holdout, alike) and the unblurred one ·= 1 − layer.a."""
+    ``uncovered``, the coverage left without the holdout, alike)."""
     none = np.ones((0, 0), np.float32)
     held, uncovered = (none if held is None else held), (none if uncovered is None else uncovered)
     rows = blurred.shape[0]
-    by_rows(_under_kernel, rows, rows * blurred.shape[1], blurred, layer, out, transmittance, nearer, top, left, held,
-            uncovered)  # fmt: skip
+    by_rows(_under_kernel, rows, rows * blurred.shape[1], blurred, out, transmittance, top, left, held, uncovered)
 
 
 @_jit_serial("(i8[::1], f4[::1], i8[::1], i8, i8, i8[::1], i8[::1])")

@@ -35,7 +35,7 @@ def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarr
     inverse = np.where(w_top > EPS, 1 / np.maximum(w_top, EPS), 0).astype(np.float32)
     estimate = [x * inverse[..., None] for x in v_top]
     for v, w in reversed(pyramid[:-1]):
-        estimate = push_level([enlarge(e, 2, x.shape) for e, x in zip(estimate, v, strict=True)], v, w)
+        estimate = push_level(estimate, v, w)
     return [e.reshape(shape) for e, shape in zip(estimate, shapes, strict=True)]
 
 
@@ -96,14 +96,31 @@ def _pull_values_rows(values, gain, coarse, first, stop):  # pragma: no cover - 
                 coarse[y, x, c] = (top + bottom * row_weight) * scale
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8)")
-def _push_rows(enlarged, values, known, first, stop):  # pragma: no cover - compiled
+@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8)")
+def _push_rows(coarse, values, known, out, first, stop):  # pragma: no cover - compiled
     width, channels = values.shape[1:]
+    last_y, coarse_width = coarse.shape[0] - 1, coarse.shape[1]
+    near, far = np.float32(0.75), np.float32(0.25)
+    row = np.empty((coarse_width + 2, channels), np.float32)  # a coarse row blended, its edge repeated either side
     for y in range(first, stop):
-        for x in range(width):
+        # the coarse rows either side of y's centre, (y + ½)/2 − ½ (edges clamped), weighted 3:1; then columns
+        y0 = y // 2
+        y1 = min(y0 + 1, last_y) if y % 2 else max(y0 - 1, 0)
+        for j in range(coarse_width):
+            for c in range(channels):
+                row[j + 1, c] = coarse[y0, j, c] * near + coarse[y1, j, c] * far
+        for c in range(channels):
+            row[0, c] = row[1, c]
+            row[coarse_width + 1, c] = row[coarse_width, c]
+        for j in range(coarse_width):
+            x = 2 * j
             unknown = _ONE - known[y, x]
             for c in range(channels):
-                enlarged[y, x, c] = enlarged[y, x, c] * unknown + values[y, x, c]
+                out[y, x, c] = (row[j + 1, c] * near + row[j, c] * far) * unknown + values[y, x, c]
+            if x + 1 < width:
+                unknown = _ONE - known[y, x + 1]
+                for c in range(channels):
+                    out[y, x + 1, c] = (row[j + 1, c] * near + row[j + 2, c] * far) * unknown + values[y, x + 1, c]
 
 
 def pull_level(values: list[np.ndarray], known: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
@@ -120,12 +137,14 @@ def pull_level(values: list[np.ndarray], known: np.ndarray) -> tuple[list[np.nda
     return coarse, coarse_known
 
 
-def push_level(enlarged: list[np.ndarray], values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:
-    """One push step of the pull-push fill, in place: enlarged ← enlarged·(1 − known) + values, for the
-    coarser estimates already enlarged to the (h, w, C) shape of ``values``."""
-    for e, v in zip(enlarged, values, strict=True):
-        by_rows(_push_rows, known.shape[0], known.size, e, v, known)
-    return enlarged
+def push_level(coarse: list[np.ndarray], values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:
+    """One push step of the pull-push fill: enlarge(coarse)·(1 − known) + values, for the coarser level's
+    (⌈h/2⌉, ⌈w/2⌉, C) estimates and this level's (h, w, C) ``values``, the bilinear enlargement of
+    :func:`enlarge` computed in the same pass."""
+    out = [np.empty_like(v) for v in values]
+    for c, v, o in zip(coarse, values, out, strict=True):
+        by_rows(_push_rows, known.shape[0], known.size, np.ascontiguousarray(c), v, known, o)
+    return out
 
 
 #: Holes up to twice this wide are bridged across in layers blurred at full resolution (:func:`fill_thin_holes`):

@@ -216,3 +216,40 @@ def test_reduced_resolution_stays_within_its_bound_of_full_resolution():
     reduced = defocus(rgba, depth, bank)
     relative_rms = np.sqrt(((reduced - full) ** 2).mean() / (full**2).mean())
     assert relative_rms < REDUCED_RMS_TOL
+
+
+def test_intervals_blurred_side_by_side_give_the_frame_one_after_another_gives(monkeypatch):
+    """The cores share a frame's intervals, and what draws on its budgets (traced highlights, texture fills)
+    runs in interval order on the calling thread: any lookahead, and any run, gives the same frame to the bit."""
+    import threading
+
+    from rays_vfx.render import composite, fill, visibility
+    from rays_vfx.synthetic import card_scene
+
+    rgba, depth = card_scene(320, 180, highlights=40)
+    rgba[..., :3] *= 6.0  # HDR lights: traced at large blur, while the frame's ray steps last
+    bank = bank_for(depth, ThinLens(85.0, 1.4, 2.0, 36.0, 6, 0.0), step_px=1.5, width=320)
+    spent = []  # (budget, granted, on the calling thread)
+    take, defer = fill.TextureBudget.take, visibility.HighlightRays.defer
+
+    def spending(name, spend):
+        def spend_and_note(*args, **kwargs):
+            granted = spend(*args, **kwargs)
+            spent.append((name, granted, threading.current_thread() is threading.main_thread()))
+            return granted
+
+        return spend_and_note
+
+    monkeypatch.setattr(fill.TextureBudget, "take", spending("texture", take))
+    monkeypatch.setattr(visibility.HighlightRays, "defer", spending("rays", defer))
+    # budgets that run out part way through the frame: which interval spends them first decides the frame
+    monkeypatch.setattr(fill.TextureBudget.__init__, "__defaults__", (50_000,))
+    rays_defaults = visibility.HighlightRays.__init__.__defaults__
+    monkeypatch.setattr(visibility.HighlightRays.__init__, "__defaults__", (4_000_000, *rays_defaults[1:]))
+    frames = []
+    for ahead in (1, 12, 12):
+        monkeypatch.setattr(composite, "INTERVALS_AHEAD", ahead)
+        frames.append(defocus(rgba, depth, bank))
+    assert {(name, granted) for name, granted, _ in spent} == {(n, g) for n in ("texture", "rays") for g in (1, 0)}
+    assert all(on_caller for _, _, on_caller in spent)
+    assert np.array_equal(frames[0], frames[1]) and np.array_equal(frames[1], frames[2])

@@ -121,13 +121,14 @@ def test_pull_level_is_a_renormalised_block_mean(shape):
     assert coarse_known.max() <= 1 + 1e-6
 
 
-def test_push_level_blends_by_the_unknown_share():
-    enlarged = RNG.random((12, 14, 4), dtype=np.float32)
-    values = RNG.random((12, 14, 4), dtype=np.float32)
-    known = RNG.random((12, 14), dtype=np.float32)
-    expected = enlarged * (1 - known[..., None]) + values
-    (out,) = fill.push_level([enlarged], [values], known)
-    np.testing.assert_allclose(out, expected, rtol=1e-6)
+@pytest.mark.parametrize("shape", [(12, 14), (13, 15), (1, 7)])
+def test_push_level_blends_the_enlarged_coarser_level_by_the_unknown_share(shape):
+    coarse = RNG.random((-(-shape[0] // 2), -(-shape[1] // 2), 4), dtype=np.float32)
+    values = RNG.random((*shape, 4), dtype=np.float32)
+    known = RNG.random(shape, dtype=np.float32)
+    expected = fill.enlarge(coarse, 2, (*shape, 4)) * (1 - known[..., None]) + values  # OpenCV's bilinear warp
+    (out,) = fill.push_level([coarse], [values], known)
+    np.testing.assert_allclose(out, expected, rtol=1e-6, atol=1e-7)
 
 
 @pytest.mark.parametrize("edges", [(True, True, True, True), (False, False, False, False), (True, False, False, True)])
