@@ -153,9 +153,11 @@ FRAME_CALL_ORDER = tuple(f"rays_vfx.render.{name}" for name in (
 Blurred = tuple[np.ndarray, Moments | None]
 #: Intervals blurred ahead of the one being composited, one per core at a time (compiled.side_by_side), and the
 #: most window pixels they may hold, in frames: intervals differ in cost, so a core that finishes a small one
-#: takes the next instead of waiting (1080p, 50 mm: 2 ahead 0.81 s a frame, 6 0.72-0.77 s, 12 0.74 s).
+#: takes the next instead of waiting (1080p, 50 mm: 2 ahead 0.81 s a frame, 6 0.72-0.77 s, 12 0.74 s), while a
+#: frame's worth of windows in flight keeps a 4K frame's working set within io.limits.WORKING_SET_FACTOR (two:
+#: 2.0 GiB, one: 1.7 GiB, one interval at a time 1.5 GiB, at the same speed).
 INTERVALS_AHEAD = 12
-FRAMES_AHEAD = 2
+FRAMES_AHEAD = 1
 #: Largest depth discontinuity (diopters) left unsplit where a plane step is wider (small frames).
 EDGE_GAP_DIOPTERS = 0.03
 
