@@ -265,9 +265,9 @@ def defocus(
             window_share = None if share is None else np.ascontiguousarray(share[rows, cols])
             defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start,
                                                                  interval=i, planes=(lo, hi), bank=bank)  # fmt: skip
-            rest = blur_interval(layer, near_share, known, bank, lo, hi, settings, cache,
-                                 frame_edges(window, height, width), None if settings.crop else shared_shape,
-                                 window_share, out_moments is not None, defer, texture)  # fmt: skip
+            blur = IntervalBlur(bank, lo, hi, settings, cache, frame_edges(window, height, width),
+                                 None if settings.crop else shared_shape)  # fmt: skip
+            rest = blur_interval(layer, near_share, known, blur, window_share, out_moments is not None, defer, texture)
             yield (i, window), rest, layer.shape[0] * layer.shape[1]
 
     empty = True
@@ -298,17 +298,26 @@ def defocus(
     return out
 
 
+@dataclass(frozen=True)
+class IntervalBlur:
+    """What a depth interval's blur works with besides its layer: planes ``lo`` (far) and ``hi`` (near) of
+    ``bank``, the frame's settings and spectrum cache, which of its window's (top, bottom, left, right) sides lie
+    on the frame border, and the FFT size its transforms are padded to at full resolution (None: their own)."""
+
+    bank: DpsfBank
+    lo: int
+    hi: int
+    settings: RenderSettings
+    cache: SpectrumCache
+    edges: tuple[bool, bool, bool, bool]
+    pad_to: tuple[int, int] | None = None
+
+
 def blur_interval(
     layer: np.ndarray,
     near_share: np.ndarray,
     known: np.ndarray | None,
-    bank: DpsfBank,
-    lo: int,
-    hi: int,
-    settings: RenderSettings,
-    cache: SpectrumCache,
-    edges: tuple[bool, bool, bool, bool],
-    pad_to: tuple[int, int] | None,
+    interval: IntervalBlur,
     share: np.ndarray | None = None,
     moments: bool = False,
     defer: Callable[[Highlights], bool] | None = None,
@@ -323,6 +332,7 @@ def blur_interval(
     rest, to run on any thread: it gives the blurred layer at the layer's resolution and, if ``moments`` and
     the kernels are wider than :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
     (:mod:`rays_vfx.render.visibility`; else None)."""
+    bank, lo, hi, settings = interval.bank, interval.lo, interval.hi, interval.settings
     radius = max(bank.radius_px(lo), bank.radius_px(hi))
     # both kernels run at one resolution, so the smaller one decides how far it may drop
     factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
@@ -339,21 +349,15 @@ def blur_interval(
     if highlights is not None and factor == 1 and not fills:  # none taken for a fill: back at once, in place
         restore_highlights(layer, highlights)
         highlights = None
-    return functools.partial(_finish_blur, layer, near_share, known, bank, lo, hi, settings, cache, edges, pad_to,
-                             moments, highlights, factor, fills, radius)  # fmt: skip
+    return functools.partial(_finish_blur, layer, near_share, known, interval, moments, highlights, factor, fills,
+                             radius)  # fmt: skip
 
 
 def _finish_blur(
     layer: np.ndarray,
     near_share: np.ndarray,
     known: np.ndarray | None,
-    bank: DpsfBank,
-    lo: int,
-    hi: int,
-    settings: RenderSettings,
-    cache: SpectrumCache,
-    edges: tuple[bool, bool, bool, bool],
-    pad_to: tuple[int, int] | None,
+    interval: IntervalBlur,
     moments: bool,
     highlights: Highlights | None,
     factor: int,
@@ -361,6 +365,8 @@ def _finish_blur(
     radius: int,
 ) -> Blurred:
     """The rest of :func:`blur_interval`, after what draws on the frame's budgets."""
+    bank, lo, hi, settings = interval.bank, interval.lo, interval.hi, interval.settings
+    cache, edges, pad_to = interval.cache, interval.edges, interval.pad_to
     height, width = layer.shape[:2]
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)

@@ -23,6 +23,7 @@ from rays_vfx.render.composite import (
     FRAMES_AHEAD,
     INTERVALS_AHEAD,
     Blurred,
+    IntervalBlur,
     RenderSettings,
     blur_interval,
     frame_edges,
@@ -173,9 +174,8 @@ def defocus_deep(
             share = highlight_share(layer) if settings.highlights else None
             defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start,
                                                                  interval=i, planes=planes[i], bank=bank)  # fmt: skip
-            rest = blur_interval(layer, near_share, known, bank, *planes[i], settings, cache,
-                                 frame_edges((rows, cols), height, width), None, share, passing_moments is not None,
-                                 defer, texture)  # fmt: skip
+            blur = IntervalBlur(bank, *planes[i], settings, cache, frame_edges((rows, cols), height, width))
+            rest = blur_interval(layer, near_share, known, blur, share, passing_moments is not None, defer, texture)
             nearer_transmittance[rows, cols] *= 1 - layer[..., 3]  # (the layer as filled, before its blur)
             yield (i, (rows, cols)), rest, shape[0] * shape[1]
 
