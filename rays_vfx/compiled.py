@@ -147,22 +147,16 @@ def compile_passes(names: Sequence[str]) -> None:
         by_name[name].compile()
 
 
-def ahead_order(call_order: Sequence[str]) -> list[CompiledPass]:
-    """The passes in the order to compile them ahead: those named in ``call_order`` ("module:function", the
-    order a frame first calls them) last called first, then the others (for inputs that not every frame has)."""
-    by_name = {compiled.name: compiled for compiled in PASSES}
-    called = [by_name[name] for name in reversed(call_order) if name in by_name]
-    return called + [compiled for compiled in PASSES if compiled.name not in call_order]
-
-
 @contextmanager
 def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | None]:
-    """While the block runs, a second process compiles the passes the cache lacks into it, in
-    :func:`ahead_order`, while this one compiles them as a frame first calls them: on a fresh cache the two meet
-    about half way, and the first frame waits for half the compilation. The process is stopped when the block
-    ends (what it finished stays cached). Yields it, or None where the cache holds every pass (or
-    ``$RAYS_COMPILE_AHEAD`` is 0)."""
-    cold = [compiled.name for compiled in ahead_order(call_order) if not compiled.is_cached()]
+    """While the block runs, a second process compiles into the cache those of the passes named in
+    ``call_order`` ("module:function", the order a frame first calls them) that it lacks, last called first,
+    while this one compiles them as a frame first calls them: on a fresh cache the two meet about half way,
+    and the first frame waits for half the compilation. Passes only some inputs call (deep, holdouts) are
+    compiled where they are first called. The process is stopped when the block ends (what it finished stays
+    cached). Yields it, or None where the cache holds every such pass (or ``$RAYS_COMPILE_AHEAD`` is 0)."""
+    by_name = {compiled.name: compiled for compiled in PASSES}
+    cold = [name for name in reversed(call_order) if name in by_name and not by_name[name].is_cached()]
     if not cold or os.environ.get("RAYS_COMPILE_AHEAD") == "0":
         yield None
         return
