@@ -147,6 +147,11 @@ def compile_passes(names: Sequence[str]) -> None:
         by_name[name].compile()
 
 
+#: Passes found in the cache by :func:`compiling_ahead` in this process, and the one compiling process's lock.
+_CACHED: set[str] = set()
+_AHEAD = threading.Lock()
+
+
 @contextmanager
 def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | None]:
     """While the block runs, a second process compiles into the cache those of the passes named in
@@ -156,9 +161,11 @@ def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | No
     compiled where they are first called. The process is stopped when the block ends (what it finished stays
     cached). Yields it, or None where the cache holds every such pass (or ``$RAYS_COMPILE_AHEAD`` is 0)."""
     by_name = {compiled.name: compiled for compiled in PASSES}
-    cold = [name for name in reversed(call_order) if name in by_name and not by_name[name].is_cached()]
-    if not cold or os.environ.get("RAYS_COMPILE_AHEAD") == "0":
-        yield None
+    cold = [name for name in reversed(call_order) if name in by_name and name not in _CACHED]
+    _CACHED.update(name for name in cold if by_name[name].is_cached())  # found once: not read again per sequence
+    cold = [name for name in cold if name not in _CACHED]
+    if not cold or os.environ.get("RAYS_COMPILE_AHEAD") == "0" or not _AHEAD.acquire(blocking=False):
+        yield None  # (another sequence of this process, a Dask worker's thread, has one running)
         return
     package_parent = str(Path(__file__).resolve().parents[1])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [package_parent, os.environ.get("PYTHONPATH")])))
@@ -171,12 +178,12 @@ def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | No
         if process.poll() is None:
             process.terminate()
         process.wait()
+        _AHEAD.release()
 
 
 #: Row ranges of fewer pixels than this run on the calling thread: handing them to another costs more.
 PARALLEL_MIN_PIXELS = 1 << 16
-_POOL: list[ThreadPoolExecutor] = []
-_SIDE_POOL: list[ThreadPoolExecutor] = []
+_POOLS: dict[str, ThreadPoolExecutor] = {}
 #: Set in threads whose passes run serially (:func:`side_by_side`'s): by_rows keeps them on the calling thread.
 _SERIAL = threading.local()
 
@@ -192,15 +199,20 @@ def by_rows(kernel: Callable, rows: int, pixels: int, *args) -> list:
     bands = min(_cores(), rows) if pixels >= PARALLEL_MIN_PIXELS and not getattr(_SERIAL, "on", False) else 1
     if bands <= 1:
         return [kernel(*args, 0, rows)]
-    if not _POOL:
-        _POOL.append(ThreadPoolExecutor(max_workers=_cores() - 1, thread_name_prefix="rays-rows"))
     bounds = [rows * k // bands for k in range(bands + 1)]
-    others = [_POOL[0].submit(kernel, *args, bounds[k], bounds[k + 1]) for k in range(1, bands)]
+    others = [_pool("rays-rows", _cores() - 1).submit(kernel, *args, bounds[k], bounds[k + 1]) for k in range(1, bands)]
     return [kernel(*args, bounds[0], bounds[1])] + [band.result() for band in others]
 
 
 def _serial_thread() -> None:
     _SERIAL.on = True
+
+
+def _pool(name: str, threads: int, initializer: Callable[[], None] | None = None) -> ThreadPoolExecutor:
+    """The process's pool of threads called ``name``, made on first use (importing starts no thread)."""
+    if name not in _POOLS:
+        _POOLS[name] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix=name, initializer=initializer)
+    return _POOLS[name]
 
 
 def side_by_side(
@@ -211,16 +223,14 @@ def side_by_side(
     and while more than one, at most ``most_weight`` of their weights (the memory they hold, say), are pending.
     Inside a work, and in the caller while it iterates, passes run serially (:func:`by_rows`), so the cores
     share whole works instead of rows. A work's exception is raised when its result is due."""
-    if not _SIDE_POOL:
-        _SIDE_POOL.append(ThreadPoolExecutor(max_workers=_cores(), thread_name_prefix="rays-side",
-                                             initializer=_serial_thread))  # fmt: skip
+    pool = _pool("rays-side", _cores(), _serial_thread)
     pending: deque[tuple[object, Future, int]] = deque()
     held = 0
     was_serial = getattr(_SERIAL, "on", False)
     _SERIAL.on = True
     try:
         for tag, work, weight in items:
-            pending.append((tag, _SIDE_POOL[0].submit(work), weight))
+            pending.append((tag, pool.submit(work), weight))
             held += weight
             while len(pending) > ahead or (len(pending) > 1 and held > most_weight):
                 tag_done, done, weight_done = pending.popleft()

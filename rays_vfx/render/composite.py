@@ -344,9 +344,9 @@ def blur_interval(
         highlights = take_highlights(layer, near_share, share)
     if highlights is not None and traced and defer(highlights):
         highlights = None
-    if fills and factor == 1:  # thin holes in sharp layers bridged first
+    if fills:  # thin holes in sharp layers bridged first (fills: at full resolution only)
         layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, texture)
-    if highlights is not None and factor == 1 and not fills:  # none taken for a fill: back at once, in place
+    elif highlights is not None and factor == 1:  # none taken for a fill: back at once, in place
         restore_highlights(layer, highlights)
         highlights = None
     return functools.partial(_finish_blur, layer, near_share, known, interval, moments, highlights, factor, fills,
