@@ -192,11 +192,18 @@ def _cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
+def threads() -> int:
+    """Threads a pass called on this thread may use (scipy.fft's ``workers``, :func:`by_rows`' bands): one where
+    passes run serially (:func:`side_by_side`'s threads, whose cores are already shared out: FFTs there on every
+    core cost 5-15 % a frame in threads competing for two cores), else every core."""
+    return 1 if getattr(_SERIAL, "on", False) else _cores()
+
+
 def by_rows(kernel: Callable, rows: int, pixels: int, *args) -> list:
     """Run a compiled row-range pass ``kernel(*args, first, stop)`` over rows [0, ``rows``): on the calling
     thread for fewer than :data:`PARALLEL_MIN_PIXELS` ``pixels``, else one band of rows per core, the calling
     thread taking the first. Returns each band's result (counts to be summed, say)."""
-    bands = min(_cores(), rows) if pixels >= PARALLEL_MIN_PIXELS and not getattr(_SERIAL, "on", False) else 1
+    bands = min(threads(), rows) if pixels >= PARALLEL_MIN_PIXELS else 1
     if bands <= 1:
         return [kernel(*args, 0, rows)]
     bounds = [rows * k // bands for k in range(bands + 1)]

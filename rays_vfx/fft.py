@@ -1,4 +1,5 @@
-"""FFT sizes and threads shared by the wave-optics PSFs and the renderer's convolutions."""
+"""FFT sizes shared by the wave-optics PSFs and the renderer's convolutions, and the PSFs' FFT threads (the renderer's:
+rays_vfx.compiled.threads)."""
 
 from __future__ import annotations
 

@@ -5,6 +5,7 @@ four digits per #), ``%04d`` and ``$F4``; ranges like ``1001-1096``, ``1001-1096
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
@@ -26,7 +27,10 @@ def is_sequence(pattern: str) -> bool:
     return bool(_PLACEHOLDER.search(Path(str(pattern)).name))
 
 
+@functools.lru_cache(maxsize=64)
 def _sequence(pattern: str) -> fileseq.FileSequence:
+    """The parsed ``pattern``, parsed once: fileseq's parser costs about 1.6 ms, and a frame's nodes ask for its
+    file six times (10 ms a frame on the thread that renders it)."""
     try:
         return fileseq.FileSequence(str(pattern), pad_style=fileseq.PAD_STYLE_HASH1)
     except fileseq.ParseException as error:
@@ -37,7 +41,7 @@ def frame_path(pattern: str, frame: int) -> Path:
     """The file of ``frame`` in ``pattern`` (the pattern itself for a still)."""
     if not is_sequence(pattern):
         return Path(pattern)
-    return Path(_sequence(pattern).frame(frame))
+    return Path(_sequence(str(pattern)).frame(frame))
 
 
 def parse_frames(text: str) -> list[int]:

@@ -52,8 +52,10 @@ from rays_vfx.render.edges import EdgeSplit, add_far_fragments, split_edges
 from rays_vfx.render.fill import (
     BRIDGE_REACH_PX,
     TextureBudget,
+    TextureFill,
     enlarge,
     fill_thin_holes,
+    plan_texture,
     pull_push_fill,
     reduce_area,
 )
@@ -145,19 +147,27 @@ def window(box: tuple[slice, slice], margin: int, height: int, width: int) -> tu
 FRAME_CALL_ORDER = tuple(f"rays_vfx.render.{name}" for name in (
     "highlights:_share", "planes:_assign", "layers:_row_extents", "layers:_extract", "edges:_add", "highlights:_count",
     "highlights:_take", "fill:_pull_known_rows", "fill:_pull_values_rows", "fill:_push_rows", "layers:_split",
-    "convolve:_pad_planar", "convolve:_multiply_add", "highlights:_scatter", "visibility:_over_pixels",
-    "visibility:_over_grid", "fill:_bridge_rows", "fill:_surround_rows", "layers:_over", "visibility:_trace",
-    "visibility:_scatter_passed", "layers:_normalise",
+    "convolve:_pad_planar", "convolve:_multiply_add", "highlights:_scatter", "visibility:_over", "fill:_bridge_rows",
+    "fill:_surround_rows", "layers:_over", "visibility:_trace", "visibility:_scatter_passed", "layers:_normalise",
 ))  # fmt: skip
 #: A blurred interval: the layer and its aperture moments (None: a layer the same for every ray).
 Blurred = tuple[np.ndarray, Moments | None]
 #: Intervals blurred ahead of the one being composited, one per core at a time (compiled.side_by_side), and the
-#: most window pixels they may hold, in frames: intervals differ in cost, so a core that finishes a small one
-#: takes the next instead of waiting (1080p, 50 mm: 2 ahead 0.81 s a frame, 6 0.72-0.77 s, 12 0.74 s), while a
-#: frame's worth of windows in flight keeps a 4K frame's working set within io.limits.WORKING_SET_FACTOR (two:
-#: 2.0 GiB, one: 1.7 GiB, one interval at a time 1.5 GiB, at the same speed).
+#: most window pixels they may hold: a frame's worth, and at least :data:`AHEAD_LEAST_PX`. Intervals differ in
+#: cost, so a core that finishes a small one takes the next instead of waiting (1080p, 50 mm: 2 ahead 0.81 s a
+#: frame, 6 0.72-0.77 s, 12 0.74 s), while a frame's worth of windows in flight keeps a 4K frame's working set
+#: within io.limits.WORKING_SET_FACTOR (two: 2.0 GiB, one: 1.7 GiB, one interval at a time 1.5 GiB, at the same
+#: speed); a small frame's background interval alone may fill a frame's worth, leaving a core idle.
 INTERVALS_AHEAD = 12
 FRAMES_AHEAD = 1
+AHEAD_LEAST_PX = 1920 * 1080
+
+
+def ahead_pixels(height: int, width: int) -> int:
+    """The most window pixels intervals blurred ahead may hold in a (height, width) frame."""
+    return max(FRAMES_AHEAD * height * width, AHEAD_LEAST_PX)
+
+
 #: Largest depth discontinuity (diopters) left unsplit where a plane step is wider (small frames).
 EDGE_GAP_DIOPTERS = 0.03
 
@@ -271,7 +281,7 @@ def defocus(
             yield (i, window), rest, layer.shape[0] * layer.shape[1]
 
     empty = True
-    for (i, window), (blurred, moments) in side_by_side(prepared(), INTERVALS_AHEAD, FRAMES_AHEAD * height * width):
+    for (i, window), (blurred, moments) in side_by_side(prepared(), INTERVALS_AHEAD, ahead_pixels(height, width)):
         rows, cols = window
         lo, hi = bounds[i]
         held = None if holdout is None else transmittance(holdout, interval_depth_m(bank.diopters, lo, hi), window)
@@ -344,13 +354,12 @@ def blur_interval(
         highlights = take_highlights(layer, near_share, share)
     if highlights is not None and traced and defer(highlights):
         highlights = None
-    if fills:  # thin holes in sharp layers bridged first (fills: at full resolution only)
-        layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, texture)
-    elif highlights is not None and factor == 1:  # none taken for a fill: back at once, in place
+    if highlights is not None and factor == 1 and not fills:  # none taken for a fill: back at once, in place
         restore_highlights(layer, highlights)
         highlights = None
+    repeats = plan_texture(known, texture) if fills else None
     return functools.partial(_finish_blur, layer, near_share, known, interval, moments, highlights, factor, fills,
-                             radius)  # fmt: skip
+                             radius, repeats)  # fmt: skip
 
 
 def _finish_blur(
@@ -363,11 +372,14 @@ def _finish_blur(
     factor: int,
     fills: bool,
     radius: int,
+    repeats: TextureFill | None,
 ) -> Blurred:
-    """The rest of :func:`blur_interval`, after what draws on the frame's budgets."""
+    """The rest of :func:`blur_interval`, after what draws on the frame's budgets (the texture fill planned)."""
     bank, lo, hi, settings = interval.bank, interval.lo, interval.hi, interval.settings
     cache, edges, pad_to = interval.cache, interval.edges, interval.pad_to
     height, width = layer.shape[:2]
+    if fills:  # thin holes in sharp layers bridged first (fills: at full resolution only)
+        layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, repeats)
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
         known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)

@@ -14,8 +14,8 @@ import numpy as np
 import scipy.fft
 
 from rays_vfx.cache import ByteCache
-from rays_vfx.compiled import _ZERO, _jit_serial, by_rows
-from rays_vfx.fft import FFT_WORKERS, next_smooth_size
+from rays_vfx.compiled import _ZERO, _jit_serial, by_rows, threads
+from rays_vfx.fft import next_smooth_size
 from rays_vfx.render.opencv import cv2
 
 #: Kernels up to this radius are applied directly (cv2.filter2D), larger ones by FFT. Two-term windows measured
@@ -43,7 +43,7 @@ def kernel_spectrum(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     rows = np.r_[shape[0] - half : shape[0], 0 : size - half]
     cols = np.r_[shape[1] - half : shape[1], 0 : size - half]
     placed[..., rows[:, None], cols] = kernel
-    return scipy.fft.rfft2(placed, workers=FFT_WORKERS, overwrite_x=True)
+    return scipy.fft.rfft2(placed, workers=threads(), overwrite_x=True)
 
 
 def reduced_kernel(kernel: np.ndarray, factor: int) -> np.ndarray:
@@ -108,7 +108,7 @@ def convolve_fft_sets(
     height, width, channels = layers[0].shape
     shape = pad_to or (next_smooth_size(height + 2 * radius), next_smooth_size(width + 2 * radius))
     spectra = [
-        scipy.fft.rfft2(pad_planar(layer, radius, edge_sides, shape), workers=FFT_WORKERS, overwrite_x=True)
+        scipy.fft.rfft2(pad_planar(layer, radius, edge_sides, shape), workers=threads(), overwrite_x=True)
         for layer in layers
     ]
     results = []
@@ -123,8 +123,8 @@ def convolve_fft_sets(
                 multiply_add(total, spectrum, kernel_spectrum)
         # the inverse in two passes, columns then only the rows kept: 15-30 % quicker than irfft2 (round-robin
         # medians here: 50 → 37 ms at 4×1120×1960, 232 → 154 ms at 4×2187×4116)
-        columns = scipy.fft.ifft(total, axis=-2, workers=FFT_WORKERS, overwrite_x=True)
-        rows = scipy.fft.irfft(columns[:, radius : radius + height], n=shape[1], axis=-1, workers=FFT_WORKERS)
+        columns = scipy.fft.ifft(total, axis=-2, workers=threads(), overwrite_x=True)
+        rows = scipy.fft.irfft(columns[:, radius : radius + height], n=shape[1], axis=-1, workers=threads())
         results.append(cv2.merge(list(rows[:, :, radius : radius + width])).reshape(height, width, channels))
     return results
 

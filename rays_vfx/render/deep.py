@@ -20,11 +20,11 @@ from rays_vfx.compiled import _jit_serial, by_rows, side_by_side
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.io.deep import DeepFrame
 from rays_vfx.render.composite import (
-    FRAMES_AHEAD,
     INTERVALS_AHEAD,
     Blurred,
     IntervalBlur,
     RenderSettings,
+    ahead_pixels,
     blur_interval,
     frame_edges,
     interval_margins,
@@ -179,7 +179,7 @@ def defocus_deep(
             nearer_transmittance[rows, cols] *= 1 - layer[..., 3]  # (the layer as filled, before its blur)
             yield (i, (rows, cols)), rest, shape[0] * shape[1]
 
-    for (i, region), (blurred, moments) in side_by_side(prepared(), INTERVALS_AHEAD, FRAMES_AHEAD * height * width):
+    for (i, region), (blurred, moments) in side_by_side(prepared(), INTERVALS_AHEAD, ahead_pixels(height, width)):
         held = None
         if holdout is not None:
             held = transmittance(holdout, interval_depth_m(bank.diopters, *planes[i]), region)

@@ -11,8 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.fft
 
-from rays_vfx.compiled import _ONE, _QUARTER, _ZERO, EPS, _jit_serial, by_rows
-from rays_vfx.fft import FFT_WORKERS
+from rays_vfx.compiled import _ONE, _QUARTER, _ZERO, EPS, _jit_serial, by_rows, threads
 from rays_vfx.render.opencv import cv2
 
 
@@ -274,32 +273,56 @@ class TextureBudget:
         return True
 
 
+@dataclass(frozen=True)
+class TextureFill:
+    """Where a layer's thin holes get its repeating texture: the ``holes`` (uint8, the layer's size) and the
+    window (``rows``, ``cols``) holding every repeat's source and fit window."""
+
+    holes: np.ndarray
+    rows: slice
+    cols: slice
+
+
+def plan_texture(known: np.ndarray, budget: TextureBudget | None) -> TextureFill | None:
+    """The :class:`TextureFill` of a layer's thin, mostly hidden holes (up to 2 × each of
+    :data:`TEXTURE_REACHES_PX` wide, parts of at least :data:`TEXTURE_MIN_PX`) where ``known`` (the share of
+    each pixel known) has them, paid for from ``budget`` (None, or too little left: none)."""
+    if budget is None or budget.pixels <= 0:
+        return None
+    hole = known < 1
+    if not hole.any():
+        return None
+    hidden = (known < TEXTURE_MOST_KNOWN).view(np.uint8)  # mostly hidden (a hole's rim is bridged)
+    widest = _large_parts(cv2.bitwise_and(_thin(hole.view(np.uint8), max(TEXTURE_REACHES_PX)), hidden))
+    if widest is None:
+        return None
+    rows, cols = _around(widest, _REPEAT_MARGIN_PX)
+    if not budget.take((rows.stop - rows.start) * (cols.stop - cols.start)):
+        return None
+    return TextureFill(widest, rows, cols)
+
+
 def fill_thin_holes(
-    layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, reach_px: int, budget: TextureBudget | None = None
+    layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, reach_px: int, texture: TextureFill | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fill the unknown share (1 − ``known``) of pixels in thin holes (a fence bar, a wire) of a layer: first
-    with the layer's own repeating texture (:func:`continue_texture`) in holes up to 2 × each of
-    :data:`TEXTURE_REACHES_PX` wide, narrowest first, while ``budget`` lasts (None: never); then, in holes at
-    most 2·``reach_px`` wide, by interpolating along the axis (horizontal, vertical or a diagonal) that crosses
-    the hole soonest between the fully known pixels on its two sides, where the layer is present on both.
-    Texture that crosses a thin occluder continues behind it instead of being averaged into a ghost of the
-    occluder. What neither fills (a wider hole, a silhouette with no texture to continue) is left to
-    :func:`pull_push_fill`. ``layer`` and ``near_share`` are filled in place (only unknown pixels are written,
-    only known ones read); returns them and the new ``known``, filled pixels known."""
+    with the layer's own repeating texture (:func:`continue_texture`) in the holes ``texture`` plans
+    (:func:`plan_texture`; None: none), narrowest first; then, in holes at most 2·``reach_px`` wide, by
+    interpolating along the axis (horizontal, vertical or a diagonal) that crosses the hole soonest between the
+    fully known pixels on its two sides, where the layer is present on both. Texture that crosses a thin
+    occluder continues behind it instead of being averaged into a ghost of the occluder. What neither fills (a
+    wider hole, a silhouette with no texture to continue) is left to :func:`pull_push_fill`. ``layer`` and
+    ``near_share`` are filled in place (only unknown pixels are written, only known ones read); returns them and
+    the new ``known``, filled pixels known."""
     hole = known < 1
     if not hole.any():
         return layer, near_share, known
     given = np.ascontiguousarray(known, dtype=np.float32)
     known = given
-    widest = None
-    if budget is not None and budget.pixels > 0:
-        hidden = (given < TEXTURE_MOST_KNOWN).view(np.uint8)  # mostly hidden (a hole's rim is bridged)
-        widest = _large_parts(cv2.bitwise_and(_thin(hole.view(np.uint8), max(TEXTURE_REACHES_PX)), hidden))
-    if widest is not None:  # in the window holding every repeat's source and fit window
-        rows, cols = _around(widest, _REPEAT_MARGIN_PX)
-        if budget.take((rows.stop - rows.start) * (cols.stop - cols.start)):
-            known = given.copy()
-            fill_with_repeats(layer[rows, cols], near_share[rows, cols], known[rows, cols], widest[rows, cols])
+    if texture is not None:
+        rows, cols = texture.rows, texture.cols
+        known = given.copy()
+        fill_with_repeats(layer[rows, cols], near_share[rows, cols], known[rows, cols], texture.holes[rows, cols])
     thin = _thin(hole.view(np.uint8), reach_px)
     if known is not given:  # the rest bridged across the holes as given (a texture-filled pixel is no end of one)
         thin = cv2.bitwise_and(thin, (known < 1).view(np.uint8))
@@ -423,8 +446,8 @@ def self_difference(value: np.ndarray, mask: np.ndarray, reach: int) -> SelfDiff
     Σ m·m′(v − v′)² = C(mv², m) + C(m, mv²) − 2 C(mv, mv), where C(f, g)(s) = Σ f(x) g(x + s)."""
     height, width = value.shape
     shape = (scipy.fft.next_fast_len(height + reach), scipy.fft.next_fast_len(width + reach, real=True))
-    spectra = [scipy.fft.rfft2(a, s=shape, workers=FFT_WORKERS) for a in (mask, mask * value, mask * value * value)]
-    correlate = lambda f, g: scipy.fft.irfft2(np.conj(f) * g, s=shape, workers=FFT_WORKERS)  # noqa: E731
+    spectra = [scipy.fft.rfft2(a, s=shape, workers=threads()) for a in (mask, mask * value, mask * value * value)]
+    correlate = lambda f, g: scipy.fft.irfft2(np.conj(f) * g, s=shape, workers=threads())  # noqa: E731
     taps = np.r_[0 : reach + 1, -reach:0]  # shifts 0…reach then −reach…−1, as the correlation lays them out
     pick = np.ix_(taps % shape[0], taps % shape[1])
     overlap = correlate(spectra[0], spectra[0])[pick]

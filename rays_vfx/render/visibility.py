@@ -168,45 +168,49 @@ def frame_moments(height: int, width: int, channels: int) -> Moments:
 
 @_jit_serial(
     "(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], "
-    "f4[:, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8, i8, i8)",
+    "f4[:, ::1], f4[:, ::1], i8, i8, i8, i8)",
 )
-def _over_pixels(front, fx, fy, back, gx, gy, held, uncovered, sums, top, left, row0, row1):  # noqa: E501  # pragma: no cover
+def _over(front, fx, fy, back, gx, gy, held, uncovered, top, left, row0, row1):  # noqa: E501  # pragma: no cover
     height, width = front.shape[:2]
     grid = MOMENT_GRID_PX
     scaled = held.shape[0] > 0
     g_top, g_left = top // grid, left // grid
     for cy in range(row0, row1):
-        for y in range(cy * grid, min(cy * grid + grid, height)):
-            for x in range(width):
-                cx = x // grid
-                a, ax, ay = front[y, x, 3], fx[cy, cx, 3], fy[cy, cx, 3]
-                keep = held[y, x] if scaled else _ONE
-                for c in range(4):
-                    m = back[top + y, left + x, c]
-                    correction = ax * gx[g_top + cy, g_left + cx, c] + ay * gy[g_top + cy, g_left + cx, c]
-                    back[top + y, left + x, c] = keep * front[y, x, c] + (_ONE - a) * m - correction
-                    sums[cy, cx, c] += m
-                sums[cy, cx, 4] += a
-                sums[cy, cx, 5] += keep
-                sums[cy, cx, 6] += _ONE
-                if scaled:
-                    uncovered[top + y, left + x] *= _ONE - a
-
-
-@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], i8, i8, i8, i8)")
-def _over_grid(fx, fy, gx, gy, sums, top, left, row0, row1):  # pragma: no cover - compiled
-    g_top, g_left = top // MOMENT_GRID_PX, left // MOMENT_GRID_PX
-    for cy in range(row0, row1):
-        for cx in range(sums.shape[1]):
-            inverse = _ONE / sums[cy, cx, 6]
-            transmit = _ONE - sums[cy, cx, 4] * inverse
-            keep = sums[cy, cx, 5] * inverse
+        for cx in range(fx.shape[1]):
             ax, ay = fx[cy, cx, 3], fy[cy, cx, 3]
-            y, x = g_top + cy, g_left + cx
-            for c in range(4):
-                m = sums[cy, cx, c] * inverse
-                gx[y, x, c] = keep * fx[cy, cx, c] + transmit * gx[y, x, c] - m * ax
-                gy[y, x, c] = keep * fy[cy, cx, c] + transmit * gy[y, x, c] - m * ay
+            gy_, gx_ = g_top + cy, g_left + cx
+            c0 = ax * gx[gy_, gx_, 0] + ay * gy[gy_, gx_, 0]
+            c1 = ax * gx[gy_, gx_, 1] + ay * gy[gy_, gx_, 1]
+            c2 = ax * gx[gy_, gx_, 2] + ay * gy[gy_, gx_, 2]
+            c3 = ax * gx[gy_, gx_, 3] + ay * gy[gy_, gx_, 3]
+            s0, s1, s2, s3, covered, kept, count = _ZERO, _ZERO, _ZERO, _ZERO, _ZERO, _ZERO, _ZERO
+            for y in range(cy * grid, min(cy * grid + grid, height)):
+                for x in range(cx * grid, min(cx * grid + grid, width)):
+                    a = front[y, x, 3]
+                    keep = held[y, x] if scaled else _ONE
+                    pass_ = _ONE - a
+                    m0, m1 = back[top + y, left + x, 0], back[top + y, left + x, 1]
+                    m2, m3 = back[top + y, left + x, 2], back[top + y, left + x, 3]
+                    back[top + y, left + x, 0] = keep * front[y, x, 0] + pass_ * m0 - c0
+                    back[top + y, left + x, 1] = keep * front[y, x, 1] + pass_ * m1 - c1
+                    back[top + y, left + x, 2] = keep * front[y, x, 2] + pass_ * m2 - c2
+                    back[top + y, left + x, 3] = keep * a + pass_ * m3 - c3
+                    s0 += m0
+                    s1 += m1
+                    s2 += m2
+                    s3 += m3
+                    covered += a
+                    kept += keep
+                    count += _ONE
+                    if scaled:
+                        uncovered[top + y, left + x] *= pass_
+            inverse = _ONE / count
+            transmit = _ONE - covered * inverse
+            keep = kept * inverse
+            for c, total in ((0, s0), (1, s1), (2, s2), (3, s3)):
+                m = total * inverse
+                gx[gy_, gx_, c] = keep * fx[cy, cx, c] + transmit * gx[gy_, gx_, c] - m * ax
+                gy[gy_, gx_, c] = keep * fy[cy, cx, c] + transmit * gy[gy_, gx_, c] - m * ay
 
 
 def over_moments(
@@ -227,51 +231,43 @@ def over_moments(
     rows, cols = region
     cells = grid_shape(*front.shape[:2])
     held, uncovered = (_NONE_2D, _NONE_2D) if held is None else (held, uncovered)
-    sums = np.zeros((*cells, 7), np.float32)
     pixels = front.shape[0] * front.shape[1]
-    by_rows(_over_pixels, cells[0], pixels, front, *front_moments, back, *back_moments, held, uncovered, sums,
-            rows.start, cols.start)  # fmt: skip
-    by_rows(_over_grid, cells[0], cells[0] * cells[1], *front_moments, *back_moments, sums, rows.start, cols.start)
+    by_rows(_over, cells[0], pixels, front, *front_moments, back, *back_moments, held, uncovered, rows.start,
+            cols.start)  # fmt: skip
 
 
 @_jit_serial(
     "(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], f4[:, ::1], f4[:, ::1], "
-    "f4[:, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8, i8, i8)",
+    "f4[:, ::1], f4[:, ::1], i8, i8, i8, i8)",
 )
-def _under_pixels(layer, lx, ly, out, transmit, tx, ty, held, uncovered, sums, top, left, row0, row1):  # noqa: E501  # pragma: no cover
+def _under(layer, lx, ly, out, transmit, tx, ty, held, uncovered, top, left, row0, row1):  # noqa: E501  # pragma: no cover
     height, width = layer.shape[:2]
     grid = MOMENT_GRID_PX
     scaled = held.shape[0] > 0
     g_top, g_left = top // grid, left // grid
     for cy in range(row0, row1):
-        for y in range(cy * grid, min(cy * grid + grid, height)):
-            for x in range(width):
-                cx = x // grid
-                t = transmit[top + y, left + x]
-                tmx, tmy = tx[g_top + cy, g_left + cx], ty[g_top + cy, g_left + cx]
-                keep = held[y, x] if scaled else _ONE
-                a = layer[y, x, 3]
-                for c in range(4):
-                    seen = t * layer[y, x, c] + tmx * lx[cy, cx, c] + tmy * ly[cy, cx, c]
-                    out[top + y, left + x, c] += keep * seen
-                transmit[top + y, left + x] = t * (_ONE - a) - (tmx * lx[cy, cx, 3] + tmy * ly[cy, cx, 3])
-                sums[cy, cx, 0] += t
-                sums[cy, cx, 1] += a
-                sums[cy, cx, 2] += _ONE
-                if scaled:
-                    uncovered[top + y, left + x] *= _ONE - a
-
-
-@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8, i8, i8)")
-def _under_grid(lx, ly, tx, ty, sums, top, left, row0, row1):  # pragma: no cover - compiled
-    g_top, g_left = top // MOMENT_GRID_PX, left // MOMENT_GRID_PX
-    for cy in range(row0, row1):
-        for cx in range(sums.shape[1]):
-            inverse = _ONE / sums[cy, cx, 2]
-            t, passing = sums[cy, cx, 0] * inverse, _ONE - sums[cy, cx, 1] * inverse
-            y, x = g_top + cy, g_left + cx
-            tx[y, x] = passing * tx[y, x] - t * lx[cy, cx, 3]
-            ty[y, x] = passing * ty[y, x] - t * ly[cy, cx, 3]
+        for cx in range(lx.shape[1]):
+            gy_, gx_ = g_top + cy, g_left + cx
+            tmx, tmy = tx[gy_, gx_], ty[gy_, gx_]
+            seen_t, covered, count = _ZERO, _ZERO, _ZERO
+            for y in range(cy * grid, min(cy * grid + grid, height)):
+                for x in range(cx * grid, min(cx * grid + grid, width)):
+                    t = transmit[top + y, left + x]
+                    keep = held[y, x] if scaled else _ONE
+                    a = layer[y, x, 3]
+                    for c in range(4):
+                        seen = t * layer[y, x, c] + tmx * lx[cy, cx, c] + tmy * ly[cy, cx, c]
+                        out[top + y, left + x, c] += keep * seen
+                    transmit[top + y, left + x] = t * (_ONE - a) - (tmx * lx[cy, cx, 3] + tmy * ly[cy, cx, 3])
+                    seen_t += t
+                    covered += a
+                    count += _ONE
+                    if scaled:
+                        uncovered[top + y, left + x] *= _ONE - a
+            inverse = _ONE / count
+            t, passing = seen_t * inverse, _ONE - covered * inverse
+            tx[gy_, gx_] = passing * tmx - t * lx[cy, cx, 3]
+            ty[gy_, gx_] = passing * tmy - t * ly[cy, cx, 3]
 
 
 def under_moments(
@@ -291,12 +287,9 @@ def under_moments(
     rows, cols = region
     cells = grid_shape(*layer.shape[:2])
     held, uncovered = (_NONE_2D, _NONE_2D) if held is None else (held, uncovered)
-    sums = np.zeros((*cells, 3), np.float32)
     pixels = layer.shape[0] * layer.shape[1]
-    by_rows(_under_pixels, cells[0], pixels, layer, *layer_moments, out, transmit, *transmit_moments, held,
-            uncovered, sums, rows.start, cols.start)  # fmt: skip
-    by_rows(_under_grid, cells[0], cells[0] * cells[1], *layer_moments, *transmit_moments, sums, rows.start,
-            cols.start)  # fmt: skip
+    by_rows(_under, cells[0], pixels, layer, *layer_moments, out, transmit, *transmit_moments, held, uncovered,
+            rows.start, cols.start)  # fmt: skip
 
 
 def attenuate_moments(moments: Moments, alpha: np.ndarray, region: tuple[slice, slice]) -> None:

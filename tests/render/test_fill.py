@@ -3,7 +3,12 @@ pull-push pyramid."""
 
 import numpy as np
 
-from rays_vfx.render.fill import TextureBudget, fill_thin_holes, pull_push_fill, self_difference
+from rays_vfx.render.fill import TextureBudget, fill_thin_holes, plan_texture, pull_push_fill, self_difference
+
+
+def fill_with_budget(layer, near_share, known, budget: TextureBudget | None):
+    """:func:`fill_thin_holes` (reach 4 px) with the texture fill ``budget`` pays for, as a frame plans it."""
+    return fill_thin_holes(layer, near_share, known, 4, plan_texture(known, budget))
 
 
 def striped_subject_behind_a_bar(bar_px: int):
@@ -24,7 +29,7 @@ def striped_subject_behind_a_bar(bar_px: int):
 def test_texture_continues_behind_a_thin_bar_and_not_past_the_silhouette():
     truth, near, known = striped_subject_behind_a_bar(6)
     hidden = truth * known[..., None]
-    layer, near_out, known_out = fill_thin_holes(hidden.copy(), near * known, known, 4, TextureBudget())
+    layer, near_out, known_out = fill_with_budget(hidden.copy(), near * known, known, TextureBudget())
     bar = (slice(8, 24), slice(18, 24))
     assert np.abs(layer[bar] - truth[bar]).max() < 1e-6  # the stripes go on behind the bar
     assert np.abs(near_out[bar] - near[bar]).max() < 1e-6 and (known_out[bar] == 1).all()
@@ -51,7 +56,7 @@ def test_a_check_edge_under_a_thin_bar_comes_back_where_the_checker_puts_it():
     known = np.ones(truth.shape[:2], np.float32)
     known[:, 36:44] = 0  # an 8 px bar over the check edge at x = 40
     assert (truth[20, 36:44, 0] > 0.5).any() and (truth[20, 36:44, 0] < 0.5).any()  # interpolation cannot
-    layer, near_out, known_out = fill_thin_holes(truth * known[..., None], near * known, known, 4, TextureBudget())
+    layer, near_out, known_out = fill_with_budget(truth * known[..., None], near * known, known, TextureBudget())
     inside = (slice(12, 52), slice(36, 44))
     assert np.abs(layer[inside] - truth[inside]).max() < 1e-6
     assert np.abs(near_out[inside] - near[inside]).max() < 1e-6 and (known_out[inside] == 1).all()
@@ -62,7 +67,7 @@ def test_a_silhouette_under_a_bar_keeps_its_texture_at_the_expected_coverage():
     truth, near = checkered_subject(subject=(slice(12, 52), slice(8, 60)))
     known = np.ones(truth.shape[:2], np.float32)
     known[:, 52:60] = 0  # the subject's right edge lies under the bar's right side
-    layer, _, known_out = fill_thin_holes(truth * known[..., None], near * known, known, 4, TextureBudget())
+    layer, _, known_out = fill_with_budget(truth * known[..., None], near * known, known, TextureBudget())
     row = layer[30, 52:60]
     coverage = row[:, 3]
     assert (np.diff(coverage) < 0).all() and 0.7 < coverage[0] < 1 and 0 < coverage[-1] < 0.2  # a ramp
@@ -90,7 +95,7 @@ def test_noise_has_no_repeat_and_is_bridged_across():
     truth[..., 0], truth[..., 3] = value, 1
     known = np.ones(value.shape, np.float32)
     known[:, 40:46] = 0
-    layer, _, _ = fill_thin_holes(truth * known[..., None], np.zeros_like(known), known, 4, TextureBudget())
+    layer, _, _ = fill_with_budget(truth * known[..., None], np.zeros_like(known), known, TextureBudget())
     expected = (3 * truth[20, 39, 0] + 4 * truth[20, 46, 0]) / 7  # x = 43: 4 steps left, 3 right
     assert abs(layer[20, 43, 0] - expected) < 1e-6
 
@@ -100,7 +105,7 @@ def test_a_bar_as_wide_as_at_1080p_is_filled_from_the_checker_and_a_wall_is_not(
     for bar_px, filled in ((40, True), (60, False)):  # TEXTURE_REACHES_PX: holes up to 48 px
         known = np.ones(truth.shape[:2], np.float32)
         known[:, 80 : 80 + bar_px] = 0
-        layer, _, known_out = fill_thin_holes(truth * known[..., None], near * known, known, 4, TextureBudget())
+        layer, _, known_out = fill_with_budget(truth * known[..., None], near * known, known, TextureBudget())
         inside = (slice(16, 112), slice(80, 80 + bar_px))
         if filled:
             assert np.abs(layer[inside] - truth[inside]).max() < 1e-6
@@ -113,9 +118,9 @@ def test_the_texture_fill_stops_when_the_frames_budget_is_spent():
     known = np.ones(truth.shape[:2], np.float32)
     known[:, 36:44] = 0
     budget = TextureBudget(1_000)  # less than the window around the bar (the whole 64 × 96 frame)
-    layer, _, _ = fill_thin_holes(truth * known[..., None], near * known, known, 4, budget)
+    layer, _, _ = fill_with_budget(truth * known[..., None], near * known, known, budget)
     inside = (slice(12, 52), slice(36, 44))
     assert budget.pixels == 1_000 and np.abs(layer[inside] - truth[inside]).max() > 0.3  # only bridged
     for spare in (TextureBudget(), None):
-        layer, _, _ = fill_thin_holes(truth * known[..., None], near * known, known, 4, spare)
+        layer, _, _ = fill_with_budget(truth * known[..., None], near * known, known, spare)
         assert (np.abs(layer[inside] - truth[inside]).max() < 1e-6) == (spare is not None)

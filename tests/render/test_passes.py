@@ -246,7 +246,7 @@ def test_side_by_side_keeps_order_bounds_what_is_pending_and_raises_a_works_erro
             time.sleep(0.01 * (n % 3))  # finishing out of order
             if n == 6:
                 raise ValueError("work 6")
-            return n * n, getattr(compiled._SERIAL, "on", False), threading.current_thread().name
+            return n * n, compiled.threads() == 1, threading.current_thread().name
 
         return run
 
@@ -259,10 +259,10 @@ def test_side_by_side_keeps_order_bounds_what_is_pending_and_raises_a_works_erro
     with pytest.raises(ValueError, match="work 6"):
         for tag, (square, serial, thread) in compiled.side_by_side(items(range(10), 1), 3, 100):
             assert len(taken) == min(tag + 1 + 3, 10)  # 3 pending beyond the one due
-            assert getattr(compiled._SERIAL, "on", False)  # the caller's passes run serially meanwhile
+            assert compiled.threads() == 1  # the caller's passes (and FFTs) run serially meanwhile
             results.append((tag, square, serial, thread.startswith("rays-side")))
     assert results == [(n, n * n, True, True) for n in range(6)]  # in order, each on a side thread, serially
-    assert not getattr(compiled._SERIAL, "on", False)  # restored once the caller is done with it
+    assert compiled.threads() == compiled._cores()  # restored once the caller is done with it
     taken.clear()
     seen = [(tag, len(taken)) for tag, _ in compiled.side_by_side(items((1, 2, 4), 60), 12, 100)]
     assert seen == [(1, 2), (2, 3), (4, 3)]  # 60 + 60 > 100: each is due once the next is taken

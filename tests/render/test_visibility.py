@@ -155,3 +155,67 @@ def test_a_thin_bar_cuts_a_crisp_shadow_into_a_lights_bokeh():
             assert np.argmax(rise > 0.9) - np.argmax(rise > 0.1) <= 2, np.round(rise, 2)
     assert stripes[True] < 0.6 and stripes[False] > 0.8, stripes  # measured 0.53 against 0.85
     assert errors[True] < 0.4 * errors[False], errors  # measured 0.020 against 0.072
+
+
+def _cell_means(image: np.ndarray, grid: int) -> np.ndarray:
+    """Mean of (h, w[, C]) ``image`` over each grid cell (partial cells at the bottom and right: their pixels)."""
+    h, w = image.shape[:2]
+    cells = (-(-h // grid), -(-w // grid))
+    out = np.zeros((*cells, *image.shape[2:]))
+    for cy in range(cells[0]):
+        for cx in range(cells[1]):
+            out[cy, cx] = image[cy * grid : (cy + 1) * grid, cx * grid : (cx + 1) * grid].mean(axis=(0, 1))
+    return out
+
+
+@pytest.mark.parametrize("held", [False, True])
+def test_first_order_over_and_under_follow_their_formulas_per_pixel_and_per_cell(held):
+    """over_moments and under_moments against the formulas in their docstrings, in float64 (a window at the
+    frame's bottom-right corner, odd-sized, so that its last cells are partial)."""
+    grid = visibility.MOMENT_GRID_PX
+    rng = np.random.default_rng(7)
+    height, width, top, left = 23, 31, 12, 16  # a window on the grid, ending at the frame's edges
+    h, w = height - top, width - left
+    region = (slice(top, height), slice(left, width))
+    cell_region = (slice(top // grid, None), slice(left // grid, None))
+    front = rng.random((h, w, 4), dtype=np.float32)
+    fx, fy = (0.05 * rng.standard_normal((*visibility.grid_shape(h, w), 4)).astype(np.float32) for _ in range(2))
+    keep = rng.random((h, w), dtype=np.float32) if held else None
+    k = keep if held else np.ones((h, w), np.float32)
+
+    back = rng.random((height, width, 4), dtype=np.float32)
+    frame_cells = visibility.grid_shape(height, width)
+    gx, gy = (0.05 * rng.standard_normal((*frame_cells, 4)).astype(np.float32) for _ in range(2))
+    uncovered = rng.random((height, width), dtype=np.float32)
+    want_back, want_uncovered = back.astype(np.float64), uncovered.astype(np.float64)
+    up = lambda cells: np.repeat(np.repeat(cells, grid, 0), grid, 1)[:h, :w]  # noqa: E731 (each pixel's cell)
+    a, m = front[..., 3:].astype(np.float64), want_back[region].copy()
+    g = [moment[cell_region].astype(np.float64) for moment in (gx, gy)]
+    correction = up(fx[..., 3:]) * up(g[0]) + up(fy[..., 3:]) * up(g[1])
+    want_back[region] = k[..., None] * front + (1 - a) * m - correction
+    mean_m, mean_a, mean_k = _cell_means(m, grid), _cell_means(a, grid), _cell_means(k[..., None], grid)
+    want_g = [mean_k * f + (1 - mean_a) * gm - mean_m * f[..., 3:] for f, gm in zip((fx, fy), g, strict=True)]
+    if held:
+        want_uncovered[region] *= 1 - a[..., 0]
+    visibility.over_moments(front, (fx, fy), back, (gx, gy), region, keep, uncovered if held else None)
+    assert np.abs(back - want_back).max() < 1e-5
+    for moment, want in zip((gx, gy), want_g, strict=True):
+        assert np.abs(moment[cell_region] - want).max() < 1e-5
+    assert np.abs(uncovered - want_uncovered).max() < 1e-6
+
+    out = rng.random((height, width, 4), dtype=np.float32)
+    transmit = rng.random((height, width), dtype=np.float32)
+    tx, ty = (0.05 * rng.standard_normal(frame_cells).astype(np.float32) for _ in range(2))
+    want_out, t = out.astype(np.float64), transmit[region].astype(np.float64)
+    tm = [moment[cell_region].astype(np.float64) for moment in (tx, ty)]
+    seen = t[..., None] * front + up(tm[0][..., None]) * up(fx) + up(tm[1][..., None]) * up(fy)
+    want_out[region] += k[..., None] * seen
+    want_t = t * (1 - a[..., 0]) - (up(tm[0]) * up(fx[..., 3]) + up(tm[1]) * up(fy[..., 3]))
+    mean_t, passing = _cell_means(t, grid), 1 - mean_a[..., 0]
+    want_tm = [passing * moment - mean_t * f[..., 3] for f, moment in zip((fx, fy), tm, strict=True)]
+    uncovered_before = uncovered.copy()
+    visibility.under_moments(front, (fx, fy), out, transmit, (tx, ty), region, keep, uncovered if held else None)
+    assert np.abs(out - want_out).max() < 1e-5 and np.abs(transmit[region] - want_t).max() < 1e-5
+    for moment, want in zip((tx, ty), want_tm, strict=True):
+        assert np.abs(moment[cell_region] - want).max() < 1e-5
+    assert held or np.array_equal(uncovered, uncovered_before)
