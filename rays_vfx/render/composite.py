@@ -332,14 +332,16 @@ def blur_interval(
     moments: bool = False,
     defer: Callable[[Highlights], bool] | None = None,
     texture: TextureBudget | None = None,
+    holes_now: bool = False,
 ) -> Callable[[], Blurred]:
     """Fill, split and blur one depth interval's layer (H, W, 4): ``near_share`` is the coverage going to the
     near plane (t·A), ``known`` the share of each pixel known for this interval (None: no fill), ``share`` each
     pixel's highlight share (:mod:`rays_vfx.render.highlights`; None: none). Wide kernels run at reduced
     resolution. Highlights of wide kernels go to ``defer`` (it returns whether it takes them) to be traced apart.
     Thin holes in sharp layers get the layer's repeating texture while the frame's ``texture`` budget lasts
-    (None: they are only bridged). What draws on those budgets is done now (in interval order); returns the
-    rest, to run on any thread: it gives the blurred layer at the layer's resolution and, if ``moments`` and
+    (None: they are only bridged), filled with the rest or, if ``holes_now``, now (for a caller that reads the
+    layer as filled before its blur runs). What draws on those budgets is done now (in interval order); returns
+    the rest, to run on any thread: it gives the blurred layer at the layer's resolution and, if ``moments`` and
     the kernels are wider than :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
     (:mod:`rays_vfx.render.visibility`; else None)."""
     bank, lo, hi, settings = interval.bank, interval.lo, interval.hi, interval.settings
@@ -358,8 +360,10 @@ def blur_interval(
         restore_highlights(layer, highlights)
         highlights = None
     repeats = plan_texture(known, texture) if fills else None
+    if fills and holes_now:
+        layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, repeats)
     return functools.partial(_finish_blur, layer, near_share, known, interval, moments, highlights, factor, fills,
-                             radius, repeats)  # fmt: skip
+                             radius, None if holes_now else repeats, fills and not holes_now)  # fmt: skip
 
 
 def _finish_blur(
@@ -373,12 +377,14 @@ def _finish_blur(
     fills: bool,
     radius: int,
     repeats: TextureFill | None,
+    holes: bool,
 ) -> Blurred:
-    """The rest of :func:`blur_interval`, after what draws on the frame's budgets (the texture fill planned)."""
+    """The rest of :func:`blur_interval`, after what draws on the frame's budgets (the texture fill planned),
+    its thin ``holes`` filled first if not yet."""
     bank, lo, hi, settings = interval.bank, interval.lo, interval.hi, interval.settings
     cache, edges, pad_to = interval.cache, interval.edges, interval.pad_to
     height, width = layer.shape[:2]
-    if fills:  # thin holes in sharp layers bridged first (fills: at full resolution only)
+    if holes:  # thin holes in sharp layers bridged first (at full resolution only)
         layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, repeats)
     if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
         layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)

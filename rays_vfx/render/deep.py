@@ -175,7 +175,8 @@ def defocus_deep(
             defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start,
                                                                  interval=i, planes=planes[i], bank=bank)  # fmt: skip
             blur = IntervalBlur(bank, *planes[i], settings, cache, frame_edges((rows, cols), height, width))
-            rest = blur_interval(layer, near_share, known, blur, share, passing_moments is not None, defer, texture)
+            rest = blur_interval(layer, near_share, known, blur, share, passing_moments is not None, defer, texture,
+                                 holes_now=True)  # fmt: skip
             nearer_transmittance[rows, cols] *= 1 - layer[..., 3]  # (the layer as filled, before its blur)
             yield (i, (rows, cols)), rest, shape[0] * shape[1]
 

@@ -23,7 +23,7 @@ def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarr
     block with more than one pixel's worth of confidence is renormalised to confidence 1, so the fill at any spot
     comes from the finest scale that has data near it rather than from a wide average. Push: from the coarsest
     level down, each level's estimate is its own values plus (1 − confidence) × the bilinearly enlarged coarser
-    estimate. Known pixels (confidence 1) are unchanged.
+    estimate. Known pixels (confidence 1) are unchanged. ``values`` (contiguous) are filled in place and returned.
     """
     shapes = [x.shape for x in values]
     level = ([x.reshape(*x.shape[:2], -1) for x in values], np.ascontiguousarray(known, dtype=np.float32))
@@ -95,13 +95,20 @@ def _pull_values_rows(values, gain, coarse, first, stop):  # pragma: no cover - 
                 coarse[y, x, c] = (top + bottom * row_weight) * scale
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8)")
-def _push_rows(coarse, values, known, out, first, stop):  # pragma: no cover - compiled
+@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8)")
+def _push_rows(coarse, values, known, first, stop):  # pragma: no cover - compiled
     width, channels = values.shape[1:]
     last_y, coarse_width = coarse.shape[0] - 1, coarse.shape[1]
     near, far = np.float32(0.75), np.float32(0.25)
     row = np.empty((coarse_width + 2, channels), np.float32)  # a coarse row blended, its edge repeated either side
     for y in range(first, stop):
+        unknown_here = False  # a known pixel keeps its value: rows without an unknown one are left as they are
+        for x in range(width):
+            if known[y, x] != _ONE:
+                unknown_here = True
+                break
+        if not unknown_here:
+            continue
         # the coarse rows either side of y's centre, (y + ½)/2 − ½ (edges clamped), weighted 3:1; then columns
         y0 = y // 2
         y1 = min(y0 + 1, last_y) if y % 2 else max(y0 - 1, 0)
@@ -111,15 +118,14 @@ def _push_rows(coarse, values, known, out, first, stop):  # pragma: no cover - c
         for c in range(channels):
             row[0, c] = row[1, c]
             row[coarse_width + 1, c] = row[coarse_width, c]
-        for j in range(coarse_width):
-            x = 2 * j
+        for x in range(width):
+            if known[y, x] == _ONE:
+                continue
             unknown = _ONE - known[y, x]
+            j = x // 2
+            side = j if x % 2 == 0 else j + 2  # the column across x's centre, (x + ½)/2 − ½, weighted 1:3
             for c in range(channels):
-                out[y, x, c] = (row[j + 1, c] * near + row[j, c] * far) * unknown + values[y, x, c]
-            if x + 1 < width:
-                unknown = _ONE - known[y, x + 1]
-                for c in range(channels):
-                    out[y, x + 1, c] = (row[j + 1, c] * near + row[j + 2, c] * far) * unknown + values[y, x + 1, c]
+                values[y, x, c] = (row[j + 1, c] * near + row[side, c] * far) * unknown + values[y, x, c]
 
 
 def pull_level(values: list[np.ndarray], known: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
@@ -137,13 +143,13 @@ def pull_level(values: list[np.ndarray], known: np.ndarray) -> tuple[list[np.nda
 
 
 def push_level(coarse: list[np.ndarray], values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:
-    """One push step of the pull-push fill: enlarge(coarse)·(1 − known) + values, for the coarser level's
-    (⌈h/2⌉, ⌈w/2⌉, C) estimates and this level's (h, w, C) ``values``, the bilinear enlargement of
-    :func:`enlarge` computed in the same pass."""
-    out = [np.empty_like(v) for v in values]
-    for c, v, o in zip(coarse, values, out, strict=True):
-        by_rows(_push_rows, known.shape[0], known.size, np.ascontiguousarray(c), v, known, o)
-    return out
+    """One push step of the pull-push fill, in place: ``values`` += enlarge(coarse)·(1 − known), for the coarser
+    level's (⌈h/2⌉, ⌈w/2⌉, C) estimates and this level's (h, w, C) ``values`` (contiguous), the bilinear
+    enlargement of :func:`enlarge` computed in the same pass where a pixel is not known (a known one is left as
+    it is: 0·estimate adds nothing). Returns ``values``."""
+    for c, v in zip(coarse, values, strict=True):
+        by_rows(_push_rows, known.shape[0], known.size, np.ascontiguousarray(c), v, known)
+    return values
 
 
 #: Holes up to twice this wide are bridged across in layers blurred at full resolution (:func:`fill_thin_holes`):

@@ -127,9 +127,14 @@ def test_push_level_blends_the_enlarged_coarser_level_by_the_unknown_share(shape
     coarse = RNG.random((-(-shape[0] // 2), -(-shape[1] // 2), 4), dtype=np.float32)
     values = RNG.random((*shape, 4), dtype=np.float32)
     known = RNG.random(shape, dtype=np.float32)
+    known[::2, ::3] = 1  # known pixels (whole rows of them too) are left as they are
+    known[-1] = 1
     expected = fill.enlarge(coarse, 2, (*shape, 4)) * (1 - known[..., None]) + values  # OpenCV's bilinear warp
+    given = values.copy()
     (out,) = fill.push_level([coarse], [values], known)
+    assert out is values  # in place
     np.testing.assert_allclose(out, expected, rtol=1e-6, atol=1e-7)
+    assert np.array_equal(out[known == 1], given[known == 1])
 
 
 @pytest.mark.parametrize("edges", [(True, True, True, True), (False, False, False, False), (True, False, False, True)])
