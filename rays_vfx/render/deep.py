@@ -102,6 +102,14 @@ def _slice_fill(pixel, rgba, z, zback, counts, offsets, out_pixel, out_rgba, out
             out_rgba[m, 3] = slice_alpha if alpha > 0 else np.float32(0.0)
 
 
+#: Intervals whose samples are gathered into their windows ahead of the one being prepared (on the cores the
+#: blurs share): gathering, a calling thread's work otherwise, costs a 1080p deep frame about 0.2 s.
+GATHERED_AHEAD = 2
+#: An interval gathered: its window, premultiplied RGBA, the near plane's share of coverage, which pixels have
+#: samples, and its highlight share (None: highlights off).
+Gathered = tuple[tuple[slice, slice], np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+
+
 def _window(pixel: np.ndarray, height: int, width: int, margin: int) -> tuple[slice, slice]:
     """Window of the (row-major) ``pixel`` indices: their bounding box grown by ``margin`` (see
     :func:`rays_vfx.render.composite.window`)."""
@@ -152,26 +160,32 @@ def defocus_deep(
         rays = HighlightRays(functools.partial(_occluders, pixel, index, contribution, height, width, count))
     texture = TextureBudget()
 
+    def gather(i: int) -> Gathered:
+        """Interval ``i``'s samples summed into its window (any thread: an interval's own samples only)."""
+        first, last = bounds[i], bounds[i + 1]
+        where = pixel[first:last]
+        rows, cols = _window(where, height, width, margins[i]) if settings.crop else whole
+        shape = (rows.stop - rows.start, cols.stop - cols.start)
+        layer = np.zeros((*shape, 4), np.float32)
+        near_share = np.zeros(shape, np.float32)
+        present = np.zeros(shape, np.bool_)
+        _accumulate(where, contribution[first:last], fraction[first:last], rows.start, cols.start, width, layer,
+                    near_share, present)  # fmt: skip
+        share = highlight_share(layer) if settings.highlights else None
+        return (rows, cols), layer, near_share, present, share
+
+    nonempty = [i for i in range(count - 1, -1, -1) if bounds[i] < bounds[i + 1]]
+    gathered = side_by_side(((i, functools.partial(gather, i), 1) for i in nonempty), GATHERED_AHEAD, GATHERED_AHEAD)
+
     def prepared() -> Iterator[tuple[tuple[int, tuple[slice, slice]], Callable[[], Blurred], int]]:
-        """Each interval's layer, near to far, taken and prepared in order (what draws on the frame's budgets,
-        and the unblurred transmittance the next one's known share reads)."""
-        for i in range(count - 1, -1, -1):
-            first, last = bounds[i], bounds[i + 1]
-            if first == last:
-                continue
-            where = pixel[first:last]
-            rows, cols = _window(where, height, width, margins[i]) if settings.crop else whole
-            shape = (rows.stop - rows.start, cols.stop - cols.start)
-            layer = np.zeros((*shape, 4), np.float32)
-            near_share = np.zeros(shape, np.float32)
-            present = np.zeros(shape, np.bool_)
-            _accumulate(where, contribution[first:last], fraction[first:last], rows.start, cols.start, width,
-                        layer, near_share, present)  # fmt: skip
+        """Each interval's layer, near to far, gathered ahead on any core and prepared in order (what draws on
+        the frame's budgets, and the unblurred transmittance the next one's known share reads)."""
+        for i, ((rows, cols), layer, near_share, present, share) in gathered:
+            shape = layer.shape[:2]
             known = None
             if settings.fill_occluded:
                 known = _known(present, nearer_transmittance, seen, farthest, i, empty_reach, layer, near_share,
                                rows.start, cols.start)  # fmt: skip
-            share = highlight_share(layer) if settings.highlights else None
             defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start,
                                                                  interval=i, planes=planes[i], bank=bank)  # fmt: skip
             blur = IntervalBlur(bank, *planes[i], settings, cache, frame_edges((rows, cols), height, width))
