@@ -60,17 +60,18 @@ def depth_to_metres(depth_raw: np.ndarray, alpha: np.ndarray, *, unit_m: float, 
     """
     depth = np.asarray(depth_raw, dtype=np.float32)
     far = (depth >= FAR_DEPTH_THRESHOLD) | (alpha <= 0.0)
+    metres = depth * np.float32(unit_m)
+    metres[far] = np.inf
+    if metres.min(initial=np.inf) >= MIN_DEPTH_M:  # the common case (NaN fails it): no count to report
+        return metres
     nan = np.isnan(depth) & ~(alpha <= 0.0)
     if nan.any():
         raise InputError(f"{path}: depth is NaN in {int(nan.sum())} pixel(s)")
     non_positive = (depth <= 0.0) & ~far
     if non_positive.any():
         raise InputError(f"{path}: depth is negative or zero in {int(non_positive.sum())} pixel(s)")
-    metres = np.where(far, np.float32(np.inf), depth * np.float32(unit_m)).astype(np.float32)
     too_near = metres < MIN_DEPTH_M
-    if too_near.any():
-        raise InputError(
-            f"{path}: depth under {MIN_DEPTH_M * 1e3:g} mm in {int(too_near.sum())} pixel(s) "
-            f"(nearest {float(metres.min()):.3g} m; check --depth-unit-m)"
-        )
-    return metres
+    raise InputError(
+        f"{path}: depth under {MIN_DEPTH_M * 1e3:g} mm in {int(too_near.sum())} pixel(s) "
+        f"(nearest {float(metres.min()):.3g} m; check --depth-unit-m)"
+    )

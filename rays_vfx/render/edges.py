@@ -27,6 +27,7 @@ import numpy as np
 
 from rays_vfx.compiled import _jit_serial
 from rays_vfx.render.opencv import cv2
+from rays_vfx.render.planes import inverse_depth
 
 #: Coverages outside this range are left whole (the pixel is one surface, up to noise).
 MIN_COVERAGE, MAX_COVERAGE = 0.05, 0.95
@@ -75,8 +76,7 @@ def split_edges(rgba: np.ndarray, depth_m: np.ndarray, gap_diopters: float, focu
     """The opaque edge pixels of premultiplied ``rgba`` (H, W, 4) whose neighbourhood spans at least
     ``gap_diopters`` of inverse depth, matted against their neighbours (None: no such pixel)."""
     height, width = depth_m.shape
-    with np.errstate(divide="ignore"):
-        diopters = np.where(np.isfinite(depth_m), 1.0 / depth_m, 0.0).astype(np.float32)
+    diopters = inverse_depth(depth_m)
     square = np.ones((3, 3), np.uint8)
     nearest = cv2.dilate(diopters, square, borderType=cv2.BORDER_REPLICATE)
     farthest = cv2.erode(diopters, square, borderType=cv2.BORDER_REPLICATE)

@@ -20,7 +20,7 @@ SNAP_STEPS = 1e-3
 def inverse_depth(depth_m: np.ndarray) -> np.ndarray:
     """1/z in diopters (0 for infinitely far), float32."""
     with np.errstate(divide="ignore"):
-        return (1.0 / depth_m.astype(np.float32)).astype(np.float32)
+        return np.float32(1) / np.asarray(depth_m, dtype=np.float32)
 
 
 def visible_range_diopters(diopters: np.ndarray, alpha: np.ndarray, where: str = "frame") -> tuple[float, float]:
