@@ -157,7 +157,8 @@ Blurred = tuple[np.ndarray, Moments | None]
 #: cost, so a core that finishes a small one takes the next instead of waiting (1080p, 50 mm: 2 ahead 0.81 s a
 #: frame, 6 0.72-0.77 s, 12 0.74 s), while a frame's worth of windows in flight keeps a 4K frame's working set
 #: within io.limits.WORKING_SET_FACTOR (two: 2.0 GiB, one: 1.7 GiB, one interval at a time 1.5 GiB, at the same
-#: speed); a small frame's background interval alone may fill a frame's worth, leaving a core idle.
+#: speed); a small frame's background interval alone may hold most of a frame's worth, leaving the other core
+#: idle until it is done (960×540: a 1080p frame's worth ahead, 0.21 → 0.19 s a frame).
 INTERVALS_AHEAD = 12
 FRAMES_AHEAD = 1
 AHEAD_LEAST_PX = 1920 * 1080
