@@ -364,7 +364,7 @@ def blur_interval(
     if fills and holes_now:
         layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, repeats)
     return functools.partial(_finish_blur, layer, near_share, known, interval, moments, highlights, factor, fills,
-                             radius, None if holes_now else repeats, fills and not holes_now)  # fmt: skip
+                             radius, repeats, fills and not holes_now)  # fmt: skip
 
 
 def _finish_blur(
