@@ -16,13 +16,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rays_vfx import __version__, params
+from rays_vfx import __version__, params, precompile
 from rays_vfx.errors import RaysError
 
 EXIT_USAGE = 2
 EXIT_INTERNAL = 70
 EXIT_INTERRUPTED = 130
 LOG = logging.getLogger("rays_vfx")
+#: Commands that render frames.
+_RENDERING = ("render", "run")
 
 EPILOG = """\
 exit codes:
@@ -299,6 +301,8 @@ def _main(argv: Sequence[str] | None) -> int:
     except SystemExit as done:  # --help, --version
         return int(done.code or 0)
     _configure_logging(args.quiet, args.verbose)
+    if args.command in _RENDERING:  # on a fresh cache, a second process compiles a frame's passes from now on
+        precompile.start_early()
     try:
         with _signals_held():  # a stop during the imports waits here for them (pxr's cannot be interrupted cleanly)
             from rays_vfx import commands
@@ -322,6 +326,8 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"rays-vfx: internal error: {type(error).__name__}: {message} (set RAYS_DEBUG=1 for a traceback)",
               file=sys.stderr)  # fmt: skip
         return EXIT_INTERNAL
+    finally:
+        precompile.stop_early()
     return 0
 
 

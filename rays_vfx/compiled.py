@@ -20,36 +20,25 @@ from __future__ import annotations
 import importlib
 import os
 import subprocess
-import sys
 import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 
 import numba
 import numpy as np
 from numba.core import caching, sigutils
 from numba.core.registry import CPUDispatcher
 
+from rays_vfx.precompile import cache_folder, enabled, mark_warm, spawn_compiler, take_early
+
 #: Smallest coverage divided by (premultiplied colour over a vanishing alpha is left at zero weight).
 EPS = np.float32(1e-6)
 _ONE = np.float32(1)
 _ZERO = np.float32(0)
 _QUARTER = np.float32(0.25)
-
-
-def cache_folder() -> Path:
-    """Where compiled passes are kept: ``$RAYS_CACHE_DIR``, else the user's cache folder
-    (``$XDG_CACHE_HOME/rays_vfx`` or ``~/.cache/rays_vfx``), never inside the installed package (which
-    ``pip uninstall`` would leave cluttered)."""
-    explicit = os.environ.get("RAYS_CACHE_DIR")
-    if explicit:
-        return Path(explicit) / "numba"
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "rays_vfx" / "numba"
 
 
 class _UserCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
@@ -147,6 +136,19 @@ def compile_passes(names: Sequence[str]) -> None:
         by_name[name].compile()
 
 
+def compile_cold(call_order: Sequence[str]) -> None:
+    """Compile into the cache those of the passes named in ``call_order`` that it lacks, last called first (the
+    render compiles from its first), then leave the marker that the cache holds them all
+    (:func:`rays_vfx.precompile.mark_warm`)."""
+    for name in call_order:
+        importlib.import_module(name.split(":")[0])
+    by_name = {compiled.name: compiled for compiled in PASSES}
+    for name in reversed(call_order):
+        if not by_name[name].is_cached():
+            by_name[name].compile()
+    mark_warm()
+
+
 #: Passes found in the cache by :func:`compiling_ahead` in this process, and the one compiling process's lock.
 _CACHED: set[str] = set()
 _AHEAD = threading.Lock()
@@ -157,21 +159,26 @@ def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | No
     """While the block runs, a second process compiles into the cache those of the passes named in
     ``call_order`` ("module:function", the order a frame first calls them) that it lacks, last called first,
     while this one compiles them as a frame first calls them: on a fresh cache the two meet about half way,
-    and the first frame waits for half the compilation. Passes only some inputs call (deep, holdouts) are
-    compiled where they are first called. The process is stopped when the block ends (what it finished stays
-    cached). Yields it, or None where the cache holds every such pass (or ``$RAYS_COMPILE_AHEAD`` is 0)."""
-    by_name = {compiled.name: compiled for compiled in PASSES}
-    cold = [name for name in reversed(call_order) if name in by_name and name not in _CACHED]
-    _CACHED.update(name for name in cold if by_name[name].is_cached())  # found once: not read again per sequence
-    cold = [name for name in cold if name not in _CACHED]
-    if not cold or os.environ.get("RAYS_COMPILE_AHEAD") == "0" or not _AHEAD.acquire(blocking=False):
-        yield None  # (another sequence of this process, a Dask worker's thread, has one running)
-        return
-    package_parent = str(Path(__file__).resolve().parents[1])
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [package_parent, os.environ.get("PYTHONPATH")])))
-    command = "import sys; from rays_vfx.compiled import compile_passes; compile_passes(sys.argv[1:])"
-    process = subprocess.Popen([sys.executable, "-c", command, *cold], env=env, stdin=subprocess.DEVNULL,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    and the first frame waits for half the compilation. The process the command line started at its first
+    moment (:func:`rays_vfx.precompile.start_early`) is this one, where there is one. Passes only some inputs
+    call (deep, holdouts) are compiled where they are first called. The process is stopped when the block ends
+    (what it finished stays cached). Yields it, or None where the cache holds every such pass (or
+    ``$RAYS_COMPILE_AHEAD`` is 0)."""
+    process = take_early()
+    if process is None:
+        by_name = {compiled.name: compiled for compiled in PASSES}
+        cold = [name for name in reversed(call_order) if name in by_name and name not in _CACHED]
+        _CACHED.update(name for name in cold if by_name[name].is_cached())  # found once: not read again
+        cold = [name for name in cold if name not in _CACHED]
+        if not cold and all(name in by_name for name in call_order):
+            mark_warm()
+        if not cold or not enabled() or not _AHEAD.acquire(blocking=False):
+            yield None  # (another sequence of this process, a Dask worker's thread, has one running)
+            return
+        command = "import sys; from rays_vfx.compiled import compile_passes; compile_passes(sys.argv[1:])"
+        process = spawn_compiler(command, *cold)
+    else:
+        _AHEAD.acquire()
     try:
         yield process
     finally:

@@ -203,12 +203,16 @@ from rays_vfx.render.holdout import holdout_from_samples
 from rays_vfx.synthetic import card_scene
 from tests.render.test_composite import bank_for
 
+from rays_vfx import precompile
+
 assert set(FRAME_CALL_ORDER) <= {p.name for p in compiled.PASSES}, "a name in FRAME_CALL_ORDER is not a pass"
+assert not precompile.frame_passes_marker().exists()
 with compiled.compiling_ahead(FRAME_CALL_ORDER) as process:
     assert process is not None and process.wait(timeout=600) == 0
 assert [p.is_cached() for p in compiled.PASSES] == [p.name in FRAME_CALL_ORDER for p in compiled.PASSES]
 with compiled.compiling_ahead(FRAME_CALL_ORDER) as process:
     assert process is None  # nothing left that every frame calls
+assert precompile.frame_passes_marker().exists() and precompile.start_early() is None  # so none starts early
 compiled.compile_passes([p.name for p in compiled.PASSES if not p.is_cached()])  # the rest, as declared
 compiled_here = {p.name: dict(p.dispatcher.stats.cache_misses) for p in compiled.PASSES}
 rgba, depth = card_scene(320, 180, highlights=40)
@@ -239,6 +243,24 @@ def test_compiling_ahead_fills_a_fresh_cache_with_what_frames_then_call(tmp_path
                           capture_output=True, text=True, timeout=900)  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     assert int(done.stdout.split()[-1]) >= 20  # passes loaded from the cache
+
+
+def test_a_compiling_process_started_early_is_the_one_compiling_ahead_adopts_and_stops(monkeypatch, tmp_path):
+    """The command line starts compiling at its first moment on a cache without the marker; the sequence's
+    compiling_ahead then runs that process (no second one) and stops it when the sequence ends."""
+    from rays_vfx import precompile
+    from rays_vfx.render.composite import FRAME_CALL_ORDER
+
+    monkeypatch.setenv("RAYS_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(compiled, "_CACHED", set())
+    early = precompile.start_early()
+    assert early is not None and precompile.start_early() is None  # one at a time
+    with compiled.compiling_ahead(FRAME_CALL_ORDER) as process:
+        assert process is early
+    assert early.poll() is not None and precompile.take_early() is None
+    precompile.stop_early()  # nothing left to stop
+    monkeypatch.setenv("RAYS_COMPILE_AHEAD", "0")
+    assert precompile.start_early() is None
 
 
 def test_side_by_side_keeps_order_bounds_what_is_pending_and_raises_a_works_error_in_turn():
