@@ -126,12 +126,16 @@ def _compiler(parallel: bool) -> Callable[..., Callable[[Callable], Callable]]:
 _jit_serial = _compiler(parallel=False)
 
 
+def _declared(names: Sequence[str]) -> dict[str, CompiledPass]:
+    """Every declared pass by name, the modules of those ``names`` ("module:function") imported first."""
+    for name in names:
+        importlib.import_module(name.split(":")[0])
+    return {compiled.name: compiled for compiled in PASSES}
+
+
 def compile_passes(names: Sequence[str]) -> None:
     """Compile (into the cache) the passes named "module:function", in that order."""
-    for name in names:
-        module, _ = name.split(":")
-        importlib.import_module(module)
-    by_name = {compiled.name: compiled for compiled in PASSES}
+    by_name = _declared(names)
     for name in names:
         by_name[name].compile()
 
@@ -140,12 +144,8 @@ def compile_cold(call_order: Sequence[str]) -> None:
     """Compile into the cache those of the passes named in ``call_order`` that it lacks, last called first (the
     render compiles from its first), then leave the marker that the cache holds them all
     (:func:`rays_vfx.precompile.mark_warm`)."""
-    for name in call_order:
-        importlib.import_module(name.split(":")[0])
-    by_name = {compiled.name: compiled for compiled in PASSES}
-    for name in reversed(call_order):
-        if not by_name[name].is_cached():
-            by_name[name].compile()
+    by_name = _declared(call_order)
+    compile_passes([name for name in reversed(call_order) if not by_name[name].is_cached()])
     mark_warm()
 
 
@@ -167,11 +167,11 @@ def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | No
     process = take_early()
     if process is None:
         by_name = {compiled.name: compiled for compiled in PASSES}
-        cold = [name for name in reversed(call_order) if name in by_name and name not in _CACHED]
-        _CACHED.update(name for name in cold if by_name[name].is_cached())  # found once: not read again
-        cold = [name for name in cold if name not in _CACHED]
-        if not cold and all(name in by_name for name in call_order):
-            mark_warm()
+        unseen = [name for name in reversed(call_order) if name in by_name and name not in _CACHED]
+        _CACHED.update(name for name in unseen if by_name[name].is_cached())  # found once: not read again
+        cold = [name for name in unseen if name not in _CACHED]
+        if unseen and not cold and all(name in by_name for name in call_order):
+            mark_warm()  # (once a process: later sequences, a Dask worker's frames, find nothing unseen)
         if not cold or not enabled() or not _AHEAD.acquire(blocking=False):
             yield None  # (another sequence of this process, a Dask worker's thread, has one running)
             return
