@@ -1,9 +1,10 @@
 """Deep EXR input: every sample along each pixel's ray (colour, alpha, Z and ZBack), as flat numpy arrays.
 
 OpenImageIO opens and validates the file and names its channels (the same detection and overrides as flat
-input). The samples are decoded in bulk, chunk by chunk (:mod:`rays_vfx.io.deep_decode`: 0.6 s for a 1080p frame
-at 2.4 samples per pixel); layouts it does not decode go through the OpenEXR Python binding's per-pixel arrays
-(7 s for that frame). OpenImageIO's Python DeepData reads one value per call (14 s), too slow for frames.
+input). The samples are decoded in bulk, chunk by chunk (:mod:`rays_vfx.io.deep_decode`), and checked,
+clamped and gathered into the frame's arrays in one compiled pass: 0.27 s for a 1080p frame of 4.1 million
+samples (0.54 s as numpy passes). Layouts the decoder does not handle go through the OpenEXR Python binding's
+per-pixel arrays (7 s for such a frame); OpenImageIO's Python DeepData reads one value per call (14 s).
 """
 
 from __future__ import annotations
@@ -15,12 +16,13 @@ import numpy as np
 import OpenEXR
 import OpenImageIO as oiio
 
+from rays_vfx.compiled import _jit_serial
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.deep_decode import read_deep_samples
 from rays_vfx.io.exr import library_error
 from rays_vfx.io.layout import find_color_channels, find_depth_channel
 from rays_vfx.io.limits import max_deep_samples
-from rays_vfx.io.values import FAR_DEPTH_THRESHOLD, check_rgba
+from rays_vfx.io.values import ALPHA_TOLERANCE, COLOR_LIMIT, FAR_DEPTH_THRESHOLD, check_rgba
 
 
 @dataclass(frozen=True)
@@ -125,23 +127,53 @@ def read_deep(
             f"{path}: {total} deep samples, more than the {max_deep_samples()} allowed (RAYS_MAX_DEEP_SAMPLES)"
         )
     height, width = counts.shape
-    pixel = np.repeat(np.arange(height * width), counts.reshape(-1))
-    rgba = np.stack(columns[:4], axis=-1)
-    z = columns[4]
-    zback = columns[5] if channels.zback else z
-    z_low = z.min(initial=1.0)  # (the initial values only let an empty frame through)
-    ranges = [z_low, z.max(initial=1.0), rgba.min(initial=0.0), rgba.max(initial=0.0)]
-    if not (np.isfinite(ranges).all() and z_low > 0):  # four reductions
-        bad = ~np.isfinite(z) | (z <= 0) | ~np.isfinite(rgba).all(axis=1)
+    zback = columns[5] if channels.zback else columns[4]
+    pixel, rgba = np.empty(total, np.int64), np.empty((total, 4), np.float32)
+    z, zback_out = np.empty(total, np.float32), np.empty(total, np.float32)
+    limits = (np.float32(FAR_DEPTH_THRESHOLD), np.float32(COLOR_LIMIT), np.float32(0.5 + ALPHA_TOLERANCE))
+    kept = _gather(counts.reshape(-1), *columns[:5], zback, *limits, np.float32(depth_unit_m), pixel, rgba, z,
+                   zback_out)  # fmt: skip
+    if kept < 0:
+        _refuse(path, np.stack(columns[:4], axis=-1), columns[4])
+    if kept < total:  # far samples dropped
+        pixel, rgba, z, zback_out = pixel[:kept], rgba[:kept], z[:kept], zback_out[:kept]
+    return DeepFrame(path, height, width, pixel, rgba, z, zback_out, channels, tuple(names))
+
+
+@_jit_serial(
+    "(i8[::1], f4[::1], f4[::1], f4[::1], f4[::1], f4[::1], f4[::1], f4, f4, f4, f4, i8[::1], f4[:, ::1], f4[::1], "
+    "f4[::1])"
+)
+def _gather(counts, r, g, b, a, z, zback, far, colour_limit, half_alpha_range, unit, pixel, rgba, z_out, zback_out):  # noqa: E501  # pragma: no cover
+    kept, sample = 0, 0
+    for p in range(counts.size):
+        for _ in range(counts[p]):
+            front, alpha = z[sample], a[sample]
+            colour = (r[sample], g[sample], b[sample])
+            if not (np.float32(0.0) < front < np.inf and abs(alpha - np.float32(0.5)) <= half_alpha_range):
+                return -1  # (NaN fails every comparison)
+            for c in colour:
+                if not abs(c) <= colour_limit:
+                    return -1
+            if front < far:
+                back = zback[sample]
+                back = back if back >= front else front  # (a NaN ZBack: a point sample)
+                pixel[kept] = p
+                rgba[kept, 0], rgba[kept, 1], rgba[kept, 2] = colour
+                rgba[kept, 3] = min(max(alpha, np.float32(0.0)), np.float32(1.0))
+                z_out[kept], zback_out[kept] = front * unit, min(back, far) * unit
+                kept += 1
+            sample += 1
+    return kept
+
+
+def _refuse(path: Path, rgba: np.ndarray, z: np.ndarray) -> None:
+    """Raise the error that the first bad sample among ``rgba`` (N, 4) and ``z`` (N,) calls for."""
+    bad = ~np.isfinite(z) | (z <= 0) | ~np.isfinite(rgba).all(axis=1)
+    if bad.any():
         raise InputError(f"{path}: {int(bad.sum())} deep sample(s) have NaN, infinite colour or non-positive depth")
     check_rgba(rgba, path)
-    zback = np.maximum(zback, z)
-    if z.max(initial=0.0) >= FAR_DEPTH_THRESHOLD:  # far samples are dropped
-        keep = z < FAR_DEPTH_THRESHOLD
-        pixel, rgba, z, zback = pixel[keep], rgba[keep], z[keep], zback[keep]
-    zback = np.minimum(zback, FAR_DEPTH_THRESHOLD)
-    unit = np.float32(depth_unit_m)
-    return DeepFrame(path, height, width, pixel, rgba, z * unit, zback * unit, channels, tuple(names))
+    raise InputError(f"{path}: deep samples out of range")  # (check_rgba raises first)
 
 
 def _binding_samples(path: Path, names: list[str]) -> tuple[np.ndarray, list[np.ndarray]]:

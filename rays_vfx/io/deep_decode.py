@@ -8,7 +8,8 @@ module reads the chunks itself, after the OpenEXR file layout (openexr.com, "Ope
 and "Chunk Layout"): a single-part deep scanline or one-level deep tiled file, uncompressed or ZIPS (zlib, the
 byte predictor and the two-half interleave of the OpenEXR zip compressor), the compressions OpenEXR writers use
 for deep data. Anything else (multi-part files, RLE, mip-mapped tiles) returns None and is read through the
-binding. Chunks are inflated on two threads (zlib releases the GIL).
+binding. Chunks are inflated and their zip predictor undone on two threads (zlib and the compiled pass release
+the GIL).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rays_vfx.compiled import _jit_serial, by_rows
+from rays_vfx.compiled import _jit_serial
 from rays_vfx.errors import InputError
 
 _MAGIC = 20000630
@@ -68,18 +69,14 @@ def read_deep_samples(path: Path, names: Sequence[str], max_samples: int) -> tup
     with ThreadPoolExecutor(max_workers=_READERS, thread_name_prefix="rays-deep-read") as pool:
         found = pool.map(lambda band: [_inflate(data, offset, layout, path, max_samples) for offset in band], bands)
         chunks = sorted((chunk for band in found for chunk in band), key=lambda chunk: chunk.offset)
-    tables = _unzipped([(chunk.table, chunk.table_zipped) for chunk in chunks])
-    samples = _unzipped([(chunk.samples, chunk.samples_zipped) for chunk in chunks])
     counts = np.zeros((layout.height, layout.width), np.int64)
-    parts = [
-        _parse(chunk, table, values, layout, path) for chunk, table, values in zip(chunks, tables, samples, strict=True)
-    ]
+    parts = [_parse(chunk, layout, path) for chunk in chunks]
     for chunk, (chunk_counts, _) in zip(chunks, parts, strict=True):
         counts[chunk.rows, chunk.cols] = chunk_counts
     order = _sample_order(chunks, parts, layout) if layout.tile else None
     columns = []
     for name in names:
-        values = np.concatenate([part[1][name] for part in parts]).astype(np.float32)
+        values = np.concatenate([part[1][name] for part in parts], dtype=np.float32)
         columns.append(values if order is None else values[order])
     return counts, columns
 
@@ -153,20 +150,17 @@ _READERS = 2
 
 @dataclass(frozen=True)
 class _Chunk:
-    """A chunk located and inflated (its bytes still through the zip predictor and interleave where ``zipped``):
-    the rows and columns it covers, its pixel-offset table and sample data."""
+    """A chunk located and decoded: the rows and columns it covers, its pixel-offset table and sample data."""
 
     offset: int
     rows: slice
     cols: slice
-    table: bytes
-    table_zipped: bool
-    samples: bytes
-    samples_zipped: bool
+    table: np.ndarray
+    samples: np.ndarray
 
 
 def _inflate(data: bytes, offset: int, layout: DeepLayout, path: Path, max_samples: int) -> _Chunk:
-    """Locate the chunk at byte ``offset`` and inflate its two blocks (checking every size against the header's
+    """Locate the chunk at byte ``offset`` and decode its two blocks (checking every size against the header's
     and ``max_samples`` before inflating)."""
     try:
         if layout.tile is None:
@@ -197,52 +191,39 @@ def _inflate(data: bytes, offset: int, layout: DeepLayout, path: Path, max_sampl
             raise ValueError
         table_zipped = layout.compression == _ZIPS and table_size not in (4 * pixels, full)
         samples_zipped = layout.compression == _ZIPS and packed_size != unpacked_size
-        table = _unzip(packed_table, full) if table_zipped else packed_table
-        samples = _unzip(packed_samples, unpacked_size) if samples_zipped else packed_samples
+        table = _unzip(packed_table, full) if table_zipped else np.frombuffer(packed_table, np.uint8)
+        samples = _unzip(packed_samples, unpacked_size) if samples_zipped else np.frombuffer(packed_samples, np.uint8)
         if not 4 * pixels <= len(table) <= full or len(samples) != unpacked_size:
             raise ValueError
     except (struct.error, zlib.error, ValueError):
         raise InputError(f"{path}: damaged or truncated deep image (chunk at byte {offset})") from None
-    return _Chunk(offset, rows, cols, table, table_zipped, samples, samples_zipped)
+    return _Chunk(offset, rows, cols, table, samples)
 
 
-def _unzip(packed: bytes, most: int) -> bytes:
-    """Inflate a zip block to at most ``most`` bytes (more is damage)."""
+def _unzip(packed: bytes, most: int) -> np.ndarray:
+    """A zip block inflated to at most ``most`` bytes (more is damage), its predictor and interleave undone."""
     inflated = zlib.decompressobj().decompress(packed, most + 1)
     if len(inflated) > most:
         raise ValueError
-    return inflated
+    out = np.empty(len(inflated), np.uint8)
+    _undo_zip(np.frombuffer(inflated, np.uint8), out)
+    return out
 
 
-def _unzipped(blocks: list[tuple[bytes, bool]]) -> list[np.ndarray]:
-    """Each (bytes, zipped) block as bytes, the zip predictor and interleave undone for the zipped ones, in one
-    compiled pass over them all."""
-    sizes = np.array([len(data) for data, _ in blocks], np.int64)
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-    zipped = np.array([flag for _, flag in blocks], np.bool_)
-    packed = np.frombuffer(b"".join(data for data, _ in blocks), np.uint8)
-    out = np.empty_like(packed)
-    by_rows(_undo_zip, len(blocks), packed.size, packed, starts, sizes, zipped, out)
-    return [out[a : a + n] for a, n in zip(starts, sizes, strict=True)]
+@_jit_serial("(Array(u1, 1, 'C', readonly=True), u1[::1])")
+def _undo_zip(packed, out):  # pragma: no cover - compiled
+    size = packed.size
+    half = (size + 1) // 2  # the first half holds the even bytes, the second the odd ones
+    value = 0
+    for i in range(size):
+        # each byte was stored as (its difference from the previous one) + 128
+        value = packed[0] if i == 0 else (value + packed[i] + 128) & 0xFF
+        out[2 * i if i < half else 2 * (i - half) + 1] = value
 
 
-@_jit_serial("(Array(u1, 1, 'C', readonly=True), i8[::1], i8[::1], b1[::1], u1[::1], i8, i8)")
-def _undo_zip(packed, starts, sizes, zipped, out, first, stop):  # pragma: no cover - compiled
-    for k in range(first, stop):
-        start, size = starts[k], sizes[k]
-        if not zipped[k]:
-            out[start : start + size] = packed[start : start + size]
-            continue
-        half = (size + 1) // 2  # the first half holds the even bytes, the second the odd ones
-        value = 0
-        for i in range(size):
-            # each byte was stored as (its difference from the previous one) + 128
-            value = packed[start] if i == 0 else (value + packed[start + i] + 128) & 0xFF
-            out[start + (2 * i if i < half else 2 * (i - half) + 1)] = value
-
-
-def _parse(chunk: _Chunk, table: np.ndarray, samples: np.ndarray, layout: DeepLayout, path: Path):
-    """A chunk's (h, w) sample counts and {channel: samples} from its unzipped table and sample data."""
+def _parse(chunk: _Chunk, layout: DeepLayout, path: Path):
+    """A chunk's (h, w) sample counts and {channel: samples} from its decoded table and sample data."""
+    table, samples = chunk.table, chunk.samples
     shape = (chunk.rows.stop - chunk.rows.start, chunk.cols.stop - chunk.cols.start)
     cumulative = table.view("<i4")[: shape[0] * shape[1]].astype(np.int64).reshape(shape)
     counts = np.diff(cumulative, axis=1, prepend=0)  # each row of the chunk counts from zero

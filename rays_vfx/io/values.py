@@ -26,8 +26,10 @@ ALPHA_TOLERANCE = 1e-3
 def check_rgba(rgba: np.ndarray, path: Path | str) -> None:
     """Refuse non-finite or absurd premultiplied RGBA (N…, 4), naming the file and pixel count; clamp alpha that
     strays at most :data:`ALPHA_TOLERANCE` outside [0, 1], in place."""
-    colour, alpha = rgba[..., :3], rgba[..., 3]
-    low, high = colour.min(initial=0.0), colour.max(initial=0.0)  # NaN propagates; an empty array passes
+    alpha = rgba[..., 3]
+    # colour's range from the whole array's (alpha within its tolerance lies inside colour's limits): 7 ms
+    # against 29 ms for the colour channels' own (strided) reductions at 1080p
+    low, high = rgba.min(initial=0.0), rgba.max(initial=0.0)  # NaN propagates; an empty array passes
     alpha_low, alpha_high = alpha.min(initial=0.0), alpha.max(initial=0.0)
     if (
         np.isfinite([low, high, alpha_low, alpha_high]).all()

@@ -87,3 +87,42 @@ def test_render_reads_a_tiled_layered_deep_file_with_overrides(tmp_path):
     (a,), (b,) = read_parts(tmp_path / "a.exr"), read_parts(tmp_path / "b.exr")
     np.testing.assert_array_equal(a.pixels, b.pixels)
     assert main(["render", str(layered), "-o", str(tmp_path / "c.exr"), "--rgba-part", "x", *flags]) == 2
+
+
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        ((0.1, 0.1, 0.1, 1.0, float("nan"), 3.0), "1 deep sample.s. have NaN"),
+        ((0.1, 0.1, 0.1, 1.0, 0.0, 3.0), "1 deep sample.s. have NaN"),
+        ((0.1, 0.1, 0.1, 1.0, float("inf"), 3.0), "1 deep sample.s. have NaN"),
+        ((float("inf"), 0.1, 0.1, 1.0, 2.0, 3.0), "1 deep sample.s. have NaN"),
+        ((0.1, float("nan"), 0.1, 1.0, 2.0, 3.0), "1 deep sample.s. have NaN"),
+        ((0.1, 0.1, 0.1, float("nan"), 2.0, 3.0), "1 deep sample.s. have NaN"),
+        ((0.1, 0.1, -3e8, 1.0, 2.0, 3.0), "1 pixel.s. have colour beyond"),
+        ((0.1, 0.1, 0.1, 1.01, 2.0, 3.0), "alpha outside"),
+        ((0.1, 0.1, 0.1, -0.01, 2.0, 3.0), "alpha outside"),
+    ],
+)
+def test_every_bad_sample_is_refused_with_the_file_named(tmp_path, bad, message):
+    samples = [list(pixel) for pixel in SAMPLES]
+    samples[3] = [samples[3][0], bad, samples[3][2]]  # among good samples, not first or last
+    path = write_deep(tmp_path / "bad.exr", 2, 2, samples)
+    with pytest.raises(InputError, match=f"bad.exr: {message}"):
+        read_deep(path)
+
+
+def test_samples_are_kept_clamped_and_dropped_as_their_values_say(tmp_path):
+    """Alpha within the tolerance of [0, 1] is clamped; a ZBack in front of Z, NaN or infinite makes a point
+    sample (or one cut at the far limit); a sample at the far limit is dropped, its pixel's others kept."""
+    samples = [
+        [(0.5, 0.5, 0.5, 1.0005, 2.0, 1.0), (0.1, 0.1, 0.1, -0.0005, 3.0, float("nan"))],
+        [(0.2, 0.2, 0.2, 1.0, 2e9, 2e9), (0.3, 0.3, 0.3, 0.5, 4.0, float("inf"))],
+        [],
+        [(0.4, 0.4, 0.4, 1.0, 5.0, 6.0)],
+    ]
+    deep = read_deep(write_deep(tmp_path / "edge.exr", 2, 2, samples), depth_unit_m=0.5)
+    assert deep.pixel.tolist() == [0, 0, 1, 3]
+    np.testing.assert_array_equal(deep.rgba[:, 3], np.float32([1.0, 0.0, 0.5, 1.0]))
+    np.testing.assert_array_equal(deep.z, np.float32([1.0, 1.5, 2.0, 2.5]))
+    np.testing.assert_array_equal(deep.zback, np.float32([1.0, 1.5, 0.5e9, 3.0]))
+    assert deep.rgba.flags.c_contiguous and deep.rgba.dtype == np.float32
