@@ -95,6 +95,21 @@ def test_deep_files_through_the_command_line_and_bad_deep_files(tmp_path, capsys
         read_deep(tmp_path / "nan.exr")
 
 
+def test_a_nan_zback_beside_volumetric_samples_renders_as_a_point_sample(tmp_path):
+    """A NaN ZBack once became a NaN depth when the frame held volumetric samples to slice (its interval out of
+    range: the render crashed); it is a point sample at its Z."""
+    samples = [[(0.5, 0.5, 0.5, 1.0, 3.0, 3.0)] for _ in range(32 * 32)]
+    samples[5] = [(0.9, 0.1, 0.1, 1.0, 2.0, float("nan"))]
+    samples[100] = [(0.2, 0.2, 0.2, 0.5, 1.5, 2.5), (0.5, 0.5, 0.5, 1.0, 3.0, 3.0)]
+    write_deep(tmp_path / "nan_back.exr", 32, 32, samples)
+    out = tmp_path / "out.exr"
+    flags = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "2"]
+    assert main(["render", str(tmp_path / "nan_back.exr"), "-o", str(out), *flags]) == 0
+    (part,) = read_parts(out)
+    assert np.isfinite(part.pixels).all()
+    assert part.pixels[0, 5, 0] > 0.8  # the red sample at the focus distance stays sharp
+
+
 def test_sample_cap(tmp_path, monkeypatch):
     write_deep(tmp_path / "many.exr", 2, 2, [[(0, 0, 0, 0.5, 1 + k, 1 + k) for k in range(5)]] * 4)
     monkeypatch.setenv("RAYS_MAX_DEEP_SAMPLES", "10")
