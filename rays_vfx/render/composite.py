@@ -363,39 +363,74 @@ def blur_interval(
     repeats = plan_texture(known, texture) if fills else None
     if fills and holes_now:
         layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, repeats)
-    return functools.partial(_finish_blur, layer, near_share, known, interval, moments, highlights, factor, fills,
-                             radius, repeats, fills and not holes_now)  # fmt: skip
+    return PreparedLayer(layer, near_share, known, interval, moments, highlights, factor, fills, radius, repeats,
+                         fills and not holes_now).blur  # fmt: skip
 
 
-def _finish_blur(
-    layer: np.ndarray,
-    near_share: np.ndarray,
-    known: np.ndarray | None,
-    interval: IntervalBlur,
-    moments: bool,
-    highlights: Highlights | None,
-    factor: int,
-    fills: bool,
-    radius: int,
-    repeats: TextureFill | None,
-    holes: bool,
-) -> Blurred:
-    """The rest of :func:`blur_interval`, after what draws on the frame's budgets (the texture fill planned),
-    its thin ``holes`` filled first if not yet."""
-    bank, lo, hi, settings = interval.bank, interval.lo, interval.hi, interval.settings
-    cache, edges, pad_to = interval.cache, interval.edges, interval.pad_to
-    height, width = layer.shape[:2]
-    if holes:  # thin holes in sharp layers bridged first (at full resolution only)
-        layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, repeats)
-    if factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
-        layer, near_share = reduce_area(layer, factor, edges), reduce_area(near_share, factor, edges)
-        known = None if known is None else reduce_area(np.ascontiguousarray(known, dtype=np.float32), factor, edges)
-        fills = known is not None and bool((known < 1).any())
-    if fills:  # thin holes in sharp layers bridged first (above), the rest by the pyramid
-        layer, near_share = pull_push_fill([layer, near_share], known)
-    if highlights is not None and factor == 1:  # filled without them: now they blur with the layer
-        restore_highlights(layer, highlights)
-        highlights = None
+@dataclass(frozen=True)
+class PreparedLayer:
+    """A depth interval's layer as :func:`blur_interval` leaves it once what draws on the frame's budgets is
+    done: its ``highlights`` taken (None: none, or traced apart), the resolution ``factor`` its kernels (the
+    widest ``radius`` px) run at, whether it ``fills`` the unknown share of ``known``, its planned texture fill
+    ``repeats``, and whether its thin ``holes`` are still to be filled."""
+
+    layer: np.ndarray
+    near_share: np.ndarray
+    known: np.ndarray | None
+    interval: IntervalBlur
+    moments: bool
+    highlights: Highlights | None
+    factor: int
+    fills: bool
+    radius: int
+    repeats: TextureFill | None
+    holes: bool
+
+    def blur(self) -> Blurred:
+        """The rest of :func:`blur_interval`, on any thread: fill, split and blur."""
+        interval, factor, radius = self.interval, self.factor, self.radius
+        bank, lo, hi = interval.bank, interval.lo, interval.hi
+        layer, near_share, highlights = self.filled()
+        blurred, at_factor = _convolved(layer, near_share, interval, factor, radius, self.moments)
+        if factor > 1:
+            blurred = enlarge(blurred, factor, self.layer.shape[:2])
+        if highlights is not None:
+            add_highlights(blurred, highlights, [rgba_kernel(bank.kernels[p]) for p in (lo, hi)],
+                           [(bank.kernel_keys[lo], 1), (bank.kernel_keys[hi], 1)], interval.edges,
+                           interval.cache)  # fmt: skip
+        if not (self.moments and radius > MOMENT_MIN_RADIUS_PX):
+            return blurred, None
+        return blurred, layer_moments(layer, near_share, bank, lo, hi, factor, self.layer.shape[:2], interval.edges,
+                                      interval.cache, highlights, at_factor)  # fmt: skip
+
+    def filled(self) -> tuple[np.ndarray, np.ndarray, Highlights | None]:
+        """(layer, near_share) at 1/``factor`` resolution, their thin holes and the rest of their unknown share
+        filled, and the highlights still to blur apart (those taken for a fill at full resolution are back in)."""
+        layer, near_share, known, highlights = self.layer, self.near_share, self.known, self.highlights
+        edges = self.interval.edges
+        if self.holes:  # thin holes in sharp layers bridged first (at full resolution only)
+            layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, self.repeats)
+        fills = self.fills
+        if self.factor > 1:  # a wide kernel: fill, split and convolve at 1/factor resolution
+            layer, near_share = reduce_area(layer, self.factor, edges), reduce_area(near_share, self.factor, edges)
+            known = None if known is None else reduce_area(np.ascontiguousarray(known, np.float32), self.factor, edges)
+            fills = known is not None and bool((known < 1).any())
+        if fills:  # the rest by the pyramid
+            layer, near_share = pull_push_fill([layer, near_share], known)
+        if highlights is not None and self.factor == 1:  # filled without them: now they blur with the layer
+            restore_highlights(layer, highlights)
+            highlights = None
+        return layer, near_share, highlights
+
+
+def _convolved(
+    layer: np.ndarray, near_share: np.ndarray, interval: IntervalBlur, factor: int, radius: int, moments: bool
+) -> tuple[np.ndarray, list[np.ndarray] | None]:
+    """A filled ``layer`` at 1/``factor`` resolution split between its interval's planes and blurred with their
+    kernels (direct filtering for small ones, else FFTs), and, where ``moments`` are wanted and its transforms
+    can serve them (wide kernels at a reduction of at least the moment grid), its moments' convolutions too
+    (None: computed apart)."""
+    bank, lo, hi, settings, edges = interval.bank, interval.lo, interval.hi, interval.settings, interval.edges
     kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
     keys = [(bank.kernel_keys[lo], factor), (bank.kernel_keys[hi], factor)]
     direct = radius // factor <= settings.direct_max_radius_px
@@ -405,21 +440,13 @@ def _finish_blur(
         layers, kernels, keys = [pad_edges(layer, margin, edges)], kernels[:1], keys[:1]
     else:
         layers = list(split_layer(layer, near_share, tuple(margin if side else 0 for side in edges)))
-    with_moments = moments and radius > MOMENT_MIN_RADIUS_PX
-    shared = with_moments and not direct and factor >= MOMENT_GRID_PX  # the moments share the layers' transforms
-    kernel_sets, key_sets = moment_kernel_sets(bank, (lo, hi)[: len(layers)], factor, cache) if shared else ([], [])
     if direct:
-        blurred = convolve_direct(layers, kernels, edges, margin=margin)
-    else:
-        pad = pad_to if factor == 1 else None
-        blurred, *at_factor = convolve_fft_sets(layers, [kernels, *kernel_sets], [keys, *key_sets], edges, cache,
-                                                pad_to=pad)  # fmt: skip
-    if factor > 1:
-        blurred = enlarge(blurred, factor, (height, width))
-    if highlights is not None:
-        add_highlights(blurred, highlights, [rgba_kernel(bank.kernels[p]) for p in (lo, hi)],
-                       [(bank.kernel_keys[lo], 1), (bank.kernel_keys[hi], 1)], edges, cache)  # fmt: skip
-    if not with_moments:
-        return blurred, None
-    return blurred, layer_moments(layer, near_share, bank, lo, hi, factor, (height, width), edges, cache, highlights,
-                                  at_factor if shared else None)  # fmt: skip
+        return convolve_direct(layers, kernels, edges, margin=margin), None
+    shared = moments and radius > MOMENT_MIN_RADIUS_PX and factor >= MOMENT_GRID_PX
+    kernel_sets, key_sets = (
+        moment_kernel_sets(bank, (lo, hi)[: len(layers)], factor, interval.cache) if shared else ([], [])
+    )
+    pad = interval.pad_to if factor == 1 else None
+    blurred, *at_factor = convolve_fft_sets(layers, [kernels, *kernel_sets], [keys, *key_sets], edges, interval.cache,
+                                            pad_to=pad)  # fmt: skip
+    return blurred, at_factor if shared else None
