@@ -142,8 +142,8 @@ def defocus_deep(
     count = interval_count(bank.diopters)
     # by interval, then pixel, then front to back; each sample's colour times the transmittance in front of it
     # within its own (interval, pixel) group; and each pixel's total coverage
-    order, bounds = _interval_pixel_depth_order(pixel.astype(np.int64), depth, index, count, height * width)
-    pixel, index, fraction = pixel[order], index[order], fraction[order]
+    order, bounds, pixel, index, fraction = _interval_pixel_depth_order(pixel, depth, index, fraction, count,
+                                                                        height * width)  # fmt: skip
     contribution, passed = _front_to_back(rgba, order, pixel, index, height * width)
     planes, margins = interval_planes(bank), interval_margins(bank, settings.fill_occluded)
     whole = (slice(0, height), slice(0, width))
@@ -298,11 +298,23 @@ def _occluders(pixel, index, contribution, height: int, width: int, count: int) 
     counts = np.zeros(height * width + 1, np.int64)
     group_pixel, group_interval = np.empty(n, np.int64), np.empty(n, np.int32)
     group_alpha, boxes = np.empty(n, np.float32), np.zeros((count, 4), np.int64)
-    groups = _group_kernel(pixel, index.astype(np.int32), contribution, width, counts, group_pixel, group_interval,
-                           group_alpha, boxes)  # fmt: skip
-    by_pixel = np.argsort(group_pixel[:groups], kind="stable")
-    return Occluders((height, width), np.cumsum(counts), group_interval[:groups][by_pixel],
-                     np.minimum(group_alpha[:groups][by_pixel], 1), boxes)  # fmt: skip
+    groups = _group_kernel(pixel, index.astype(np.int32, copy=False), contribution, width, counts, group_pixel,
+                           group_interval, group_alpha, boxes)  # fmt: skip
+    starts = np.cumsum(counts)
+    by_pixel_interval, by_pixel_alpha = np.empty(groups, np.int32), np.empty(groups, np.float32)
+    _by_pixel_kernel(group_pixel[:groups], group_interval[:groups], group_alpha[:groups], starts,
+                     by_pixel_interval, by_pixel_alpha)  # fmt: skip
+    return Occluders((height, width), starts, by_pixel_interval, by_pixel_alpha, boxes)
+
+
+@_jit_serial("(i8[::1], i4[::1], f4[::1], i8[::1], i4[::1], f4[::1])")
+def _by_pixel_kernel(group_pixel, group_interval, group_alpha, starts, interval, alpha):  # pragma: no cover
+    # a stable counting sort by pixel (each pixel's groups keep their interval order), coverage clamped to 1
+    fill = starts[:-1].copy()
+    for g in range(group_pixel.size):
+        to = fill[group_pixel[g]]
+        interval[to], alpha[to] = group_interval[g], min(group_alpha[g], np.float32(1.0))
+        fill[group_pixel[g]] += 1
 
 
 @_jit_serial("(i8[::1], i4[::1], i4[::1])")
@@ -344,29 +356,36 @@ def _under(blurred, out, transmittance, top: int, left: int, held=None, uncovere
     by_rows(_under_kernel, rows, rows * blurred.shape[1], blurred, out, transmittance, top, left, held, uncovered)
 
 
-@_jit_serial("(i8[::1], f4[::1], i8[::1], i8, i8, i8[::1], i8[::1])")
-def _order_kernel(pixel, depth, index, count, pixels, order, bounds):  # pragma: no cover - compiled
+@_jit_serial("(i8[::1], f4[::1], i4[::1], f4[::1], i8, i8, i8[::1], i8[::1], i8[::1], i4[::1], f4[::1])")
+def _order_kernel(pixel, depth, index, fraction, count, pixels, order, bounds, pixel_out, index_out, fraction_out):  # noqa: E501  # pragma: no cover
     n = pixel.size
-    # counting sort by pixel
-    start = np.zeros(pixels + 1, np.int64)
-    for j in range(n):
-        start[pixel[j] + 1] += 1
-    for p in range(pixels):
-        start[p + 1] += start[p]
-    fill = start[:-1].copy()
-    by_pixel = np.empty(n, np.int64)
-    for j in range(n):
-        by_pixel[fill[pixel[j]]] = j
-        fill[pixel[j]] += 1
+    by_pixel = np.arange(n)
+    in_order = True  # a frame as read: its samples in row-major pixel order already
+    for j in range(1, n):
+        if pixel[j] < pixel[j - 1]:
+            in_order = False
+            break
+    if not in_order:  # counting sort by pixel
+        start = np.zeros(pixels + 1, np.int64)
+        for j in range(n):
+            start[pixel[j] + 1] += 1
+        for p in range(pixels):
+            start[p + 1] += start[p]
+        for j in range(n):
+            by_pixel[start[pixel[j]]] = j
+            start[pixel[j]] += 1
     # front to back within each pixel (insertion sort: a pixel holds a few samples)
-    for p in range(pixels):
-        for a in range(start[p] + 1, start[p + 1]):
-            current = by_pixel[a]
-            b = a - 1
-            while b >= start[p] and depth[by_pixel[b]] > depth[current]:
-                by_pixel[b + 1] = by_pixel[b]
-                b -= 1
-            by_pixel[b + 1] = current
+    first = 0
+    for a in range(1, n):
+        current = by_pixel[a]
+        if pixel[current] != pixel[by_pixel[a - 1]]:
+            first = a
+            continue
+        b = a - 1
+        while b >= first and depth[by_pixel[b]] > depth[current]:
+            by_pixel[b + 1] = by_pixel[b]
+            b -= 1
+        by_pixel[b + 1] = current
     # stable counting sort by interval: within an interval, pixels stay in order and each front to back
     for k in range(count + 1):
         bounds[k] = 0
@@ -377,19 +396,24 @@ def _order_kernel(pixel, depth, index, count, pixels, order, bounds):  # pragma:
     slot = bounds[:-1].copy()
     for m in range(n):
         j = by_pixel[m]
-        order[slot[index[j]]] = j
+        to = slot[index[j]]
+        order[to], pixel_out[to], index_out[to], fraction_out[to] = j, pixel[j], index[j], fraction[j]
         slot[index[j]] += 1
 
 
 def _interval_pixel_depth_order(
-    pixel: np.ndarray, depth: np.ndarray, index: np.ndarray, count: int, pixels: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """(order, bounds): samples by interval, then pixel, then depth (front to back), in O(N) passes; interval i's
-    samples are order[bounds[i]:bounds[i + 1]]."""
-    order = np.empty(pixel.size, np.int64)
-    bounds = np.empty(count + 1, np.int64)
-    _order_kernel(pixel, depth.astype(np.float32), index.astype(np.int64), count, pixels, order, bounds)
-    return order, bounds
+    pixel: np.ndarray, depth: np.ndarray, index: np.ndarray, fraction: np.ndarray, count: int, pixels: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(order, bounds, pixel, index, fraction): samples by interval, then pixel, then depth (front to back), in
+    O(N) passes (one fewer where the samples come in pixel order, as a frame is read), with their pixel, interval
+    and fraction in that order; interval i's samples are order[bounds[i]:bounds[i + 1]]."""
+    n = pixel.size
+    order, bounds = np.empty(n, np.int64), np.empty(count + 1, np.int64)
+    pixel_out, index_out, fraction_out = np.empty(n, np.int64), np.empty(n, np.int32), np.empty(n, np.float32)
+    _order_kernel(pixel.astype(np.int64, copy=False), depth.astype(np.float32, copy=False),
+                  index.astype(np.int32, copy=False), fraction.astype(np.float32, copy=False), count, pixels, order,
+                  bounds, pixel_out, index_out, fraction_out)  # fmt: skip
+    return order, bounds, pixel_out, index_out, fraction_out
 
 
 @_jit_serial("(f4[:, ::1], i8[::1], i8[::1], i4[::1], f4[:, ::1], f8[::1])")

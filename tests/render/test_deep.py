@@ -31,6 +31,26 @@ def test_one_sample_per_pixel_renders_like_the_flat_image(tmp_path):
     assert np.abs(defocus_deep(deep, bank) - flat).max() < 1e-4
 
 
+def test_samples_in_any_order_render_as_samples_read_in_order():
+    """A frame's samples as read come pixel by pixel (and the ordering skips its sort by pixel then); built in
+    any order, with each pixel's samples back to front, the same samples give the same frame to the bit."""
+    from rays_vfx.io.deep import DeepFrame
+
+    rgba, depth = card_scene(96, 54, highlights=6)
+    rgba[..., :3] *= 4.0
+    h, w = depth.shape
+    pixel = np.repeat(np.arange(h * w), 2)
+    behind = np.concatenate([[0.2, 0.3, 0.4, 1.0]] * (h * w)).reshape(-1, 4).astype(np.float32)
+    samples = np.stack([rgba.reshape(-1, 4), behind], 1).reshape(-1, 4) * np.float32(0.5)
+    z = np.stack([depth.reshape(-1), np.full(h * w, 9.0, np.float32)], 1).reshape(-1).astype(np.float32)
+    z = np.where(np.isfinite(z), z, np.float32(20.0))
+    in_order = DeepFrame(None, h, w, pixel, samples, z, z)
+    shuffle = np.random.default_rng(3).permutation(pixel.size)
+    shuffled = DeepFrame(None, h, w, pixel[shuffle], samples[shuffle], z[shuffle], z[shuffle])
+    bank = bank_for(depth)
+    assert np.array_equal(defocus_deep(shuffled, bank), defocus_deep(in_order, bank))
+
+
 def test_hidden_background_revealed_by_blur_matches_a_full_scene_scatter(tmp_path):
     height, width = 48, 64
     lens = ThinLens(50.0, 2.0, 2.0, 36.0 * width / 160 * 0.5)
