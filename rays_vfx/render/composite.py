@@ -423,6 +423,13 @@ class PreparedLayer:
         return layer, near_share, highlights
 
 
+def plane_kernel(bank: DpsfBank, plane: int, factor: int, cache: SpectrumCache) -> np.ndarray:
+    """``bank``'s plane ``plane`` kernel for premultiplied RGBA at 1/``factor`` resolution (kept in ``cache``:
+    each interval's planes are met again by its neighbours and the next frames)."""
+    return cache.get(("plane kernel", bank.kernel_keys[plane], factor),
+                     lambda: rgba_kernel(reduced_kernel(bank.kernels[plane], factor)))  # fmt: skip
+
+
 def _convolved(
     layer: np.ndarray, near_share: np.ndarray, interval: IntervalBlur, factor: int, radius: int, moments: bool
 ) -> tuple[np.ndarray, list[np.ndarray] | None]:
@@ -431,8 +438,8 @@ def _convolved(
     can serve them (wide kernels at a reduction of at least the moment grid), its moments' convolutions too
     (None: computed apart)."""
     bank, lo, hi, settings, edges = interval.bank, interval.lo, interval.hi, interval.settings, interval.edges
-    kernels = [rgba_kernel(reduced_kernel(bank.kernels[p], factor)) for p in (lo, hi)]
     keys = [(bank.kernel_keys[lo], factor), (bank.kernel_keys[hi], factor)]
+    kernels = [plane_kernel(bank, p, factor, interval.cache) for p in (lo, hi)]
     direct = radius // factor <= settings.direct_max_radius_px
     # direct filtering needs the frame border's edge repeated around the layer: the split writes it there
     margin = max(k.shape[-1] // 2 for k in kernels) if direct else 0
