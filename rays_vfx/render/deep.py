@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Iterator
+from typing import NamedTuple
 
 import numpy as np
 
@@ -140,16 +141,13 @@ def defocus_deep(
     pixel, rgba, depth = slice_volumes(deep, bank.step_diopters)
     index, fraction = assign_intervals(1.0 / depth, bank.diopters)
     count = interval_count(bank.diopters)
-    # by interval, then pixel, then front to back; each sample's colour times the transmittance in front of it
-    # within its own (interval, pixel) group; and each pixel's total coverage
-    order, bounds, pixel, index, fraction = _interval_pixel_depth_order(pixel, depth, index, fraction, count,
-                                                                        height * width)  # fmt: skip
-    contribution, passed = _front_to_back(rgba, order, pixel, index, height * width)
+    samples = sort_samples(pixel, depth, index, fraction, rgba, count, height, width)
+    bounds, pixel, fraction, contribution = samples.bounds, samples.pixel, samples.fraction, samples.contribution
     planes, margins = interval_planes(bank), interval_margins(bank, settings.fill_occluded)
     whole = (slice(0, height), slice(0, width))
     nearer_transmittance = np.ones((height, width), dtype=np.float32)  # unblurred, of the intervals already done
     seen = np.full((height, width), np.iinfo(np.int32).max, np.int32)  # interval of each pixel's farthest sample so far
-    farthest = _farthest_interval(pixel, index, height, width)
+    farthest = samples.farthest
     empty_reach = continuing_empty_intervals(bank)
     out = np.zeros((height, width, 4), dtype=np.float32)
     passing = np.ones((height, width), dtype=np.float32)  # blurred transmittance, for front-to-back compositing
@@ -157,7 +155,7 @@ def defocus_deep(
     passing_moments = frame_moments(height, width, 1) if settings.aperture_moments else None
     rays = None
     if settings.highlight_rays and settings.highlights and holdout is None:
-        rays = HighlightRays(functools.partial(_occluders, pixel, index, contribution, height, width, count))
+        rays = HighlightRays(lambda: samples.occluders)
     texture = TextureBudget()
 
     def gather(i: int) -> Gathered:
@@ -206,7 +204,7 @@ def defocus_deep(
         _under(blurred, out, passing, region[0].start, region[1].start, held, uncovered)
     if rays is not None:
         rays.scatter(out, bank)
-    if passed.max() <= 1e-5:  # the in-focus composite is opaque everywhere
+    if samples.passed.max() <= 1e-5:  # the in-focus composite is opaque everywhere
         if uncovered is None:
             normalise_coverage(out)
         else:
@@ -273,63 +271,6 @@ def continuing_empty_intervals(bank: DpsfBank) -> int:
     return max(1, round(CONTINUING_EMPTY_PX / step_px)) if step_px > 0 else 1
 
 
-@_jit_serial("(i8[::1], i4[::1], f4[:, ::1], i8, i8[::1], i8[::1], i4[::1], f4[::1], i8[:, ::1])")
-def _group_kernel(pixel, index, contribution, width, counts, group_pixel, group_interval, group_alpha, boxes):  # noqa: E501  # pragma: no cover
-    groups = 0
-    for m in range(pixel.size):
-        if m == 0 or pixel[m] != pixel[m - 1] or index[m] != index[m - 1]:
-            group_pixel[groups], group_interval[groups], group_alpha[groups] = pixel[m], index[m], 0.0
-            counts[pixel[m] + 1] += 1
-            groups += 1
-            y, x, box = pixel[m] // width, pixel[m] % width, boxes[index[m]]
-            if box[1] <= box[0]:
-                box[0], box[1], box[2], box[3] = y, y + 1, x, x + 1
-            else:
-                box[0], box[1] = min(box[0], y), max(box[1], y + 1)
-                box[2], box[3] = min(box[2], x), max(box[3], x + 1)
-        group_alpha[groups - 1] += contribution[m, 3]
-    return groups
-
-
-def _occluders(pixel, index, contribution, height: int, width: int, count: int) -> Occluders:
-    """Every (pixel, interval) group of samples (in interval, then pixel order) with its coverage, by pixel, and
-    each interval's bounding box: what traced highlights' rays meet."""
-    n = pixel.size
-    counts = np.zeros(height * width + 1, np.int64)
-    group_pixel, group_interval = np.empty(n, np.int64), np.empty(n, np.int32)
-    group_alpha, boxes = np.empty(n, np.float32), np.zeros((count, 4), np.int64)
-    groups = _group_kernel(pixel, index.astype(np.int32, copy=False), contribution, width, counts, group_pixel,
-                           group_interval, group_alpha, boxes)  # fmt: skip
-    starts = np.cumsum(counts)
-    by_pixel_interval, by_pixel_alpha = np.empty(groups, np.int32), np.empty(groups, np.float32)
-    _by_pixel_kernel(group_pixel[:groups], group_interval[:groups], group_alpha[:groups], starts,
-                     by_pixel_interval, by_pixel_alpha)  # fmt: skip
-    return Occluders((height, width), starts, by_pixel_interval, by_pixel_alpha, boxes)
-
-
-@_jit_serial("(i8[::1], i4[::1], f4[::1], i8[::1], i4[::1], f4[::1])")
-def _by_pixel_kernel(group_pixel, group_interval, group_alpha, starts, interval, alpha):  # pragma: no cover
-    # a stable counting sort by pixel (each pixel's groups keep their interval order), coverage clamped to 1
-    fill = starts[:-1].copy()
-    for g in range(group_pixel.size):
-        to = fill[group_pixel[g]]
-        interval[to], alpha[to] = group_interval[g], min(group_alpha[g], np.float32(1.0))
-        fill[group_pixel[g]] += 1
-
-
-@_jit_serial("(i8[::1], i4[::1], i4[::1])")
-def _farthest_kernel(pixel, index, farthest):  # pragma: no cover - compiled
-    for m in range(pixel.size):
-        farthest[pixel[m]] = min(farthest[pixel[m]], index[m])
-
-
-def _farthest_interval(pixel: np.ndarray, index: np.ndarray, height: int, width: int) -> np.ndarray:
-    """The interval of each pixel's farthest sample (H, W; int32 max where it has none)."""
-    farthest = np.full(height * width, np.iinfo(np.int32).max, np.int32)
-    _farthest_kernel(pixel, index.astype(np.int32), farthest)
-    return farthest.reshape(height, width)
-
-
 @_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8, f4[:, ::1], f4[:, ::1], i8, i8)")
 def _under_kernel(blurred, out, transmittance, top, left, held, uncovered, row0, row1):  # pragma: no cover
     scaled = held.shape[0] > 0
@@ -356,8 +297,50 @@ def _under(blurred, out, transmittance, top: int, left: int, held=None, uncovere
     by_rows(_under_kernel, rows, rows * blurred.shape[1], blurred, out, transmittance, top, left, held, uncovered)
 
 
-@_jit_serial("(i8[::1], f4[::1], i4[::1], f4[::1], i8, i8, i8[::1], i8[::1], i8[::1], i4[::1], f4[::1])")
-def _order_kernel(pixel, depth, index, fraction, count, pixels, order, bounds, pixel_out, index_out, fraction_out):  # noqa: E501  # pragma: no cover
+class SortedSamples(NamedTuple):
+    """A frame's samples by interval, then pixel, then depth (front to back): interval i's are
+    [bounds[i], bounds[i + 1]), with their ``pixel`` and ``fraction`` toward the interval's near plane, and their
+    ``contribution``, the sample's premultiplied RGBA times the transmittance of the samples in front of it in its
+    own (interval, pixel) group; each pixel's transmittance through all its samples (``passed``, float64) and the
+    interval of its farthest sample (``farthest``, (H, W), int32 max where it has none); and the ``occluders``
+    that traced highlights' rays meet."""
+
+    bounds: np.ndarray
+    pixel: np.ndarray
+    fraction: np.ndarray
+    contribution: np.ndarray
+    passed: np.ndarray
+    farthest: np.ndarray
+    occluders: Occluders
+
+
+def sort_samples(pixel, depth, index, fraction, rgba, count: int, height: int, width: int) -> SortedSamples:
+    """:class:`SortedSamples` of samples at row-major ``pixel`` of an (height, width) frame, in ``depth``, in
+    interval ``index`` with ``fraction``, premultiplied ``rgba`` (N, 4), in one compiled pass over them in pixel
+    order (and a sort by pixel first where they do not come in that order, as a frame is read)."""
+    n, pixels = pixel.size, height * width
+    bounds, pixel_out = np.empty(count + 1, np.int64), np.empty(n, np.int64)
+    fraction_out, contribution = np.empty(n, np.float32), np.empty((n, 4), np.float32)
+    passed, farthest = np.ones(pixels, np.float64), np.full(pixels, np.iinfo(np.int32).max, np.int32)
+    groups_before = np.zeros(pixels + 1, np.int64)
+    group_interval, group_alpha = np.empty(n, np.int32), np.empty(n, np.float32)
+    boxes = np.zeros((count, 4), np.int64)
+    arrays = (pixel.astype(np.int64, copy=False), depth.astype(np.float32, copy=False),
+              index.astype(np.int32, copy=False), fraction.astype(np.float32, copy=False),
+              np.ascontiguousarray(rgba, dtype=np.float32))  # fmt: skip
+    groups = _sort_kernel(*arrays, width, bounds, pixel_out, fraction_out, contribution, passed, farthest,
+                          groups_before, group_interval, group_alpha, boxes)  # fmt: skip
+    occluders = Occluders((height, width), groups_before, group_interval[:groups], group_alpha[:groups], boxes)
+    return SortedSamples(bounds, pixel_out, fraction_out, contribution, passed, farthest.reshape(height, width),
+                         occluders)  # fmt: skip
+
+
+@_jit_serial(
+    "(i8[::1], f4[::1], i4[::1], f4[::1], f4[:, ::1], i8, i8[::1], i8[::1], f4[::1], f4[:, ::1], f8[::1], i4[::1], "
+    "i8[::1], i4[::1], f4[::1], i8[:, ::1])"
+)
+def _sort_kernel(pixel, depth, index, fraction, rgba, width, bounds, pixel_out, fraction_out, contribution, passed,
+                 farthest, groups_before, group_interval, group_alpha, boxes):  # fmt: skip  # pragma: no cover
     n = pixel.size
     by_pixel = np.arange(n)
     in_order = True  # a frame as read: its samples in row-major pixel order already
@@ -366,10 +349,10 @@ def _order_kernel(pixel, depth, index, fraction, count, pixels, order, bounds, p
             in_order = False
             break
     if not in_order:  # counting sort by pixel
-        start = np.zeros(pixels + 1, np.int64)
+        start = np.zeros(passed.size + 1, np.int64)
         for j in range(n):
             start[pixel[j] + 1] += 1
-        for p in range(pixels):
+        for p in range(passed.size):
             start[p + 1] += start[p]
         for j in range(n):
             by_pixel[start[pixel[j]]] = j
@@ -386,60 +369,45 @@ def _order_kernel(pixel, depth, index, fraction, count, pixels, order, bounds, p
             by_pixel[b + 1] = by_pixel[b]
             b -= 1
         by_pixel[b + 1] = current
-    # stable counting sort by interval: within an interval, pixels stay in order and each front to back
-    for k in range(count + 1):
-        bounds[k] = 0
+    # where each interval's samples start (a stable counting sort by interval: within an interval, pixels stay
+    # in order and each front to back)
+    bounds[:] = 0
     for j in range(n):
         bounds[index[j] + 1] += 1
-    for k in range(count):
+    for k in range(bounds.size - 1):
         bounds[k + 1] += bounds[k]
     slot = bounds[:-1].copy()
+    # in pixel order, front to back: an (interval, pixel) group's samples come one after another
+    groups, transmit = 0, np.float32(1.0)
     for m in range(n):
         j = by_pixel[m]
-        to = slot[index[j]]
-        order[to], pixel_out[to], index_out[to], fraction_out[to] = j, pixel[j], index[j], fraction[j]
-        slot[index[j]] += 1
-
-
-def _interval_pixel_depth_order(
-    pixel: np.ndarray, depth: np.ndarray, index: np.ndarray, fraction: np.ndarray, count: int, pixels: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(order, bounds, pixel, index, fraction): samples by interval, then pixel, then depth (front to back), in
-    O(N) passes (one fewer where the samples come in pixel order, as a frame is read), with their pixel, interval
-    and fraction in that order; interval i's samples are order[bounds[i]:bounds[i + 1]]."""
-    n = pixel.size
-    order, bounds = np.empty(n, np.int64), np.empty(count + 1, np.int64)
-    pixel_out, index_out, fraction_out = np.empty(n, np.int64), np.empty(n, np.int32), np.empty(n, np.float32)
-    _order_kernel(pixel.astype(np.int64, copy=False), depth.astype(np.float32, copy=False),
-                  index.astype(np.int32, copy=False), fraction.astype(np.float32, copy=False), count, pixels, order,
-                  bounds, pixel_out, index_out, fraction_out)  # fmt: skip
-    return order, bounds, pixel_out, index_out, fraction_out
-
-
-@_jit_serial("(f4[:, ::1], i8[::1], i8[::1], i4[::1], f4[:, ::1], f8[::1])")
-def _transmit_kernel(rgba, order, pixel, index, contribution, passed):  # pragma: no cover - compiled
-    n = order.size
-    transmit = np.float32(1.0)
-    for m in range(n):
-        j = order[m]
-        if m == 0 or pixel[m] != pixel[m - 1] or index[m] != index[m - 1]:
-            transmit = np.float32(1.0)  # a new (interval, pixel) group: nothing of it in front yet
+        p, k = pixel[j], index[j]
+        if m == 0 or p != pixel[by_pixel[m - 1]] or k != index[by_pixel[m - 1]]:  # a new group
+            transmit = np.float32(1.0)  # nothing of it in front yet
+            group_interval[groups], group_alpha[groups] = k, np.float32(0.0)
+            groups_before[p + 1] += 1
+            groups += 1
+            farthest[p] = min(farthest[p], k)
+            y, x, box = p // width, p % width, boxes[k]
+            if box[1] <= box[0]:
+                box[0], box[1], box[2], box[3] = y, y + 1, x, x + 1
+            else:
+                box[0], box[1] = min(box[0], y), max(box[1], y + 1)
+                box[2], box[3] = min(box[2], x), max(box[3], x + 1)
+        to = slot[k]
+        slot[k] += 1
         alpha = min(max(rgba[j, 3], np.float32(0.0)), np.float32(_ALPHA_MAX))
+        pixel_out[to], fraction_out[to] = p, fraction[j]
         for c in range(4):
-            contribution[m, c] = rgba[j, c] * transmit
+            contribution[to, c] = rgba[j, c] * transmit
+        group_alpha[groups - 1] += contribution[to, 3]
         transmit *= np.float32(1.0) - alpha
-        passed[pixel[m]] *= np.float64(1.0) - np.float64(alpha)
-
-
-def _front_to_back(
-    rgba: np.ndarray, order: np.ndarray, pixel: np.ndarray, index: np.ndarray, pixels: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Each sample (in ``order``) times the transmittance of the samples in front of it in its own (interval,
-    pixel) group, and each pixel's transmittance through all its samples (float64)."""
-    contribution = np.empty((order.size, 4), np.float32)
-    passed = np.ones(pixels, np.float64)
-    _transmit_kernel(np.ascontiguousarray(rgba, dtype=np.float32), order, pixel, index, contribution, passed)
-    return contribution, passed
+        passed[p] *= np.float64(1.0) - np.float64(alpha)
+    for g in range(groups):
+        group_alpha[g] = min(group_alpha[g], np.float32(1.0))
+    for p in range(passed.size):
+        groups_before[p + 1] += groups_before[p]
+    return groups
 
 
 @_jit_serial("(i8[::1], f4[:, ::1], f4[::1], i8, i8, i8, f4[:, :, ::1], f4[:, ::1], b1[:, ::1])")
