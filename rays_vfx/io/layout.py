@@ -22,7 +22,8 @@ from rays_vfx.io.exr import ExrPart
 
 _COLOR_SUFFIXES = (("R", "G", "B", "A"), ("red", "green", "blue", "alpha"), ("r", "g", "b", "a"))
 
-_DEPTH_NAMES = ("Z", "depth.Z", "depth", "Depth.Z", "depth.z")
+#: Depth channel names, in order of preference (bare lowercase last: the colour's lowercase r g b a have it).
+_DEPTH_NAMES = ("Z", "depth.Z", "depth", "Depth.Z", "depth.z", "z")
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,9 @@ def _named(names, depth_name):
         ),
         (("rgba.red", "rgba.green", "rgba.blue", "rgba.alpha"), None, "depth.Z"),
         (("R", "G", "B", "A"), None, "depth.Z"),
+        (("r", "g", "b", "a"), None, "z"),
     ],
-    ids=["bare", "blender", "nuke", "depth.Z"],
+    ids=["bare", "blender", "nuke", "depth.Z", "lowercase"],
 )
 def test_renderer_channel_naming_is_detected(write_exr, channels, color_names, depth_name):
     path = write_exr("in.exr", _named(channels, depth_name))
