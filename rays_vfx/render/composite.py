@@ -386,19 +386,23 @@ class PreparedLayer:
     repeats: TextureFill | None
     holes: bool
 
+    @property
+    def with_moments(self) -> bool:
+        """Whether its aperture moments are wanted (kernels wider than the direct filters' get them)."""
+        return self.moments and self.radius > MOMENT_MIN_RADIUS_PX
+
     def blur(self) -> Blurred:
         """The rest of :func:`blur_interval`, on any thread: fill, split and blur."""
-        interval, factor, radius = self.interval, self.factor, self.radius
-        bank, lo, hi = interval.bank, interval.lo, interval.hi
+        interval, factor = self.interval, self.factor
+        bank, lo, hi, cache = interval.bank, interval.lo, interval.hi, interval.cache
         layer, near_share, highlights = self.filled()
-        blurred, at_factor = _convolved(layer, near_share, interval, factor, radius, self.moments)
+        blurred, at_factor = _convolved(layer, near_share, interval, factor, self.radius, self.with_moments)
         if factor > 1:
             blurred = enlarge(blurred, factor, self.layer.shape[:2])
         if highlights is not None:
-            add_highlights(blurred, highlights, [rgba_kernel(bank.kernels[p]) for p in (lo, hi)],
-                           [(bank.kernel_keys[lo], 1), (bank.kernel_keys[hi], 1)], interval.edges,
-                           interval.cache)  # fmt: skip
-        if not (self.moments and radius > MOMENT_MIN_RADIUS_PX):
+            add_highlights(blurred, highlights, [plane_kernel(bank, p, 1, cache) for p in (lo, hi)],
+                           [(bank.kernel_keys[lo], 1), (bank.kernel_keys[hi], 1)], interval.edges, cache)  # fmt: skip
+        if not self.with_moments:
             return blurred, None
         return blurred, layer_moments(layer, near_share, bank, lo, hi, factor, self.layer.shape[:2], interval.edges,
                                       interval.cache, highlights, at_factor)  # fmt: skip
@@ -434,9 +438,9 @@ def _convolved(
     layer: np.ndarray, near_share: np.ndarray, interval: IntervalBlur, factor: int, radius: int, moments: bool
 ) -> tuple[np.ndarray, list[np.ndarray] | None]:
     """A filled ``layer`` at 1/``factor`` resolution split between its interval's planes and blurred with their
-    kernels (direct filtering for small ones, else FFTs), and, where ``moments`` are wanted and its transforms
-    can serve them (wide kernels at a reduction of at least the moment grid), its moments' convolutions too
-    (None: computed apart)."""
+    kernels (the widest ``radius`` px: direct filtering for small ones, else FFTs), and, where ``moments`` are
+    wanted and its transforms can serve them (a reduction of at least the moment grid), its moments'
+    convolutions too (None: computed apart)."""
     bank, lo, hi, settings, edges = interval.bank, interval.lo, interval.hi, interval.settings, interval.edges
     keys = [(bank.kernel_keys[lo], factor), (bank.kernel_keys[hi], factor)]
     kernels = [plane_kernel(bank, p, factor, interval.cache) for p in (lo, hi)]
@@ -449,7 +453,7 @@ def _convolved(
         layers = list(split_layer(layer, near_share, tuple(margin if side else 0 for side in edges)))
     if direct:
         return convolve_direct(layers, kernels, edges, margin=margin), None
-    shared = moments and radius > MOMENT_MIN_RADIUS_PX and factor >= MOMENT_GRID_PX
+    shared = moments and factor >= MOMENT_GRID_PX
     kernel_sets, key_sets = (
         moment_kernel_sets(bank, (lo, hi)[: len(layers)], factor, interval.cache) if shared else ([], [])
     )

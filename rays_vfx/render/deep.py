@@ -59,14 +59,14 @@ def slice_volumes(deep: DeepFrame, step_diopters: float) -> tuple[np.ndarray, np
     plane step (in diopters); point samples pass through as they are (in two compiled passes: count, fill)."""
     if step_diopters <= 0 or not np.any(deep.zback > deep.z):
         return deep.pixel, deep.rgba, deep.z
-    z, zback = deep.z.astype(np.float32), deep.zback.astype(np.float32)
+    z, zback = deep.z.astype(np.float32, copy=False), deep.zback.astype(np.float32, copy=False)
     counts = np.empty(z.size, np.int64)
     _slice_counts(z, zback, np.float32(step_diopters), MAX_SLICES, counts)
     offsets = np.concatenate([[0], np.cumsum(counts)])
     total = int(offsets[-1])
     pixel, rgba, depth = np.empty(total, np.int64), np.empty((total, 4), np.float32), np.empty(total, np.float32)
-    _slice_fill(deep.pixel.astype(np.int64), np.ascontiguousarray(deep.rgba, dtype=np.float32), z, zback, counts,
-                offsets, pixel, rgba, depth)  # fmt: skip
+    _slice_fill(deep.pixel.astype(np.int64, copy=False), np.ascontiguousarray(deep.rgba, dtype=np.float32), z, zback,
+                counts, offsets, pixel, rgba, depth)  # fmt: skip
     return pixel, rgba, depth
 
 
@@ -84,7 +84,7 @@ def _slice_counts(z, zback, step, most, counts):  # pragma: no cover - compiled
 def _slice_fill(pixel, rgba, z, zback, counts, offsets, out_pixel, out_rgba, out_depth):  # pragma: no cover
     for j in range(z.size):
         base, k = offsets[j], counts[j]
-        if zback[j] <= z[j]:
+        if not zback[j] > z[j]:  # a point sample (a NaN ZBack too, as _slice_counts counts it)
             out_pixel[base] = pixel[j]
             out_depth[base] = z[j]
             for c in range(4):
@@ -424,5 +424,5 @@ def _accumulate_kernel(where, values, fraction, top, left, width, layer, near, p
 def _accumulate(where, values, fraction, top, left, width, layer, near, present) -> None:
     """An interval's samples summed into its window: premultiplied RGBA, the near plane's share of coverage, and
     which pixels have samples."""
-    _accumulate_kernel(where.astype(np.int64), values, fraction.astype(np.float32), top, left, width, layer, near,
-                       present)  # fmt: skip
+    _accumulate_kernel(where.astype(np.int64, copy=False), values, fraction.astype(np.float32, copy=False), top, left,
+                       width, layer, near, present)  # fmt: skip
