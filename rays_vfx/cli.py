@@ -250,8 +250,11 @@ _STOPPED: list[int] = []
 
 def _stop(signum: int, _frame) -> None:
     """SIGINT or SIGTERM (a farm stopping the job) unwinds like Ctrl-C: temporary files are removed on the way
-    out."""
+    out. While numba compiles on this thread it unwinds as the compiler is left (rays_vfx.compiled.defer_stop)."""
     _STOPPED.append(signum)
+    compiled = sys.modules.get("rays_vfx.compiled")  # (not imported: nothing compiles)
+    if compiled is not None and compiled.defer_stop(signum):
+        return
     raise KeyboardInterrupt(f"signal {signum}")
 
 

@@ -29,7 +29,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba.core import caching, sigutils
+from numba.core import caching, event, sigutils
+from numba.core.compiler_lock import global_compiler_lock
 from numba.core.registry import CPUDispatcher
 
 from rays_vfx.precompile import cache_folder, enabled, mark_warm, spawn_compiler, take_early
@@ -39,6 +40,35 @@ EPS = np.float32(1e-6)
 _ONE = np.float32(1)
 _ZERO = np.float32(0)
 _QUARTER = np.float32(0.25)
+
+
+#: Stop signals that arrived while the main thread compiled, raised as it leaves the compiler.
+_DEFERRED_STOPS: list[int] = []
+
+
+def defer_stop(signum: int) -> bool:
+    """Whether a stop signal arriving now (on the main thread) must wait until numba's compiler is left: raised
+    inside it (its callbacks from LLVM cannot pass an exception on) the stop is lost and the pass left without
+    code, a broken render. If so it is raised as the compiler is left (:class:`_StopAfterCompiling`)."""
+    if not global_compiler_lock.is_locked():  # (held by this thread)
+        return False
+    _DEFERRED_STOPS.append(signum)
+    return True
+
+
+class _StopAfterCompiling(event.Listener):
+    """Raises a stop that :func:`defer_stop` held back, on the main thread, as it leaves numba's compiler."""
+
+    def on_start(self, _event: event.Event) -> None:
+        pass
+
+    def on_end(self, _event: event.Event) -> None:
+        if _DEFERRED_STOPS and threading.current_thread() is threading.main_thread():
+            if not global_compiler_lock.is_locked():  # the outermost compile is over
+                raise KeyboardInterrupt(f"signal {_DEFERRED_STOPS.pop()}")
+
+
+event.register("numba:compiler_lock", _StopAfterCompiling())
 
 
 class _UserCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):

@@ -127,3 +127,21 @@ def test_a_sequence_stopped_and_rerun_equals_an_uninterrupted_one(tmp_path):
     assert names == sorted(p.name for p in whole.iterdir()) and len(names) == 12  # no temporaries either
     for name in names:
         assert (resumed / name).read_bytes() == (whole / name).read_bytes()
+
+
+def test_a_stop_while_numba_compiles_is_raised_as_the_compiler_is_left(monkeypatch):
+    """A stop raised inside numba's compiler (in LLVM's callbacks, which cannot pass it on) was lost and left the
+    pass without code: exit 70 instead of 130. It waits for the compiler, and is raised as that is left."""
+    from numba.core.compiler_lock import global_compiler_lock
+
+    from rays_vfx import cli, compiled
+
+    monkeypatch.setattr(cli, "_STOPPED", [])
+    with pytest.raises(KeyboardInterrupt, match="signal 15"):
+        with global_compiler_lock:
+            with global_compiler_lock:  # nested, as a pass compiling another is
+                cli._stop(signal.SIGTERM, None)  # held back: no exception here
+            assert compiled._DEFERRED_STOPS == [signal.SIGTERM]  # still inside the outer compile
+    assert compiled._DEFERRED_STOPS == [] and cli._STOPPED == [signal.SIGTERM]
+    with pytest.raises(KeyboardInterrupt):
+        cli._stop(signal.SIGTERM, None)  # outside the compiler: at once
