@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 from rays_vfx.errors import InputError
 from rays_vfx.io.deep import is_deep, read_deep
 from rays_vfx.io.exr import header_of
-from rays_vfx.io.flat import read_flat
+from rays_vfx.io.flat import read_views
 from rays_vfx.io.hashing import file_sha1
 from rays_vfx.io.sequence import frame_path, is_sequence
 from rays_vfx.pipeline.frame import DepthOptions, Plate
@@ -26,6 +27,9 @@ class Read(Node):
         "depth_channel": Plug(str, None, "depth channel name; None auto-detects"),
         "rgba_part": Plug(str, None, "part holding the colour (multi-part EXR); None auto-detects"),
         "depth_part": Plug(str, None, "part holding the depth (multi-part EXR); None auto-detects"),
+        "views": Plug(
+            str, "", "views of a multi-view EXR to render, comma-separated (empty: every view); the others pass through"
+        ),  # fmt: skip
         "depth_kind": Plug.declared("depth_kind"),
         "depth_unit_m": Plug.declared("depth_unit_m"),
     }
@@ -35,6 +39,9 @@ class Read(Node):
 
     def reads(self, frame: int) -> list[Path]:
         return [frame_path(self.params["path"], frame)]
+
+    def sequences(self) -> list[str]:
+        return [self.params["path"]] if is_sequence(self.params["path"]) else []
 
     def hash(self, frame: int, input_hashes) -> str:  # the file's bytes are part of the output's identity
         return f"{super().hash(frame, input_hashes)}:{file_sha1(frame_path(self.params['path'], frame))}"
@@ -52,5 +59,7 @@ class Read(Node):
                 raise InputError(f"{path}: deep input needs planar depth (Z/ZBack), not depth kind {depth.kind}")
             return Plate(path, depth, digest, header_of(path), deep=read_deep(path, depth_unit_m=depth.unit_m,
                                                                               **channels))  # fmt: skip
-        flat = read_flat(path, rgba_part=p["rgba_part"], depth_part=p["depth_part"], **channels)
-        return Plate(path, depth, digest, flat.parts[flat.layout.color[0].part].spec, frame=flat)
+        views = [v.strip() for v in p["views"].split(",") if v.strip()]
+        frames = read_views(path, views=views, rgba_part=p["rgba_part"], depth_part=p["depth_part"], **channels)
+        plates = [Plate(path, depth, digest, f.parts[f.layout.color[0].part].spec, frame=f) for f in frames.values()]
+        return dataclasses.replace(plates[0], other_views=tuple(plates[1:]))

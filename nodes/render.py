@@ -25,8 +25,10 @@ from rays_vfx.pipeline.frame import (
     PlaneOptions,
     Plate,
     Rendered,
+    ViewBanks,
     deep_bank,
     defocus_aovs,
+    finite_pass_through,
     frame_bank,
     frame_holdout,
     nearest_depth,
@@ -34,6 +36,7 @@ from rays_vfx.pipeline.frame import (
     refuse_non_finite,
     shared_banks,
     shared_spectra,
+    view_banks,
 )
 from rays_vfx.pipeline.node import Node, Plug
 from rays_vfx.pipeline.writer import deliver
@@ -74,8 +77,12 @@ class ColorTransform(Node):
         if plate.deep is not None:
             deep = dataclasses.replace(plate.deep, rgba=color.linearise(plate.deep.rgba[None])[0])
             return dataclasses.replace(plate, deep=deep, linear_space=color.linear_space)
-        flat = dataclasses.replace(plate.frame, rgba=color.linearise(plate.frame.rgba))
-        return dataclasses.replace(plate, frame=flat, linear_space=color.linear_space)
+        views = [
+            dataclasses.replace(view, frame=dataclasses.replace(view.frame, rgba=color.linearise(view.frame.rgba)),
+                                linear_space=color.linear_space, other_views=())
+            for view in plate.views
+        ]  # fmt: skip
+        return dataclasses.replace(views[0], other_views=tuple(views[1:]))
 
 
 class DPSFBank(Node):
@@ -86,7 +93,7 @@ class DPSFBank(Node):
     frame_dependent = False
     plugs = {"coc_step_px": Plug.declared("coc_step_px"), "max_planes": Plug.declared("max_planes")}
 
-    def compute(self, inputs: dict[str, Any], frame: int) -> DpsfBank | None:
+    def compute(self, inputs: dict[str, Any], frame: int) -> DpsfBank | FieldBank | ViewBanks | None:
         optics: FrameOptics = inputs["optics"]
         plate: Plate = inputs["plate"]
         if optics.optics is None:
@@ -94,10 +101,12 @@ class DPSFBank(Node):
         planes = PlaneOptions(self.params["coc_step_px"], self.params["max_planes"])
         if plate.deep is not None:
             return deep_bank(optics.optics, plate.deep, planes, shared_banks())  # FieldBank: refused by Defocus
-        depth = plate.depth_m(optics.optics)
-        width = plate.frame.film.width_px
-        return frame_bank(optics.optics, depth, plate.frame.rgba[..., 3], planes, shared_banks(), width=width,
-                          where=str(plate.path))  # fmt: skip
+        banks = []
+        for view in plate.views:
+            where = f"{view.path} (view {view.frame.view})" if view.frame.view else str(view.path)
+            banks.append(frame_bank(optics.optics, view.depth_m(optics.optics), view.frame.rgba[..., 3], planes,
+                                    shared_banks(), width=view.frame.film.width_px, where=where))  # fmt: skip
+        return banks[0] if len(banks) == 1 else ViewBanks(tuple(banks))
 
 
 class Defocus(Node):
@@ -116,6 +125,17 @@ class Defocus(Node):
 
     def compute(self, inputs: dict[str, Any], frame: int) -> Rendered:
         plate: Plate = inputs["plate"]
+        if plate.other_views:
+            if inputs.get("holdout") is not None:
+                raise InputError(f"{plate.path}: a holdout (--holdout) needs a plate of one view; give --views")
+            banks = view_banks(inputs["bank"], len(plate.views))
+            pairs = zip(plate.views, banks, strict=True)
+            rendered = [self._one(inputs | {"plate": view, "bank": bank}) for view, bank in pairs]
+            return dataclasses.replace(rendered[0], other_views=tuple(rendered[1:]))
+        return self._one(inputs)
+
+    def _one(self, inputs: dict[str, Any]) -> Rendered:
+        plate: Plate = inputs["plate"]
         bank: DpsfBank | None = inputs["bank"]
         optics: FrameOptics = inputs["optics"]
         if self.params["aovs"] not in ("defocus", "passthrough"):
@@ -123,7 +143,9 @@ class Defocus(Node):
         settings = RenderSettings(fill_occluded=self.params["fill_occluded"])
         start = time.perf_counter()
         held_by: Plate | None = inputs.get("holdout")
-        holdout = None if held_by is None or bank is None else frame_holdout(held_by, plate, optics.optics)
+        # a deep plate's data window grows into the display window as far as its blur reaches
+        grid = plate.deep.grown(_blur_reach_px(bank)) if plate.deep is not None and bank is not None else None
+        holdout = None if held_by is None or bank is None else frame_holdout(held_by, plate, optics.optics, grid)
         if holdout is not None and isinstance(bank, FieldBank):
             raise InputError(f"{held_by.path}: a holdout (--holdout) needs kernels that do not vary across the "
                              "frame (no --cat-eye or traced lens field)")  # fmt: skip
@@ -132,8 +154,8 @@ class Defocus(Node):
                 raise InputError(f"{plate.path}: a deep plate needs optics to be flattened (no fStop = 0)")
             if isinstance(bank, FieldBank):
                 raise InputError(f"{plate.path}: kernels that vary across the frame (cat-eye) need flat input")
-            rgba = defocus_deep(plate.deep, bank, settings, shared_spectra(), holdout)
-            result = Rendered(rgba, z=nearest_depth(plate.deep))
+            rgba = defocus_deep(grid, bank, settings, shared_spectra(), holdout)
+            result = Rendered(rgba, z=nearest_depth(grid), film=grid.film_window)
         elif bank is None:
             return Rendered(plate.frame.rgba)
         else:
@@ -163,10 +185,15 @@ class Defocus(Node):
         if held_by is not None:
             key = params.param("holdout").header
             result.header = {key: str(held_by.path), f"{key}Hash": held_by.input_hash}
-        largest = float(max(k.shape[-1] for k in bank.kernels))
+        largest = float(max(k.shape[-1] for k in bank.kernels))  # (a FieldBank's are its centre's)
         result.report = FrameReport(len(bank.diopters), bank.step_diopters, largest,
                                     {"defocus": time.perf_counter() - start})  # fmt: skip
         return result
+
+
+def _blur_reach_px(bank: DpsfBank | FieldBank) -> int:
+    """How far the widest kernel spreads a pixel, in pixels."""
+    return max(k.shape[-1] for k in bank.kernels) // 2 + 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -211,17 +238,19 @@ class Write(Node):
         optics: FrameOptics = inputs["optics"]
         color = pipeline_for(_color_options(self.params, self.params["display"], self.params["view"]),
                              plate.header, target)  # fmt: skip
-        refuse_non_finite(target, {"colour": image.rgba})
-        for ref, values in image.aovs.items():
-            source = plate.frame.parts[ref.part].pixels[..., ref.channel]  # type: ignore[union-attr,index]
-            refuse_non_finite(target, {ref.name: values[np.isfinite(source)]})  # a NaN the input had stays
+        for view in image.views:
+            refuse_non_finite(target, {"colour": view.rgba} | {ref.name: values for ref, values in view.aovs.items()})
         header = optics_header(optics.optics, inputs["bank"]) | optics.header | image.header
         header |= {"rays:color": color.describe(), "rays:inputHash": plate.input_hash}
         header |= {"rays:jobHash": inputs["__hash__"]} if "__hash__" in inputs else {}
         if plate.deep is not None:
             header["rays:deepSamples"] = len(plate.deep.z)
-            write_exr = partial(write_rgba_z, target, image.rgba, image.z)
+            write_exr = partial(write_rgba_z, target, image.rgba, image.z, film=image.film)
         else:
-            write_exr = partial(write_like, plate.frame, image.rgba, target, channels=image.aovs)
+            results = [
+                (view.frame, done.rgba, done.aovs | finite_pass_through(view.frame, done.aovs))
+                for view, done in zip(plate.views, image.views, strict=True)
+            ]  # a NaN the input had: finite
+            write_exr = partial(write_like, results, target)
         deliver(partial(color.write, target, image.rgba, header, write_exr))
         return Written(target, "rendered" if image.report else "passed through", image.report)

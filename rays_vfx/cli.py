@@ -82,6 +82,8 @@ def _channel_flags(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--depth-channel", help="full name of the depth channel, e.g. 'ViewLayer.Depth.Z'")
     group.add_argument("--rgba-part", help="name of the part holding the colour (multi-part EXR)")
     group.add_argument("--depth-part", help="name of the part holding the depth (multi-part EXR)")
+    group.add_argument("--views", help="views of a stereo (multi-view) EXR to render, comma-separated, as Nuke's "
+                       "views (default: every view; the others pass through); --view is the OCIO view")  # fmt: skip
 
 
 def _eye_flags(parser: argparse.ArgumentParser, *, required: bool, defaults: bool) -> None:
@@ -119,6 +121,7 @@ def _parser() -> argparse.ArgumentParser:
                    "example:\n  rays-vfx info shot.0001.exr\n")  # fmt: skip
     info.add_argument("file", type=Path)
     _channel_flags(info)
+    _declared(info.add_argument_group("depth"), params.DEPTH)
     info.add_argument("--ocio", help="OCIO config (default: $OCIO, else ocio://studio-config-latest)")
 
     render = command("render", "defocus EXR frames through a thin lens, an eye, or a USD shot's camera",

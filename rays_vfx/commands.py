@@ -73,8 +73,8 @@ def _info(args: argparse.Namespace) -> None:
     from rays_vfx.io.color import describe_input_colorspace
     from rays_vfx.io.deep import is_deep, read_deep
     from rays_vfx.io.exr import read_parts
-    from rays_vfx.io.layout import detect_layout
-    from rays_vfx.io.values import FAR_DEPTH_THRESHOLD
+    from rays_vfx.io.flat import aov_channels, read_views
+    from rays_vfx.io.values import FAR_DEPTH_THRESHOLD, depth_from_inverse
 
     if is_deep(args.file):
         deep = read_deep(args.file, rgba_layer=args.rgba_layer, depth_channel=args.depth_channel)
@@ -98,15 +98,27 @@ def _info(args: argparse.Namespace) -> None:
         LOG.info(f"part {part.index} '{part.name}': {spec.width}x{spec.height}{window}, channels: "
                  f"{', '.join(part.channel_names)}")  # fmt: skip
     channels = _channels(args)
-    layout = detect_layout(parts, args.file, rgba_layer=channels.rgba_layer, depth_channel=channels.depth_channel,
-                           rgba_part=channels.rgba_part, depth_part=channels.depth_part)  # fmt: skip
-    LOG.info(f"detected: {layout.describe([p.name for p in parts])}")
-    LOG.info(f"colourspace: {describe_input_colorspace(parts[layout.color[0].part].spec, args.ocio)}")
-    depth = parts[layout.depth.part].pixels[:, :, layout.depth.channel]  # type: ignore[index]
+    views = [v.strip() for v in (args.views or "").split(",") if v.strip()]
+    frames = read_views(args.file, views=views, rgba_layer=channels.rgba_layer, depth_channel=channels.depth_channel,
+                        rgba_part=channels.rgba_part, depth_part=channels.depth_part)  # fmt: skip
+    if len(frames) > 1 or next(iter(frames)):
+        LOG.info(f"views: {', '.join(frames)} (default {next(iter(frames))}); each rendered with its own depth")
+    for view, frame in frames.items():
+        aovs = ", ".join(ref.name for ref in aov_channels(frame)) or "(none)"
+        LOG.info(f"detected{f' (view {view})' if view else ''}: {frame.layout.describe([p.name for p in frame.parts])}"
+                 f"; AOVs {aovs}")  # fmt: skip
+    frame = next(iter(frames.values()))
+    layout = frame.layout
+    LOG.info(f"colourspace: {describe_input_colorspace(frame.parts[layout.color[0].part].spec, args.ocio)}")
+    depth = frame.depth_raw
+    kind = params.param("depth_kind")
+    LOG.info(f"depth convention: {args.depth_kind} ({kind.flag}; {kind.doc}), {args.depth_unit_m:g} m per unit")
+    if args.depth_kind == "inverse":
+        depth = depth_from_inverse(depth)
     finite = depth[np.isfinite(depth) & (depth < FAR_DEPTH_THRESHOLD)]
     far = depth.size - finite.size
     if finite.size:
-        LOG.info(f"depth range: {finite.min():.6g} .. {finite.max():.6g} (file units); {far} pixel(s) at "
+        LOG.info(f"depth range: {finite.min():.6g} .. {finite.max():.6g} (file units of Z); {far} pixel(s) at "
                  "infinity/NaN")  # fmt: skip
     else:
         LOG.info(f"depth range: every pixel at infinity or NaN ({far})")
@@ -174,7 +186,8 @@ def _render_graph(args: argparse.Namespace):
     graph = render_graph(
         input=source, output=target, optics_node=node, optics=optics,
         read={"rgba_layer": args.rgba_layer, "depth_channel": args.depth_channel, "rgba_part": args.rgba_part,
-              "depth_part": args.depth_part, "depth_kind": args.depth_kind, "depth_unit_m": args.depth_unit_m},
+              "depth_part": args.depth_part, "depth_kind": args.depth_kind, "depth_unit_m": args.depth_unit_m,
+              "views": args.views},
         bank={k: planes.get(k) for k in ("coc_step_px", "max_planes")},
         defocus={"fill_occluded": not args.no_fill, "aovs": args.aovs},
         color={"config": args.ocio, "input_colorspace": args.input_colorspace},

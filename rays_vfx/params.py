@@ -222,7 +222,8 @@ EYE_USD = (
 #: How to read the depth pass.
 DEPTH = (
     _p("depth_kind", "--depth-kind", str, "planar", "",
-       "planar Z along the view axis, or distance from the camera centre", choices=("planar", "distance")),
+       "planar Z along the view axis, distance from the camera centre, or inverse: 1/Z, 0 at infinity (Nuke's "
+       "ScanlineRender, game engines)", choices=("planar", "distance", "inverse")),
     _p("depth_unit_m", "--depth-unit-m", float, 1.0, "m", "metres per depth unit (0.01 for a centimetre Z pass)",
        1e-9, 1e6),
 )  # fmt: skip

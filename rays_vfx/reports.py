@@ -16,11 +16,18 @@ from rays_vfx.dpsf import eye_bank
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.dpsf.ray import ray_kernels
 from rays_vfx.dpsf.wave import wave_kernels
+from rays_vfx.io.paths import atomic_output
 from rays_vfx.optics.eye import Eye
 from rays_vfx.optics.wavefront import Wavefront
 from rays_vfx.quality import srgb_encode
 
 _ARCMIN_PER_RAD = 180 * 60 / math.pi
+
+
+def _save(fig: Figure, path: Path | str, *, dpi: int) -> None:
+    """Write a figure as PNG through the one output path (atomically; a failed write is exit 4)."""
+    with atomic_output(Path(path)) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
 
 
 def contact_sheet(bank: DpsfBank, path: Path, title: str = "") -> None:
@@ -42,7 +49,7 @@ def contact_sheet(bank: DpsfBank, path: Path, title: str = "") -> None:
     pitch = f", {bank.pixel_pitch_rad * _ARCMIN_PER_RAD:.2f} arcmin/px" if bank.pixel_pitch_rad else ""
     fig.suptitle(f"{title} DPSF bank ({bank.method}{pitch}); defocus from the focus".strip(), fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path, dpi=110)
 
 
 def wavefront_and_mtf(eye: Eye, path: Path, title: str = "", wavelength_nm: float = 555.0) -> None:
@@ -75,7 +82,7 @@ def wavefront_and_mtf(eye: Eye, path: Path, title: str = "", wavelength_nm: floa
     right.set_ylim(0, 1.02)
     right.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path, dpi=110)
 
 
 def _radial_mtf(eye: Eye, wavelength_nm: float, edges: np.ndarray) -> list[float]:
@@ -129,7 +136,7 @@ def ray_versus_wave(
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path, dpi=110)
     return results
 
 
@@ -146,4 +153,4 @@ def frames_contact_sheet(images: Sequence[tuple[str, np.ndarray]], path: Path, c
         ax.imshow(srgb_encode(image[..., :3]))
         ax.set_title(label, fontsize=7)
     fig.tight_layout(pad=0.3)
-    fig.savefig(path, dpi=100)
+    _save(fig, path, dpi=100)

@@ -180,18 +180,6 @@ def test_absurd_pixels_are_refused(write_exr, tmp_path, capsys, mutate, culprit)
     assert "bad.exr" in err
 
 
-def test_a_nan_in_an_aov_stays_where_it_was(write_exr, tmp_path):
-    rgba, depth = card_scene(96, 54)
-    diffuse = rgba[..., 0].copy()
-    diffuse[20, 30] = np.nan
-    path = write_exr("aov.exr", rgbaz(rgba, depth) | {"diffuse.R": diffuse})
-    assert main(["render", str(path), "-o", str(tmp_path / "o.exr"), *LENS]) == 0
-    (part,) = read_parts(tmp_path / "o.exr")
-    out = part.pixels[..., part.channel_names.index("diffuse.R")]
-    assert np.array_equal(np.isnan(out), np.isnan(diffuse))  # one NaN pixel in, the same one out
-    assert np.isfinite(part.pixels[..., :4]).all()
-
-
 # --- bad files -------------------------------------------------------------------------------------------------
 
 

@@ -34,7 +34,7 @@ import numpy as np
 import OpenImageIO as oiio
 import PyOpenColorIO as OCIO
 
-from rays_vfx.errors import InputError
+from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.exr import set_attribute, write_parts
 
 BUILTIN_CONFIG = "ocio://studio-config-latest"
@@ -54,6 +54,9 @@ class ColorOptions:
 def load_config(name: str | None) -> tuple[OCIO.Config, str]:
     """The OCIO config named, or $OCIO, or the built-in studio config; with the name it was found by."""
     source = name or os.environ.get("OCIO") or BUILTIN_CONFIG
+    if not source.startswith("ocio://") and not Path(source).is_file():
+        origin = "" if name else " ($OCIO)"
+        raise MissingFileError(f"OCIO config {source!r}{origin}: no such file")
     try:
         return OCIO.Config.CreateFromFile(source), source
     except (OCIO.Exception, OCIO.ExceptionMissingFile) as error:

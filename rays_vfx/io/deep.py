@@ -9,6 +9,7 @@ per-pixel arrays (7 s for such a frame); OpenImageIO's Python DeepData reads one
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +20,7 @@ import OpenImageIO as oiio
 from rays_vfx.compiled import _jit_serial
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.deep_decode import read_deep_samples
-from rays_vfx.io.exr import library_error
+from rays_vfx.io.exr import FilmWindow, film_window, library_error
 from rays_vfx.io.layout import find_color_channels, find_depth_channel
 from rays_vfx.io.limits import max_deep_samples
 from rays_vfx.io.values import ALPHA_TOLERANCE, COLOR_LIMIT, FAR_DEPTH_THRESHOLD, check_rgba
@@ -36,7 +37,9 @@ class DeepChannels:
 
 @dataclass(eq=False)
 class DeepFrame:
-    """Samples of a deep frame: pixel index (row-major), premultiplied RGBA (N, 4), front and back depth (N,)."""
+    """Samples of a deep frame: pixel index (row-major over the data window), premultiplied RGBA (N, 4), front and
+    back depth (N,). ``film`` is the display window and where the data window lies in it (None: they are the
+    same), as for flat frames: the film back spans the display window."""
 
     path: Path
     height: int
@@ -48,10 +51,44 @@ class DeepFrame:
     #: The channels the samples were read from, and all of the file's channel names.
     channels: DeepChannels | None = None
     channel_names: tuple[str, ...] = ()
+    film: FilmWindow | None = None
 
     @property
     def samples_per_pixel(self) -> float:
         return len(self.pixel) / (self.height * self.width)
+
+    @property
+    def film_window(self) -> FilmWindow:
+        return self.film or FilmWindow(self.width, self.height)
+
+    def grown(self, margin_px: int) -> DeepFrame:
+        """The same samples on a data window grown by at least ``margin_px`` on each side, as far as the display
+        window reaches (room for what a blur spreads past the recorded pixels into the picture), its origin on
+        the display window's grid of :data:`GRID_PX` (the renderer's coarsest resolution: a frame blurs the same
+        wherever its data window lies); the display window stays. A data window that fills the display window is
+        returned as it is."""
+        film = self.film_window
+        left, top = (origin - max(origin - margin_px, 0) // GRID_PX * GRID_PX for origin in
+                     (film.data_x_px, film.data_y_px))  # fmt: skip
+        right = int(np.clip(film.width_px - film.data_x_px - self.width, 0, margin_px))
+        bottom = int(np.clip(film.height_px - film.data_y_px - self.height, 0, margin_px))
+        if not (left or top or right or bottom):
+            return self
+        width = self.width + left + right
+        moved = dataclasses.replace(film, data_x_px=film.data_x_px - left, data_y_px=film.data_y_px - top)
+        pixel = pad_pixels(self.pixel, self.width, left, top, width)
+        return dataclasses.replace(self, height=self.height + top + bottom, width=width, film=moved, pixel=pixel)
+
+
+#: The grid a grown deep frame's data window starts on, in display pixels (blurs run at down to 1/8 resolution).
+GRID_PX = 8
+
+
+def pad_pixels(pixel: np.ndarray, width: int, left: int, top: int, new_width: int) -> np.ndarray:
+    """Row-major pixel indices of a frame ``width`` wide, on a frame ``new_width`` wide that has ``left`` more
+    columns on the left and ``top`` more rows above."""
+    y, x = np.divmod(pixel, width)
+    return (y + top) * new_width + (x + left)
 
 
 def is_deep(path: Path | str) -> bool:
@@ -91,8 +128,8 @@ def detect_deep_channels(
     return DeepChannels((r, g, b, names[alpha]), z, zback)
 
 
-def deep_channel_names(path: Path | str) -> list[str]:
-    """Channel names of a deep EXR's first part, validated by OpenImageIO."""
+def deep_header(path: Path | str) -> oiio.ImageSpec:
+    """The header of a deep EXR's first part, validated by OpenImageIO."""
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(f"{path}: no such file")
@@ -103,7 +140,7 @@ def deep_channel_names(path: Path | str) -> list[str]:
     inp.close()
     if not spec.deep:
         raise InputError(f"{path}: is not a deep image")
-    return list(spec.channelnames)
+    return spec
 
 
 def read_deep(
@@ -117,7 +154,8 @@ def read_deep(
     samples dropped. Other channels are ignored (the output is flat RGBA + Z). A frame may hold no samples (a
     holdout's element out of frame); a plate needs some (the Defocus node says so)."""
     path = Path(path)
-    names = deep_channel_names(path)
+    spec = deep_header(path)
+    names = list(spec.channelnames)
     channels = detect_deep_channels(names, path, rgba_layer=rgba_layer, depth_channel=depth_channel)
     wanted = [*channels.rgba, channels.z] + ([channels.zback] if channels.zback else [])
     counts, columns = read_deep_samples(path, wanted, max_deep_samples()) or _binding_samples(path, wanted)
@@ -127,6 +165,9 @@ def read_deep(
             f"{path}: {total} deep samples, more than the {max_deep_samples()} allowed (RAYS_MAX_DEEP_SAMPLES)"
         )
     height, width = counts.shape
+    if (width, height) != (spec.width, spec.height):
+        raise InputError(f"{path}: deep samples cover {width}x{height} pixels, the header's data window "
+                         f"{spec.width}x{spec.height}")  # fmt: skip
     zback = columns[5] if channels.zback else columns[4]
     pixel, rgba = np.empty(total, np.int64), np.empty((total, 4), np.float32)
     z, zback_out = np.empty(total, np.float32), np.empty(total, np.float32)
@@ -137,7 +178,7 @@ def read_deep(
         _refuse(path, np.stack(columns[:4], axis=-1), columns[4])
     if kept < total:  # far samples dropped
         pixel, rgba, z, zback_out = pixel[:kept], rgba[:kept], z[:kept], zback_out[:kept]
-    return DeepFrame(path, height, width, pixel, rgba, z, zback_out, channels, tuple(names))
+    return DeepFrame(path, height, width, pixel, rgba, z, zback_out, channels, tuple(names), film_window(spec))
 
 
 @_jit_serial(
@@ -207,16 +248,25 @@ def write_deep(
     *,
     layer: str = "",
     tile_px: int | None = None,
+    data_origin_px: tuple[int, int] = (0, 0),
+    display_size_px: tuple[int, int] | None = None,
 ) -> Path:
     """Write a deep EXR from per-pixel sample tuples (R, G, B, A, Z, ZBack), row-major, as scanlines or square
-    tiles, with channels '<layer>.R' … '<layer>.ZBack' (bare names for no layer); for tests and tools."""
+    tiles, with channels '<layer>.R' … '<layer>.ZBack' (bare names for no layer), its data window at
+    ``data_origin_px`` (x, y) in a display window of ``display_size_px`` (width, height; default the data
+    window's); for tests and tools."""
     cells = {name: np.empty((height, width), dtype=object) for name in ("R", "G", "B", "A", "Z", "ZBack")}
     for index, pixel_samples in enumerate(samples):
         data = np.asarray(pixel_samples, dtype=np.float32).reshape(-1, 6)
         y, x = divmod(index, width)
         for column, cell in enumerate(cells.values()):
             cell[y, x] = data[:, column].copy()
-    header: dict = {"compression": OpenEXR.ZIPS_COMPRESSION, "type": OpenEXR.deepscanline}
+    x, y = data_origin_px
+    display_width, display_height = display_size_px or (x + width, y + height)
+    header: dict = {"compression": OpenEXR.ZIPS_COMPRESSION, "type": OpenEXR.deepscanline,
+                    "dataWindow": (np.array([x, y], np.int32), np.array([x + width - 1, y + height - 1], np.int32)),
+                    "displayWindow": (np.array([0, 0], np.int32),
+                                      np.array([display_width - 1, display_height - 1], np.int32))}  # fmt: skip
     if tile_px:
         tiles = OpenEXR.TileDescription()
         tiles.xSize = tiles.ySize = tile_px

@@ -5,10 +5,8 @@ render in :mod:`rays_vfx.io.flat`, pixel-value checks in :mod:`rays_vfx.io.value
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import os
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,7 +16,7 @@ import OpenImageIO as oiio
 
 from rays_vfx.errors import InputError, MissingFileError, OutputError
 from rays_vfx.io.limits import WORKING_SET_FACTOR, memory_budget_mb
-from rays_vfx.io.paths import temporary_path
+from rays_vfx.io.paths import atomic_output
 
 
 @dataclass(eq=False)
@@ -33,6 +31,25 @@ class ExrPart:
     @property
     def channel_names(self) -> tuple[str, ...]:
         return tuple(self.spec.channelnames)
+
+
+@dataclass(frozen=True)
+class FilmWindow:
+    """The display window (the film back) in pixels, and the data window's origin relative to it."""
+
+    width_px: int
+    height_px: int
+    data_x_px: int = 0
+    data_y_px: int = 0
+    #: Where the display window starts (OpenEXR's displayWindow min; usually 0, 0).
+    display_x_px: int = 0
+    display_y_px: int = 0
+
+
+def film_window(spec: oiio.ImageSpec) -> FilmWindow:
+    """The film window of a part's header: its display window and where its data window starts within it."""
+    return FilmWindow(spec.full_width, spec.full_height, spec.x - spec.full_x, spec.y - spec.full_y, spec.full_x,
+                      spec.full_y)  # fmt: skip
 
 
 def _open(path: Path) -> oiio.ImageInput:
@@ -164,29 +181,6 @@ def write_parts(
             raise OutputError(f"{out_path}: write failed: {library_error(out) or library_error(oiio)}")
 
 
-@contextlib.contextmanager
-def atomic_output(out_path: Path) -> Iterator[Path]:
-    """The temporary path to write ``out_path`` under (in its folder, made if missing); moved into place when the
-    block ends, removed if it fails. The OpenEXR binding's errors (a full disk, say) name ``out_path``."""
-    try:
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise OutputError(f"{out_path}: cannot create the output folder: {error.strerror}") from None
-    tmp = temporary_path(out_path)
-    try:
-        try:
-            yield tmp
-        except RuntimeError as error:  # what the OpenEXR binding raises
-            raise OutputError(f"{out_path}: write failed: {error}") from None
-        try:
-            os.replace(tmp, out_path)
-        except OSError as error:
-            raise OutputError(f"{out_path}: cannot move the finished frame into place: {error.strerror}") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 #: Channel formats the OpenEXR binding writes from numpy arrays of these types.
 _NUMPY_TYPES = {"half": np.float16, "float": np.float32}
 #: Header entries the OpenEXR library derives from the parts it writes.
@@ -225,7 +219,7 @@ def _write_like_source(
         header |= _exr_attributes(attributes, header)
         channels = {name: np.ascontiguousarray(values[:, :, k]).astype(kind) for k, (name, kind) in
                     enumerate(zip(names, types, strict=True))}  # fmt: skip
-        parts.append(OpenEXR.Part(header, channels, part.name() if len(headers) > 1 else ""))
+        parts.append(OpenEXR.Part(header, channels, part.name() or ""))
     OpenEXR.File(parts).write(str(tmp))
     return True
 
@@ -287,11 +281,24 @@ def recorded_attribute(path: Path | str, name: str) -> str | None:
 
 
 def write_rgba_z(
-    path: Path | str, rgba: np.ndarray, z: np.ndarray, attributes: Mapping[str, str | float | int]
+    path: Path | str,
+    rgba: np.ndarray,
+    z: np.ndarray,
+    attributes: Mapping[str, str | float | int],
+    film: FilmWindow | None = None,
 ) -> None:
     """Write a new flat EXR: R G B A as half, Z as float (inf where nothing was seen), zip, atomically, with the
-    ``attributes`` as OpenImageIO would write them."""
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage} | _exr_attributes(attributes, {})
+    ``attributes`` as OpenImageIO would write them; ``film`` places the pixels (their data window's origin in the
+    display window) and gives the display window (None: both are the pixels' own)."""
+    height, width = z.shape
+    film = film or FilmWindow(width, height)
+    x, y = film.display_x_px + film.data_x_px, film.display_y_px + film.data_y_px
+    display = (film.display_x_px, film.display_y_px, film.display_x_px + film.width_px - 1,
+               film.display_y_px + film.height_px - 1)  # fmt: skip
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
+              "dataWindow": (np.array([x, y], np.int32), np.array([x + width - 1, y + height - 1], np.int32)),
+              "displayWindow": (np.array(display[:2], np.int32), np.array(display[2:], np.int32))}  # fmt: skip
+    header |= _exr_attributes(attributes, {})
     channels = {name: np.ascontiguousarray(rgba[..., k]).astype(np.float16) for k, name in enumerate("RGBA")}
     channels["Z"] = np.ascontiguousarray(z, dtype=np.float32)
     with atomic_output(Path(path)) as tmp:

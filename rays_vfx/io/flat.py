@@ -6,17 +6,20 @@ EXR colour is premultiplied by alpha (OpenEXR "Interpreting Deep Pixels"/Technic
 
 from __future__ import annotations
 
+import dataclasses
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 
-from rays_vfx.io.exr import ExrPart, read_parts, set_attribute, write_parts
+from rays_vfx.errors import InputError
+from rays_vfx.io.exr import ExrPart, FilmWindow, film_window, read_parts, set_attribute, write_parts
 from rays_vfx.io.layout import ChannelLayout, ChannelRef, detect_layout
 from rays_vfx.io.values import check_rgba
+from rays_vfx.io.views import ChannelOrigin, file_views, view_parts
 
 
 @dataclass(eq=False)
@@ -33,21 +36,15 @@ class FlatFrame:
     layout: ChannelLayout
     rgba: np.ndarray
     depth_raw: np.ndarray
+    #: A view of a multi-view file (:mod:`rays_vfx.io.views`): its name, and where its parts' channels lie in
+    #: the file's ``source`` parts (None: the frame's parts are the file's).
+    view: str | None = None
+    source: list[ExrPart] | None = None
+    origin: dict[tuple[int, int], ChannelOrigin] | None = None
 
     @property
     def film(self) -> FilmWindow:
-        spec = self.parts[self.layout.color[0].part].spec
-        return FilmWindow(spec.full_width, spec.full_height, spec.x - spec.full_x, spec.y - spec.full_y)
-
-
-@dataclass(frozen=True)
-class FilmWindow:
-    """The display window (the film back) in pixels, and the data window's origin relative to it."""
-
-    width_px: int
-    height_px: int
-    data_x_px: int = 0
-    data_y_px: int = 0
+        return film_window(self.parts[self.layout.color[0].part].spec)
 
 
 def read_flat(
@@ -58,12 +55,48 @@ def read_flat(
     rgba_part: str | None = None,
     depth_part: str | None = None,
 ) -> FlatFrame:
-    """Read a flat EXR and pull out premultiplied RGBA and the raw depth channel."""
+    """Read a flat EXR and pull out premultiplied RGBA and the raw depth channel (of a multi-view file: its
+    default view's; :func:`read_views` reads them all)."""
+    options = {"rgba_layer": rgba_layer, "depth_channel": depth_channel, "rgba_part": rgba_part,
+               "depth_part": depth_part}  # fmt: skip
+    return next(iter(read_views(path, **options).values()))
+
+
+def read_views(path: Path | str, *, views: Sequence[str] = (), **options: str | None) -> dict[str, FlatFrame]:
+    """Every view of a flat EXR (``views``: only those, in that order) as a frame of its own, the default view
+    first; a file that is not multi-view is one frame under the view name ''. Channel ``options`` as for
+    :func:`read_flat`, applied within each view."""
     path = Path(path)
     parts = read_parts(path)
+    names = file_views(parts)
+    if not names:
+        if views:
+            raise InputError(f"{path}: has no views (no multiView or part view attributes); --views {','.join(views)}")
+        return {"": _frame(path, parts, **options)}
+    unknown = [v for v in views if v not in names]
+    if unknown:
+        raise InputError(f"{path}: no view {', '.join(map(repr, unknown))}; the file's views: {', '.join(names)}")
+    frames = {}
+    for view in views or names:
+        own = view_parts(parts, names, view)
+        frames[view] = dataclasses.replace(_frame(path, own.parts, where=f"{path} (view {view})", **options),
+                                           view=view, source=parts, origin=own.origin)  # fmt: skip
+    return frames
+
+
+def _frame(
+    path: Path,
+    parts: list[ExrPart],
+    *,
+    where: str | None = None,
+    rgba_layer: str | None = None,
+    depth_channel: str | None = None,
+    rgba_part: str | None = None,
+    depth_part: str | None = None,
+) -> FlatFrame:
     layout = detect_layout(
         parts,
-        path,
+        Path(where) if where else path,
         rgba_layer=rgba_layer,
         depth_channel=depth_channel,
         rgba_part=rgba_part,
@@ -76,7 +109,7 @@ def read_flat(
     rgb = [channel(c) for c in layout.color]
     alpha = channel(layout.alpha) if layout.alpha else np.ones_like(rgb[0])
     rgba = np.ascontiguousarray(np.stack([*rgb, alpha], axis=-1), dtype=np.float32)
-    check_rgba(rgba, path)
+    check_rgba(rgba, where or path)
     return FlatFrame(path=path, parts=parts, layout=layout, rgba=rgba, depth_raw=channel(layout.depth).copy())
 
 
@@ -101,32 +134,50 @@ def aov_channels(frame: FlatFrame) -> list[ChannelRef]:
     return refs
 
 
+#: A rendered frame to write: the frame, its RGBA, and the other channels it replaces (the defocused AOVs).
+Result = tuple[FlatFrame, np.ndarray, Mapping[ChannelRef, np.ndarray]]
+
+
 def write_like(
-    frame: FlatFrame,
-    rgba: np.ndarray,
+    results: Sequence[Result],
     out_path: Path | str,
     *,
     attributes: Mapping[str, str | float | int] | None = None,
-    channels: Mapping[ChannelRef, np.ndarray] | None = None,
+    own_parts: bool = False,
 ) -> None:
-    """Write ``rgba`` into the input's channel layout at ``out_path``; ``channels`` replace other channels (the
-    defocused AOVs); every remaining channel is passed through.
+    """Write rendered frames into their input's channel layout at ``out_path``: each result's RGBA and channels
+    replace the frame's; every remaining channel is passed through. The views of one multi-view file are
+    written back into the file's own parts and views together, or (``own_parts``: one file per view) each
+    into its view's parts alone.
 
     The file is written under a temporary name in the same folder and renamed, so a reader never sees a
     partial frame and a failed write leaves nothing behind.
     """
     out_path = Path(out_path)
-    pixels = [p.pixels.copy() for p in frame.parts]  # type: ignore[union-attr]
-    for ref, values in (channels or {}).items():
-        pixels[ref.part][:, :, ref.channel] = values
-    for k, ref in enumerate(frame.layout.color):
-        pixels[ref.part][:, :, ref.channel] = rgba[:, :, k]
-    if frame.layout.alpha:
-        pixels[frame.layout.alpha.part][:, :, frame.layout.alpha.channel] = rgba[:, :, 3]
+    first = results[0][0]
+    whole = first.source is None or own_parts
+    parts = first.parts if whole else first.source
+    pixels = [p.pixels.copy() for p in parts]  # type: ignore[union-attr]
+    for frame, rgba, channels in results:
+        for ref, values in _replacements(frame, rgba, channels).items():
+            if whole:
+                pixels[ref.part][:, :, ref.channel] = values
+            else:
+                origin = frame.origin[(ref.part, ref.channel)]  # type: ignore[index]
+                pixels[origin.part][:, :, origin.channel] = origin.crop(values)
     specs = []
-    for part in frame.parts:
+    for part in parts:
         spec = oiio.ImageSpec(part.spec)
         for key, value in (attributes or {}).items():
             set_attribute(spec, key, value)
         specs.append(spec)
-    write_parts(out_path, specs, pixels, like=frame.path, attributes=attributes)
+    write_parts(out_path, specs, pixels, like=None if own_parts and first.source else first.path, attributes=attributes)
+
+
+def _replacements(frame: FlatFrame, rgba: np.ndarray, channels: Mapping[ChannelRef, np.ndarray]) -> dict:
+    """The frame's channels a render replaces: its colour, alpha and ``channels``."""
+    out: dict[ChannelRef, np.ndarray] = dict(channels)
+    out |= {ref: rgba[:, :, k] for k, ref in enumerate(frame.layout.color)}
+    if frame.layout.alpha:
+        out[frame.layout.alpha] = rgba[:, :, 3]
+    return out

@@ -6,16 +6,18 @@
   ``.<stem>.tmp<pid><suffix>`` (the suffix picks the writer), shortened to ``.rays-<sha1>.tmp<pid><suffix>``
   where the full name would pass the file system's name limit.
 * :func:`remove_stale_temporaries`: temporaries of ``target`` whose writing process is gone, found by exact name.
+* :func:`atomic_output`: every file is written under its temporary and renamed into place.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from rays_vfx.errors import InputError
+from rays_vfx.errors import InputError, OutputError
 
 #: Longest file name most file systems take (ext4, XFS, APFS, NTFS: 255 bytes).
 NAME_MAX_BYTES = 255
@@ -81,16 +83,33 @@ def remove_stale_temporaries(target: Path) -> list[Path]:
     return removed
 
 
-def write_text_atomically(target: Path, text: str) -> None:
-    """Write a text file under its temporary name, then rename it into place."""
-    from rays_vfx.errors import OutputError
-
-    tmp = temporary_path(target)
+@contextlib.contextmanager
+def atomic_output(out_path: Path) -> Iterator[Path]:
+    """The one way a file is written: the temporary path to write ``out_path`` under (in its folder, made if
+    missing), moved into place when the block ends and removed if it fails. A failed write inside the block (an
+    OSError: a read-only folder, a full disk; or the OpenEXR binding's RuntimeError) is an OutputError naming
+    ``out_path`` (exit 4)."""
     try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text)
-        os.replace(tmp, target)
+        out_path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:
-        raise OutputError(f"{target}: cannot be written: {error.strerror or error}") from None
+        raise OutputError(f"{out_path}: cannot create the output folder: {error.strerror or error}") from None
+    tmp = temporary_path(out_path)
+    try:
+        try:
+            yield tmp
+        except (OSError, RuntimeError) as error:
+            reason = error.strerror if isinstance(error, OSError) and error.strerror else error
+            raise OutputError(f"{out_path}: write failed: {reason}") from None
+        try:
+            os.replace(tmp, out_path)
+        except OSError as error:
+            raise OutputError(f"{out_path}: cannot move the finished frame into place: {error.strerror}") from None
     finally:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+
+
+def write_text_atomically(target: Path, text: str) -> None:
+    """Write a text file through :func:`atomic_output`."""
+    with atomic_output(target) as tmp:
+        tmp.write_text(text)

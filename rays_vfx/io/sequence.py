@@ -6,6 +6,7 @@ four digits per #), ``%04d`` and ``$F4``; ranges like ``1001-1096``, ``1001-1096
 from __future__ import annotations
 
 import functools
+import os
 import re
 from pathlib import Path
 
@@ -42,6 +43,20 @@ def frame_path(pattern: str, frame: int) -> Path:
     if not is_sequence(pattern):
         return Path(pattern)
     return Path(_sequence(str(pattern)).frame(frame))
+
+
+def frames_on_disk(pattern: str) -> set[int]:
+    """The frames of ``pattern`` whose files exist, from one listing of its folder (not a ``stat`` per frame: a
+    range of a million frames is checked at once). A missing or unreadable folder holds none."""
+    sequence = _sequence(str(pattern))
+    name = re.compile(rf"{re.escape(sequence.basename())}(-?\d+){re.escape(sequence.extension())}")
+    folder = Path(str(pattern)).parent
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return set()
+    found = ((entry, int(match[1])) for entry in names if (match := name.fullmatch(entry)))
+    return {frame for entry, frame in found if frame_path(pattern, frame).name == entry}  # the padding as written
 
 
 def parse_frames(text: str) -> list[int]:

@@ -15,10 +15,12 @@ prim, the attribute and the time code.
 
 Which files a stage may read (:func:`check_layer_paths`): every sublayer, reference and payload is resolved as
 USD resolves it (variable expressions evaluated, anchored to its layer, through the Ar resolver) before it is
-opened. By default a layer may come from the stage's own folder tree, from an explicit relative path (``./`` or
-``../``: how shots reach ``../../assets``), or from $RAYS_USD_ALLOWED_ROOTS; URLs and other schemes are refused.
-In strict mode (``allowed_roots``, the ``--usd-allowed-roots`` flag) every layer must lie in those folders,
-however its path was written.
+opened, and every check is made on the file's real path, after symbolic links. By default a layer may come from
+the stage's own folder tree, from below the folder an explicit relative path names with its leading ``./`` or
+``../`` (how shots reach ``../../assets``: ``@../../assets/cam.usda@`` may read ``../../assets`` and below, but a
+link in there that points elsewhere is refused), or from $RAYS_USD_ALLOWED_ROOTS (which may list a link's target
+where a studio means it); URLs and other schemes are refused. In strict mode (``allowed_roots``, the
+``--usd-allowed-roots`` flag) every layer must lie in those folders, however its path was written.
 """
 
 from __future__ import annotations
@@ -167,36 +169,54 @@ class FolderRule:
         return cls(root_layer.resolve().parent, tuple(_roots(allowed_roots)),
                    tuple(_roots(os.environ.get("RAYS_USD_ALLOWED_ROOTS"))))  # fmt: skip
 
-    def check(self, target: Path, explicit: bool, what: str) -> None:
-        """Refuse ``target`` (named ``what`` in the error) unless the rule allows it."""
+    def check(self, written: str, lexical: Path, what: str) -> Path:
+        """The real file an asset path ``written`` (as authored) that resolved to ``lexical`` (absolute, links
+        not followed) names; an InputError naming ``what`` and where the path really points unless the rule
+        allows that real file."""
+        target = lexical.resolve()
         if self.strict:
             allowed = any(target.is_relative_to(r) for r in self.strict)
         else:
-            allowed = explicit or any(target.is_relative_to(r) for r in (self.tree, *self.extra))
+            named = _explicit_folder(written, lexical)
+            allowed = any(target.is_relative_to(r) for r in (self.tree, *self.extra, *([named] if named else [])))
         if not allowed:
             folders = ", ".join(str(r) for r in (self.strict or (self.tree, *self.extra)))
             hint = "--usd-allowed-roots" if self.strict else "RAYS_USD_ALLOWED_ROOTS"
-            raise InputError(f"{what} ({target}), outside the allowed folders ({folders}; extend with {hint})")
+            really = f"really {target}, through a symbolic link" if target != lexical else str(target)
+            raise InputError(f"{what} ({really}), outside the allowed folders ({folders}; extend with {hint})")
+        return target
+
+
+def _explicit_folder(written: str, lexical: Path) -> Path | None:
+    """The real folder an explicit relative path (``./x``, ``../../assets/x``) names with its leading dots, which
+    it may read below; None for any other path (or one with ``..`` after a folder name)."""
+    parts = [part for part in written.split("/") if part]
+    dots = next((k for k, part in enumerate(parts) if part not in (".", "..")), len(parts))
+    rest = parts[dots:]
+    if not written.startswith(("./", "../")) or not rest or ".." in rest:
+        return None
+    return lexical.parents[len(rest) - 1].resolve()
 
 
 #: The folder rule each opened stage was checked with (by root layer), for the asset attributes read later.
 _RULES: dict[str, FolderRule] = {}
 
 
-def _resolve_asset(layer: Sdf.Layer, asset: str, variables: dict, where: str) -> tuple[Path, bool]:
-    """(resolved file, written as an explicit relative path) of a composition arc's asset path."""
-    explicit = asset.startswith(("./", "../"))
+def _resolve_asset(layer: Sdf.Layer, asset: str, variables: dict, where: str) -> tuple[str, Path]:
+    """(the path as written, or "" for an expression's result: never taken as an explicit path; the file it
+    resolves to, absolute, links not followed) of a composition arc's asset path."""
+    written = asset
     if Sdf.VariableExpression.IsExpression(asset):
         result = Sdf.VariableExpression(asset).Evaluate(variables)
         if result.errors or not isinstance(result.value, str):
             raise InputError(f"{where}: layer {layer.identifier} has an asset path expression {asset!r} that does "
                              f"not evaluate to a path ({'; '.join(result.errors) or result.value!r})")  # fmt: skip
-        asset, explicit = result.value, False  # an expression's result is never taken as an explicit path
+        asset, written = result.value, ""
     if _is_url(asset):
         raise InputError(f"{where}: layer {layer.identifier} refers to {asset!r}: URLs and schemes are not read")
     anchored = layer.ComputeAbsolutePath(asset)
     resolved = str(Ar.GetResolver().Resolve(anchored)) or anchored
-    return Path(resolved).resolve(), explicit
+    return written, Path(os.path.normpath(os.path.abspath(resolved)))
 
 
 def check_layer_paths(path: Path, allowed_roots: str | None = None) -> set[Path]:
@@ -218,8 +238,8 @@ def check_layer_paths(path: Path, allowed_roots: str | None = None) -> set[Path]
         if layer is None:
             raise InputError(f"{path}: cannot open layer {layer_path}")
         for asset in layer.GetCompositionAssetDependencies():
-            target, explicit = _resolve_asset(layer, asset, variables, str(path))
-            rule.check(target, explicit, f"{path}: layer {layer_path.name} refers to {asset!r}")
+            written, lexical = _resolve_asset(layer, asset, variables, str(path))
+            target = rule.check(written, lexical, f"{path}: layer {layer_path.name} refers to {asset!r}")
             if target.is_file():
                 pending.append(target)
     _RULES[str(root)] = rule
@@ -357,12 +377,12 @@ def _asset(prim: Usd.Prim, name: str, time: Usd.TimeCode, where: str) -> str | N
     if not value or not value.path:
         return None
     authored = value.path
-    target = Path(value.resolvedPath or authored).resolve()
     if _is_url(authored):
         raise InputError(f"{where}: {prim.GetPath()}.{name} = @{authored}@: URLs and schemes are not read")
     root = Path(prim.GetStage().GetRootLayer().realPath).resolve()
     rule = _RULES.get(str(root)) or FolderRule.for_stage(root, None)
-    rule.check(target, authored.startswith(("./", "../")), f"{where}: {prim.GetPath()}.{name} = @{authored}@")
+    lexical = Path(os.path.normpath(os.path.abspath(value.resolvedPath or authored)))
+    target = rule.check(authored, lexical, f"{where}: {prim.GetPath()}.{name} = @{authored}@")
     if not target.is_file():
         raise InputError(f"{where}: {prim.GetPath()}.{name} = @{authored}@: no such file ({target})")
     return str(target)

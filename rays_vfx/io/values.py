@@ -55,6 +55,15 @@ def check_rgba(rgba: np.ndarray, path: Path | str) -> None:
     np.clip(alpha, 0.0, 1.0, out=alpha)
 
 
+def depth_from_inverse(inverse: np.ndarray) -> np.ndarray:
+    """Planar depth from an inverse-depth pass (1/Z, as Nuke's ScanlineRender and many game engines write it):
+    0 is infinitely far; a negative value stays negative and NaN stays NaN, so :func:`depth_to_metres` refuses
+    them where something is visible."""
+    values = np.asarray(inverse, dtype=np.float32)
+    with np.errstate(divide="ignore"):
+        return np.where(values == 0, np.float32(np.inf), np.float32(1.0) / values)
+
+
 def depth_to_metres(depth_raw: np.ndarray, alpha: np.ndarray, *, unit_m: float, path: Path) -> np.ndarray:
     """Validate a depth pass and scale it to metres; ≥ 1e9, +inf or zero alpha become +inf (infinitely far).
 

@@ -20,7 +20,6 @@ The spot displacement d (µm) behind a lenslet of focal length f (mm) is a wavef
 from __future__ import annotations
 
 import csv
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ import numpy as np
 
 from rays_vfx import params
 from rays_vfx.errors import InputError, MissingFileError
+from rays_vfx.io.documents import read_json
 from rays_vfx.io.presets import presets as all_presets
 from rays_vfx.optics.wavefront import MAX_ZERNIKE_ORDER, Wavefront, fit_slopes
 from rays_vfx.optics.zernike import nm_from_ansi, nm_from_noll
@@ -47,10 +47,7 @@ def load_wavefront(spec: str | Path) -> tuple[Wavefront, str]:
         raise MissingFileError(f"{path}: no such eye file (and not a preset: {', '.join(sorted(presets))})")
     if path.suffix.lower() == ".csv":
         return _from_entry(_read_csv(path), str(path)), str(path)
-    try:
-        entry = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise InputError(f"{path}: not a JSON wavefront file: {error}") from None
+    entry = read_json(path, "JSON wavefront file")
     if not isinstance(entry, dict):
         raise InputError(f"{path}: expected a JSON object")
     if entry.get("kind") == "shack_hartmann":

@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 from rays_vfx.errors import InputError, MissingFileError, NumericalError, OutputError, RaysError, ServiceError
+from rays_vfx.io.documents import parse_json
 from rays_vfx.io.limits import apply_process_limits
 from rays_vfx.pipeline.executors import check_job, run_frames
 from rays_vfx.pipeline.graph import Graph, graph_from_document
@@ -41,7 +42,7 @@ class FrameTask:
 
 @functools.lru_cache(maxsize=4)
 def _graph(document: str) -> Graph:
-    return graph_from_document(json.loads(document), "graph")
+    return graph_from_document(parse_json(document, "graph"), "graph")
 
 
 def _run_frame(task: FrameTask) -> tuple[int, str]:

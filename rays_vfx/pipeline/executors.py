@@ -20,11 +20,11 @@ from pathlib import Path
 
 from rays_vfx.cache import ByteCache, share_bytes
 from rays_vfx.compiled import compiling_ahead
-from rays_vfx.errors import InputError
+from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.color import check_output_format
 from rays_vfx.io.exr import is_complete, recorded_attribute
 from rays_vfx.io.paths import remove_stale_temporaries
-from rays_vfx.io.sequence import is_sequence
+from rays_vfx.io.sequence import frames_on_disk, is_sequence
 from rays_vfx.pipeline.frame import FrameReport, shared_banks, shared_spectra
 from rays_vfx.pipeline.graph import Graph
 from rays_vfx.pipeline.node import Node
@@ -48,14 +48,29 @@ def writers(graph: Graph) -> list[str]:
 
 
 def check_job(graph: Graph, frames: list[int]) -> None:
-    """Before any frame: no output is an input, and several frames need a frame pattern in every output."""
-    graph.check_outputs(frames)
+    """Before any frame: every input sequence has frames on disk, no output is an input, and several frames need
+    a frame pattern in every output."""
+    graph.check_outputs(frames_with_inputs(graph, frames))
     for name in writers(graph):
         path = str(graph.nodes[name].params.get("path", ""))
         check_output_format(path)
         if len(frames) > 1 and not is_sequence(path):
             raise InputError(f"output {path!r} has no frame pattern (####, %04d or $F4) but {len(frames)} frames "
                              "are rendered")  # fmt: skip
+
+
+def frames_with_inputs(graph: Graph, frames: list[int]) -> list[int]:
+    """The ``frames`` whose every input sequence has its file on disk, found by one folder listing a sequence; a
+    sequence with none of them is a MissingFileError naming its pattern (exit 3: a farm retries once the frames
+    exist). A frame missing among present ones fails in turn, as it is read."""
+    present = frames
+    for pattern in dict.fromkeys(p for name in graph.order() for p in graph.nodes[name].sequences()):
+        on_disk = frames_on_disk(pattern)
+        if on_disk.isdisjoint(frames):
+            asked = f"frame {frames[0]}" if len(frames) == 1 else f"frames {frames[0]}..{frames[-1]} ({len(frames)})"
+            raise MissingFileError(f"{pattern}: no file of the sequence on disk for {asked}")
+        present = [frame for frame in present if frame in on_disk]
+    return present
 
 
 def run_frames(graph: Graph, frames: list[int], *, overwrite: bool = False) -> Iterator[FrameStatus]:

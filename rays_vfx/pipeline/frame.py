@@ -4,6 +4,7 @@ last check before a write. Every kind of optics goes through :mod:`rays_vfx.dpsf
 from __future__ import annotations
 
 import functools
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,10 +18,11 @@ from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.cache import BankCache
 from rays_vfx.dpsf.sources import source_for
 from rays_vfx.errors import InputError, NumericalError
-from rays_vfx.io.deep import DeepFrame
+from rays_vfx.io.deep import DeepFrame, pad_pixels
+from rays_vfx.io.exr import FilmWindow
 from rays_vfx.io.flat import FlatFrame, aov_channels
 from rays_vfx.io.layout import ChannelRef
-from rays_vfx.io.values import COLOR_LIMIT, depth_to_metres
+from rays_vfx.io.values import COLOR_LIMIT, depth_from_inverse, depth_to_metres
 from rays_vfx.optics.lens import planar_depth_from_ray_distance
 from rays_vfx.render.convolve import SpectrumCache
 from rays_vfx.render.field import FieldBank, field_positions
@@ -28,16 +30,18 @@ from rays_vfx.render.highlights import highlight_share
 from rays_vfx.render.holdout import Holdout, holdout_from_samples
 from rays_vfx.render.planes import inverse_depth, visible_range_diopters
 
-DepthKind = Literal["planar", "distance"]
+DepthKind = Literal["planar", "distance", "inverse"]
 #: What happens to channels other than colour, alpha and depth: "defocus" (ID and cryptomatte channels are still
 #: passed through) or "passthrough" (all untouched).
 AovMode = Literal["defocus", "passthrough"]
 Header = dict[str, str | float | int]
+LOG = logging.getLogger("rays_vfx")
 
 
 @dataclass(frozen=True)
 class DepthOptions:
-    """How to read the depth pass: planar Z or ray distance, and the file's unit in metres."""
+    """How to read the depth pass: planar Z, ray distance or inverse planar Z (1/Z), and the file's unit in
+    metres (of Z: an inverse pass holds 1/Z in 1/units)."""
 
     kind: DepthKind = "planar"
     unit_m: float = 1.0
@@ -100,6 +104,13 @@ class Plate:
     #: Planar depth in metres by the camera geometry it was converted with (one entry for planar Z): the bank and
     #: the defocus of a frame, and every frame of a still, share it.
     depths_m: dict[Any, np.ndarray] = field(default_factory=dict, repr=False)
+    #: The other views of a multi-view file, each a plate of its own (this plate is the first view).
+    other_views: tuple[Plate, ...] = ()
+
+    @property
+    def views(self) -> tuple[Plate, ...]:
+        """Every view of the plate, this one first (a plate that is not multi-view: itself)."""
+        return (self, *self.other_views)
 
     @functools.cached_property
     def highlight_share(self) -> np.ndarray | None:
@@ -124,8 +135,34 @@ class Rendered:
     aovs: dict[ChannelRef, np.ndarray] = field(default_factory=dict)
     z: np.ndarray | None = None
     report: FrameReport | None = None
+    #: Where a deep input's flat output lies in its display window (None: the input's own layout).
+    film: FilmWindow | None = None
     #: What the output header should say about how it was rendered beyond the optics (a holdout's file).
     header: Header = field(default_factory=dict)
+    #: The other views of a multi-view plate, rendered alike, in the plate's order.
+    other_views: tuple[Rendered, ...] = ()
+
+    @property
+    def views(self) -> tuple[Rendered, ...]:
+        return (self, *self.other_views)
+
+
+@dataclass(frozen=True)
+class ViewBanks:
+    """The banks of a multi-view plate, one per view in the plate's order: the same optics, each over its own
+    view's depths. The first stands for all of them in headers."""
+
+    banks: tuple[DpsfBank | FieldBank, ...]
+
+    def __getattr__(self, name: str) -> Any:  # diopters, step_diopters, method, kernels: the first view's
+        if name.startswith("__") or name == "banks":  # (copying and pickling look for these before banks is set)
+            raise AttributeError(name)
+        return getattr(self.banks[0], name)
+
+
+def view_banks(bank: DpsfBank | FieldBank | ViewBanks | None, count: int) -> tuple[Any, ...]:
+    """One bank (or None: no depth of field) per view."""
+    return bank.banks if isinstance(bank, ViewBanks) else (bank,) * count
 
 
 _SHARED: dict[str, Any] = {}
@@ -147,7 +184,8 @@ def shared_spectra() -> SpectrumCache:
 
 def frame_depth_m(frame: FlatFrame, optics: Any, depth: DepthOptions) -> np.ndarray:
     """The frame's planar depth in metres (inf = far), validated."""
-    metres = depth_to_metres(frame.depth_raw, frame.rgba[..., 3], unit_m=depth.unit_m, path=frame.path)
+    raw = depth_from_inverse(frame.depth_raw) if depth.kind == "inverse" else frame.depth_raw
+    metres = depth_to_metres(raw, frame.rgba[..., 3], unit_m=depth.unit_m, path=frame.path)
     if depth.kind == "distance":
         focal_mm, film_mm = source_for(optics).pinhole_camera_mm(optics)
         film = frame.film
@@ -198,8 +236,8 @@ def deep_bank(optics: Any, deep: DeepFrame, planes: PlaneOptions, banks: BankCac
     if deep.z.size == 0:
         raise InputError(f"{deep.path}: deep image has no samples (nearer than the far limit) to defocus")
     sample_depths = deep.z[None, :]
-    return frame_bank(optics, sample_depths, np.ones_like(sample_depths), planes, banks, width=deep.width,
-                      where=str(deep.path))  # fmt: skip
+    return frame_bank(optics, sample_depths, np.ones_like(sample_depths), planes, banks,
+                      width=deep.film_window.width_px, where=str(deep.path))  # fmt: skip
 
 
 def nearest_depth(deep: DeepFrame) -> np.ndarray:
@@ -230,24 +268,67 @@ def defocus_aovs(
 ) -> dict[ChannelRef, np.ndarray]:
     """Defocus the frame's AOVs with exactly the beauty's planes, weights, fill and coverage (``alpha``; ``blur``
     is the beauty's render of an RGBA stack): three channels at a time ride in the colour slots. Non-finite AOV
-    values are blurred as 0 and stay where they were; values beyond ±COLOR_LIMIT are refused."""
+    values are blurred as 0 (one warning per channel says where); values beyond ±COLOR_LIMIT are refused."""
     refs = aov_channels(frame)
     out: dict[ChannelRef, np.ndarray] = {}
+    notes: list[str] = []
     for start in range(0, len(refs), 3):
         group = refs[start : start + 3]
         stack = np.zeros((*alpha.shape, 4), np.float32)
-        sources = [frame.parts[ref.part].pixels[..., ref.channel] for ref in group]  # type: ignore[index]
-        for k, (ref, values) in enumerate(zip(group, sources, strict=True)):
-            finite = np.isfinite(values)
-            huge = np.count_nonzero(np.abs(values[finite]) > COLOR_LIMIT)
+        for k, ref in enumerate(group):
+            values = finite_channel(frame, ref, 0.0, notes)
+            huge = np.count_nonzero(np.abs(values) > COLOR_LIMIT)
             if huge:
                 raise InputError(f"{frame.path}: AOV {ref.name} has {huge} value(s) beyond ±{COLOR_LIMIT:g}")
-            stack[..., k] = np.where(finite, values, 0.0)
+            stack[..., k] = values
         stack[..., 3] = alpha
         blurred = blur(stack)
-        for k, (ref, values) in enumerate(zip(group, sources, strict=True)):
-            out[ref] = np.where(np.isfinite(values), blurred[..., k], values)  # a NaN stays where it was
+        out |= {ref: blurred[..., k] for k, ref in enumerate(group)}
+    _warn_replaced(frame, notes)
     return out
+
+
+def _non_finite(values: np.ndarray, far: bool) -> np.ndarray:
+    """Where ``values`` are NaN or infinite (+inf excepted where ``far``: a depth's "nothing there")."""
+    bad = ~np.isfinite(values)
+    return bad & (values != np.inf) if far else bad
+
+
+def finite_channel(
+    frame: FlatFrame, ref: ChannelRef, replacement: float, notes: list[str], *, far: bool = False
+) -> np.ndarray:
+    """A channel of the frame with its non-finite values (:func:`_non_finite`) replaced by ``replacement``; what
+    was replaced (the channel, how many values, the first pixel in the part's coordinates) is added to ``notes``."""
+    values = frame.parts[ref.part].pixels[..., ref.channel]  # type: ignore[index]
+    bad = _non_finite(values, far)
+    if not bad.any():
+        return values
+    y, x = np.unravel_index(int(np.argmax(bad)), values.shape)
+    spec = frame.parts[ref.part].spec
+    notes.append(f"{ref.name}: {np.count_nonzero(bad)} (first at x={spec.x + x} y={spec.y + y}) by {replacement:g}")
+    return np.where(bad, np.float32(replacement), values)
+
+
+def _warn_replaced(frame: FlatFrame, notes: list[str]) -> None:
+    if notes:
+        LOG.warning(f"{frame.path}: non-finite values replaced in {'; '.join(notes)}")
+
+
+def finite_pass_through(frame: FlatFrame, rendered: dict[ChannelRef, np.ndarray]) -> dict[ChannelRef, np.ndarray]:
+    """Channels the output passes through from the input (IDs, cryptomattes, every AOV under ``--aovs
+    passthrough``, the depth) that hold non-finite values, made finite: NaN or −inf depth as +inf (nothing
+    there, as the reader takes it), anything else as 0, with a warning each. ``rendered`` are the channels the
+    render replaces."""
+    taken = {*frame.layout.color, *([frame.layout.alpha] if frame.layout.alpha else []), *rendered}
+    replaced, notes = {}, []
+    for part in frame.parts:
+        for index, name in enumerate(part.channel_names):
+            ref = ChannelRef(part.index, index, name)
+            far = ref == frame.layout.depth
+            if ref not in taken and _non_finite(part.pixels[..., index], far).any():  # type: ignore[index]
+                replaced[ref] = finite_channel(frame, ref, np.inf if far else 0.0, notes, far=far)
+    _warn_replaced(frame, notes)
+    return replaced
 
 
 def refuse_non_finite(target: Any, images: dict[str, np.ndarray]) -> None:
@@ -262,9 +343,10 @@ def refuse_non_finite(target: Any, images: dict[str, np.ndarray]) -> None:
             )
 
 
-def frame_holdout(holdout: Plate, plate: Plate, optics: Any) -> Holdout:
+def frame_holdout(holdout: Plate, plate: Plate, optics: Any, grid: DeepFrame | None = None) -> Holdout:
     """A read holdout (deep: its samples; flat: each covered pixel's alpha at its depth) over ``plate``'s frame,
-    which it must match in size."""
+    which it must match in size; ``grid`` is the deep plate grown to its blur's reach (:meth:`DeepFrame.grown`),
+    where the holdout is placed."""
     if holdout.deep is not None:
         deep = holdout.deep
         size = (deep.height, deep.width)
@@ -279,4 +361,9 @@ def frame_holdout(holdout: Plate, plate: Plate, optics: Any) -> Holdout:
     if tuple(size) != tuple(plate_size):
         raise InputError(f"{holdout.path}: the holdout (--holdout) is {size[1]}x{size[0]} px, the plate "
                          f"{plate.path} {plate_size[1]}x{plate_size[0]}")  # fmt: skip
+    if grid is not None and (grid.height, grid.width) != tuple(plate_size):
+        own, grown = plate.deep.film_window, grid.film_window  # type: ignore[union-attr]
+        left, top = own.data_x_px - grown.data_x_px, own.data_y_px - grown.data_y_px
+        samples = (pad_pixels(samples[0], plate_size[1], left, top, grid.width), *samples[1:])
+        plate_size = (grid.height, grid.width)
     return holdout_from_samples(*samples, *plate_size)

@@ -29,6 +29,7 @@ from typing import Any
 
 from rays_vfx.cache import ByteCache
 from rays_vfx.errors import InputError
+from rays_vfx.io.documents import read_json
 from rays_vfx.io.paths import refuse_overwriting_inputs, write_text_atomically
 from rays_vfx.pipeline.node import Node, discover_nodes
 
@@ -197,15 +198,7 @@ def build_graph(spec: dict[str, dict[str, Any]], outputs: list[str], where: str 
 def load_graph(path: Path | str) -> Graph:
     """Read a graph file, constructing its nodes from the discovered node types."""
     path = Path(path)
-    try:
-        document = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such graph file") from None
-    except (ValueError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: not a JSON graph: {error}") from None
-    except OSError as error:
-        raise InputError(f"{path}: cannot be read: {error.strerror or error}") from None
-    return graph_from_document(document, str(path), path.parent)
+    return graph_from_document(read_json(path, "graph file"), str(path), path.parent)
 
 
 def graph_from_document(document: Any, where: str, base: Path | None = None) -> Graph:

@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from rays_vfx import params
-from rays_vfx.errors import InputError
+from rays_vfx.errors import InputError, RaysError
+from rays_vfx.io.documents import read_json
 
 LOG = logging.getLogger("rays_vfx.nodes")
 ENTRY_POINT_GROUP = "rays_vfx.nodes"
@@ -101,6 +102,10 @@ class Node:
         """Files this node reads at ``frame`` (a graph refuses to write over any of them)."""
         return []
 
+    def sequences(self) -> list[str]:
+        """Frame patterns this node reads a file of at every frame (their folders are listed once per job)."""
+        return []
+
     def writes(self, frame: int) -> list[Path]:
         """Files this node writes at ``frame``."""
         return []
@@ -116,8 +121,10 @@ def discover_nodes() -> dict[str, type[Node]]:
         _register(found, entry.name, entry.load, f"entry point {entry.value}")
     for manifest in filter(None, os.environ.get("RAYS_NODE_MANIFESTS", "").split(os.pathsep)):
         try:
-            listed = json.loads(Path(manifest).read_text())["nodes"]
-        except (OSError, ValueError, KeyError, TypeError) as error:
+            listed = read_json(manifest, "node manifest")["nodes"]
+            if not isinstance(listed, dict):
+                raise TypeError("'nodes' must be an object of node name → 'module:Class'")
+        except (RaysError, KeyError, TypeError) as error:
             LOG.warning("node manifest %s skipped: %s", manifest, error)
             continue
         for name, target in listed.items():

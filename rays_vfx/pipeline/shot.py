@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 from rays_vfx import params
 from rays_vfx.errors import InputError
 from rays_vfx.io.aperture import read_aperture
+from rays_vfx.io.documents import parse_json
 from rays_vfx.io.lens_design import read_lens_design
 from rays_vfx.io.usd import camera_sample, eye_at, find_camera, find_shot, has_api, open_stage, shot_settings
 from rays_vfx.io.wavefront_files import load_wavefront
@@ -117,10 +117,7 @@ def parse_overrides(text: str, where: str) -> dict[str, Any]:
     """A JSON object of parameter name → value (a node's ``overrides`` plug), each checked."""
     if not text:
         return {}
-    try:
-        values = json.loads(text)
-    except ValueError as error:
-        raise InputError(f"{where}: not a JSON object: {error}") from None
+    values = parse_json(text, where, "JSON object")
     if not isinstance(values, dict):
         raise InputError(f"{where}: expected a JSON object of parameter → value")
     checked = {}

@@ -4,7 +4,7 @@ import PyOpenColorIO as OCIO
 import pytest
 
 from rays_vfx.cli import main
-from rays_vfx.errors import InputError
+from rays_vfx.errors import InputError, RaysError
 from rays_vfx.io.color import BUILTIN_CONFIG, ColorOptions, ColorPipeline
 from tests.conftest import rgbaz
 
@@ -23,14 +23,14 @@ def test_defaults_and_environment(monkeypatch):
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        (ColorOptions(config="/no/such/config.ocio"), "cannot be loaded"),
+        (ColorOptions(config="/no/such/config.ocio"), "no such file"),
         (ColorOptions(input_colorspace="Nope"), "input colorspace 'Nope'"),
         (ColorOptions(display="Nope"), "display 'Nope'"),
         (ColorOptions(view="Nope"), "view 'Nope'"),
     ],
 )
 def test_bad_names_fail_before_any_frame(options, message):
-    with pytest.raises(InputError, match=message):
+    with pytest.raises(RaysError, match=message):
         ColorPipeline(options, file_colorspace=None, output_path="out.png")
 
 

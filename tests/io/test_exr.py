@@ -127,7 +127,7 @@ def test_write_keeps_layout_formats_other_channels_and_records_attributes(write_
     frame = read_flat(write_exr("in.exr", channels))
     result = np.full((H, W, 4), 0.5, np.float32)
     out = tmp_path / "out.exr"
-    write_like(frame, result, out, attributes={"rays:fNumber": 1.4, "rays:method": "thin_lens"})
+    write_like([(frame, result, {})], out, attributes={"rays:fNumber": 1.4, "rays:method": "thin_lens"})
     (part,) = read_parts(out)
     assert part.channel_names == frame.parts[0].channel_names  # EXR stores channels sorted by name
     names = part.channel_names
@@ -146,8 +146,8 @@ def test_failed_write_leaves_no_file(write_exr, tmp_path):
     frame = read_flat(write_exr("in.exr", _named(("R", "G", "B", "A"), "Z")))
     (tmp_path / "a_file").write_text("not a folder")
     with pytest.raises(OutputError, match="cannot create the output folder"):
-        write_like(frame, frame.rgba, tmp_path / "a_file" / "out.exr")
-    write_like(frame, frame.rgba, tmp_path / "new" / "folder" / "out.exr")  # missing folders are made
+        write_like([(frame, frame.rgba, {})], tmp_path / "a_file" / "out.exr")
+    write_like([(frame, frame.rgba, {})], tmp_path / "new" / "folder" / "out.exr")  # missing folders are made
     assert (tmp_path / "new" / "folder" / "out.exr").is_file()
 
 
@@ -236,10 +236,10 @@ def test_the_openexr_library_writes_what_openimageio_would(write_exr, tmp_path, 
     frame = read_flat(source)
     attributes = {"rays:fNumber": 1.4, "rays:planes": 7, "oiio:ColorSpace": "lin_rec709",
                   "chromaticities": (0.64, 0.33, 0.3, 0.6, 0.15, 0.06, 0.3127, 0.329)}  # fmt: skip
-    write_like(frame, frame.rgba * 0.5, tmp_path / "library.exr", attributes=attributes)
+    write_like([(frame, frame.rgba * 0.5, {})], tmp_path / "library.exr", attributes=attributes)
     written = []
     monkeypatch.setattr(exr, "_write_like_source", lambda *args: written.append(args) and False)
-    write_like(frame, frame.rgba * 0.5, tmp_path / "oiio.exr", attributes=attributes)
+    write_like([(frame, frame.rgba * 0.5, {})], tmp_path / "oiio.exr", attributes=attributes)
     assert written  # the fallback was asked first
     ours, theirs = _header_and_pixels(tmp_path / "library.exr"), _header_and_pixels(tmp_path / "oiio.exr")
     assert len(ours) == len(theirs) == len(frame.parts)
@@ -258,7 +258,7 @@ def test_channels_the_library_path_does_not_write_go_through_openimageio(write_e
 
     write_parts(tmp_path / "in.exr", [spec], [pixels])
     frame = read_flat(tmp_path / "in.exr")
-    write_like(frame, frame.rgba, tmp_path / "out.exr")
+    write_like([(frame, frame.rgba, {})], tmp_path / "out.exr")
     (part,) = read_parts(tmp_path / "out.exr")
     (source,) = read_parts(tmp_path / "in.exr")
     column = part.channel_names.index("id")
