@@ -25,7 +25,7 @@ from rays_vfx.io.sequence import frames_on_disk
 from rays_vfx.io.usd import author_camera
 from rays_vfx.synthetic import card_scene
 from tests.conftest import rgbaz
-from tests.test_red_team import LENS, TIME_LIMIT_S, refused, snapshot
+from tests.test_red_team import LENS, TIME_LIMIT_S, lens_stage, refused, snapshot
 
 
 @pytest.fixture
@@ -139,13 +139,8 @@ def test_an_asset_attribute_that_links_outside_the_shot_is_refused(plate, tmp_pa
     shot.mkdir()
     oiio.ImageBuf(np.ones((8, 8, 1), np.float32)).write(str(outside / "iris.exr"))
     (shot / "iris.exr").symlink_to(outside / "iris.exr")
-    stage = Usd.Stage.CreateNew(str(shot / "lens.usda"))
-    camera = author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20,
-                           f_number=2, focus_distance_m=3)  # fmt: skip
-    camera.ApplyAPI("RaysLensAPI")
-    camera.GetAttribute("rays:lens:bokehKernel").Set(Sdf.AssetPath("./iris.exr"))
-    stage.GetRootLayer().Save()
-    args = ["render", "--usd", str(shot / "lens.usda"), str(plate), "-o", str(tmp_path / "o.exr"), "--frames", "1"]
+    args = ["render", "--usd", str(lens_stage(shot, "./iris.exr")), str(plate), "-o", str(tmp_path / "o.exr"),
+            "--frames", "1"]  # fmt: skip
     err = refused(capsys, tmp_path, args, "outside the allowed folders")
     assert "rays:lens:bokehKernel" in err and "through a symbolic link" in err
 

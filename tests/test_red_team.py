@@ -524,7 +524,6 @@ def test_fuzz_graph_fields(plate, tmp_path_factory, capsys, key, value):
 
 
 def test_strict_usd_roots_hold_for_asset_attributes_too(plate, tmp_path, capsys):
-    from pxr import Sdf
 
     outside = tmp_path / "elsewhere"
     outside.mkdir()
@@ -534,11 +533,19 @@ def test_strict_usd_roots_hold_for_asset_attributes_too(plate, tmp_path, capsys)
     oiio.ImageBuf(np.ones((8, 8, 1), np.float32)).write(str(oiio_mask))
     shot = tmp_path / "shot"
     shot.mkdir()
+    args = ["render", "--usd", str(lens_stage(shot, "../elsewhere/iris.exr")), str(plate), "-o",
+            str(tmp_path / "o.exr"), "--frames", "1"]  # fmt: skip
+    refused(capsys, tmp_path, [*args, "--usd-allowed-roots", str(shot)], "outside the allowed folders")
+
+
+def lens_stage(shot: Path, aperture_image: str) -> Path:
+    """``shot``/lens.usda: a 50 mm f/2 USD camera whose RaysLensAPI aperture image is ``aperture_image``."""
+    from pxr import Sdf
+
     stage = Usd.Stage.CreateNew(str(shot / "lens.usda"))
     camera = author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20,
                            f_number=2, focus_distance_m=3)  # fmt: skip
     camera.ApplyAPI("RaysLensAPI")
-    camera.GetAttribute("rays:lens:bokehKernel").Set(Sdf.AssetPath("../elsewhere/iris.exr"))
+    camera.GetAttribute("rays:lens:bokehKernel").Set(Sdf.AssetPath(aperture_image))
     stage.GetRootLayer().Save()
-    args = ["render", "--usd", str(shot / "lens.usda"), str(plate), "-o", str(tmp_path / "o.exr"), "--frames", "1"]
-    refused(capsys, tmp_path, [*args, "--usd-allowed-roots", str(shot)], "outside the allowed folders")
+    return shot / "lens.usda"
