@@ -218,3 +218,27 @@ def test_info_lists_each_views_colour_depth_and_aovs(capsys):
     assert "views: right, left" in out
     assert "(view left): colour rgba_left:R" in out and "depth depth_left:Z" in out
     assert "(view right): colour rgba_right:R" in out and "depth depth_right:Z" in out
+
+
+# --- damaged and hostile files -----------------------------------------------------------------------------------
+
+DAMAGED = sorted((SAMPLES / "damaged").glob("*.exr"))
+
+
+@pytest.mark.parametrize("damaged", DAMAGED, ids=[p.name[:40] for p in DAMAGED])
+@pytest.mark.parametrize("command", ["info", "render"])
+def test_openexrs_damaged_files_are_refused_in_one_line(tmp_path, capsys, damaged, command):
+    import time
+
+    out = tmp_path / "o.exr"
+    args = ["info", str(damaged)] if command == "info" else ["render", str(damaged), "-o", str(out), *LENS,
+                                                               "--fstop", "2"]  # fmt: skip
+    start = time.perf_counter()
+    status = main(args)
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1 and damaged.name in err and "Traceback" not in err, err
+    assert time.perf_counter() - start < 10 and not list(tmp_path.iterdir())
+
+
+def test_the_damaged_file_set_is_there():
+    assert len(DAMAGED) == 12
