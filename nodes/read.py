@@ -12,6 +12,7 @@ from rays_vfx.io.exr import header_of
 from rays_vfx.io.flat import read_views
 from rays_vfx.io.hashing import file_sha1
 from rays_vfx.io.sequence import frame_path, is_sequence
+from rays_vfx.io.views import parse_views
 from rays_vfx.pipeline.frame import DepthOptions, Plate
 from rays_vfx.pipeline.node import Node, Plug
 
@@ -59,7 +60,8 @@ class Read(Node):
                 raise InputError(f"{path}: deep input needs planar depth (Z/ZBack), not depth kind {depth.kind}")
             return Plate(path, depth, digest, header_of(path), deep=read_deep(path, depth_unit_m=depth.unit_m,
                                                                               **channels))  # fmt: skip
-        views = [v.strip() for v in p["views"].split(",") if v.strip()]
-        frames = read_views(path, views=views, rgba_part=p["rgba_part"], depth_part=p["depth_part"], **channels)
+        frames = read_views(
+            path, views=parse_views(p["views"]), rgba_part=p["rgba_part"], depth_part=p["depth_part"], **channels
+        )
         plates = [Plate(path, depth, digest, f.parts[f.layout.color[0].part].spec, frame=f) for f in frames.values()]
         return dataclasses.replace(plates[0], other_views=tuple(plates[1:]))

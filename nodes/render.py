@@ -240,7 +240,8 @@ class Write(Node):
                              plate.header, target)  # fmt: skip
         for view in image.views:
             refuse_non_finite(target, {"colour": view.rgba} | {ref.name: values for ref, values in view.aovs.items()})
-        header = optics_header(optics.optics, inputs["bank"]) | optics.header | image.header
+        first_bank = view_banks(inputs["bank"], 1)[0]  # a multi-view plate's first view stands for all
+        header = optics_header(optics.optics, first_bank) | optics.header | image.header
         header |= {"rays:color": color.describe(), "rays:inputHash": plate.input_hash}
         header |= {"rays:jobHash": inputs["__hash__"]} if "__hash__" in inputs else {}
         if plate.deep is not None:

@@ -75,6 +75,7 @@ def _info(args: argparse.Namespace) -> None:
     from rays_vfx.io.exr import read_parts
     from rays_vfx.io.flat import aov_channels, read_views
     from rays_vfx.io.values import FAR_DEPTH_THRESHOLD, depth_from_inverse
+    from rays_vfx.io.views import parse_views
 
     if is_deep(args.file):
         deep = read_deep(args.file, rgba_layer=args.rgba_layer, depth_channel=args.depth_channel)
@@ -98,9 +99,9 @@ def _info(args: argparse.Namespace) -> None:
         LOG.info(f"part {part.index} '{part.name}': {spec.width}x{spec.height}{window}, channels: "
                  f"{', '.join(part.channel_names)}")  # fmt: skip
     channels = _channels(args)
-    views = [v.strip() for v in (args.views or "").split(",") if v.strip()]
-    frames = read_views(args.file, views=views, rgba_layer=channels.rgba_layer, depth_channel=channels.depth_channel,
-                        rgba_part=channels.rgba_part, depth_part=channels.depth_part)  # fmt: skip
+    frames = read_views(args.file, views=parse_views(args.views), rgba_layer=channels.rgba_layer,
+                        depth_channel=channels.depth_channel, rgba_part=channels.rgba_part,
+                        depth_part=channels.depth_part)  # fmt: skip
     if len(frames) > 1 or next(iter(frames)):
         LOG.info(f"views: {', '.join(frames)} (default {next(iter(frames))}); each rendered with its own depth")
     for view, frame in frames.items():

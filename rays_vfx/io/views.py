@@ -69,6 +69,11 @@ def file_views(parts: list[ExrPart]) -> list[str]:
     return views
 
 
+def parse_views(text: str | None) -> list[str]:
+    """View names from a comma-separated list (the ``--views`` flag, the Read node's plug); empty: every view."""
+    return [view.strip() for view in (text or "").split(",") if view.strip()]
+
+
 def channel_view(name: str, views: list[str]) -> tuple[str, str]:
     """(view, name without the view) of a single-part file's channel: ``forward.left.u`` → (left, forward.u)."""
     pieces = name.split(".")
@@ -90,8 +95,8 @@ def view_parts(parts: list[ExrPart], views: list[str], view: str) -> ViewParts:
             own = str(part.spec.getattribute("view") or views[0])
             chosen = [(k, n) for k, n in enumerate(part.channel_names) if own == view]
         else:
-            chosen = [(k, channel_view(n, views)[1]) for k, n in enumerate(part.channel_names)
-                      if channel_view(n, views)[0] == view]  # fmt: skip
+            named = ((k, *channel_view(n, views)) for k, n in enumerate(part.channel_names))
+            chosen = [(k, name) for k, own, name in named if own == view]
         if not chosen:
             continue
         spec = oiio.ImageSpec(part.spec)

@@ -150,14 +150,9 @@ class Rendered:
 @dataclass(frozen=True)
 class ViewBanks:
     """The banks of a multi-view plate, one per view in the plate's order: the same optics, each over its own
-    view's depths. The first stands for all of them in headers."""
+    view's depths. The first view's stands for all of them in headers (:func:`view_banks`)."""
 
     banks: tuple[DpsfBank | FieldBank, ...]
-
-    def __getattr__(self, name: str) -> Any:  # diopters, step_diopters, method, kernels: the first view's
-        if name.startswith("__") or name == "banks":  # (copying and pickling look for these before banks is set)
-            raise AttributeError(name)
-        return getattr(self.banks[0], name)
 
 
 def view_banks(bank: DpsfBank | FieldBank | ViewBanks | None, count: int) -> tuple[Any, ...]:
