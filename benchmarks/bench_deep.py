@@ -19,8 +19,8 @@ import numpy as np
 from rays_vfx.io.deep import DeepFrame, read_deep
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.frame import PlaneOptions, frame_bank
-from rays_vfx.render.composite import defocus
-from rays_vfx.render.deep import defocus_deep
+from rays_vfx.renderer.composite import defocus
+from rays_vfx.renderer.deep import defocus_deep
 from rays_vfx.synthetic import card_scene
 
 

@@ -42,8 +42,8 @@ def _frame(width: int, height: int, f_number: float, planes: int):
 def measure_memory(width: int, height: int, f_number: float, planes: int, naive: bool, out: str) -> dict:
     """Run in a child process: two frames (cold, warm), save the result, report peak RSS."""
     from rays_vfx.memory import retain_freed_memory
-    from rays_vfx.render.composite import RenderSettings, defocus
-    from rays_vfx.render.convolve import SpectrumCache
+    from rays_vfx.renderer.composite import RenderSettings, defocus
+    from rays_vfx.renderer.convolve import SpectrumCache
 
     retain_freed_memory()  # as the CLI does
     lens, rgba, depth, bank = _frame(width, height, f_number, planes)
@@ -59,8 +59,8 @@ def measure_times(width: int, height: int, f_number: float, planes: int, rounds:
     """Run in a child process: fast and naive frames alternately, in a shuffled order each round, so that the
     shared machine's slow spells hit both; seconds per frame (median, min) of each after one warm frame."""
     from rays_vfx.memory import retain_freed_memory
-    from rays_vfx.render.composite import RenderSettings, defocus
-    from rays_vfx.render.convolve import SpectrumCache
+    from rays_vfx.renderer.composite import RenderSettings, defocus
+    from rays_vfx.renderer.convolve import SpectrumCache
 
     retain_freed_memory()
     _, rgba, depth, bank = _frame(width, height, f_number, planes)

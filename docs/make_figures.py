@@ -22,7 +22,7 @@ from rays_vfx.dpsf.bank import uniform_planes  # noqa: E402
 from rays_vfx.io.wavefront_files import load_wavefront  # noqa: E402
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad  # noqa: E402
 from rays_vfx.quality import srgb_encode  # noqa: E402
-from rays_vfx.render.composite import defocus  # noqa: E402
+from rays_vfx.renderer.composite import defocus  # noqa: E402
 from rays_vfx.reports import contact_sheet, ray_versus_wave  # noqa: E402
 from rays_vfx.synthetic import card_scene  # noqa: E402
 

@@ -7,8 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from rays_vfx.errors import InputError
-from rays_vfx.io.deep import is_deep, read_deep
-from rays_vfx.io.exr import header_of
+from rays_vfx.io.exr import header_of, is_deep
 from rays_vfx.io.flat import read_views
 from rays_vfx.io.hashing import file_sha1
 from rays_vfx.io.sequence import frame_path, is_sequence
@@ -58,6 +57,8 @@ class Read(Node):
                 raise InputError(f"{path}: deep input is read from its first part; rgba_part/depth_part do not apply")
             if depth.kind != "planar":
                 raise InputError(f"{path}: deep input needs planar depth (Z/ZBack), not depth kind {depth.kind}")
+            from rays_vfx.io.deep import read_deep  # (the compiled sample gather: deep input only)
+
             return Plate(path, depth, digest, header_of(path), deep=read_deep(path, depth_unit_m=depth.unit_m,
                                                                               **channels))  # fmt: skip
         frames = read_views(

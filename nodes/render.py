@@ -40,10 +40,10 @@ from rays_vfx.pipeline.frame import (
 )
 from rays_vfx.pipeline.node import Node, Plug
 from rays_vfx.pipeline.writer import deliver
-from rays_vfx.render.composite import RenderSettings, defocus, frame_edge_split
-from rays_vfx.render.deep import defocus_deep
-from rays_vfx.render.field import FieldBank, defocus_across_field
-from rays_vfx.render.lateral import scale_channels
+from rays_vfx.renderer.composite import RenderSettings, defocus, frame_edge_split
+from rays_vfx.renderer.deep import defocus_deep
+from rays_vfx.renderer.field import FieldBank, defocus_across_field
+from rays_vfx.renderer.lateral import scale_channels
 
 COLOR_PLUGS = {
     "config": Plug(str, "", "OCIO config (empty: $OCIO, else ocio://studio-config-latest)"),
@@ -113,14 +113,14 @@ class Defocus(Node):
     """Defocus the plate through the bank (no bank passes the plate through: no depth of field). AOVs are
     defocused with exactly the beauty's planes, weights, fill and coverage; ID and cryptomatte channels stay.
     An optional ``holdout`` plate (deep, or flat RGBA + Z) holds out what lies behind it, pixel-sharp
-    (:mod:`rays_vfx.render.holdout`)."""
+    (:mod:`rays_vfx.renderer.holdout`)."""
 
     inputs = ("plate", "bank", "optics")
     optional_inputs = ("holdout",)
     frame_dependent = False
     plugs = {
         "fill_occluded": Plug(bool, True, "extend layers under nearer ones (occlusion compensation)"),
-        "aovs": Plug(str, "defocus", "other channels: 'defocus' (IDs/cryptomatte untouched) or 'passthrough'"),
+        "aovs": Plug.declared("aovs"),
     }
 
     def compute(self, inputs: dict[str, Any], frame: int) -> Rendered:
@@ -138,8 +138,6 @@ class Defocus(Node):
         plate: Plate = inputs["plate"]
         bank: DpsfBank | None = inputs["bank"]
         optics: FrameOptics = inputs["optics"]
-        if self.params["aovs"] not in ("defocus", "passthrough"):
-            raise InputError(f"Defocus.aovs: must be 'defocus' or 'passthrough', got {self.params['aovs']!r}")
         settings = RenderSettings(fill_occluded=self.params["fill_occluded"])
         start = time.perf_counter()
         held_by: Plate | None = inputs.get("holdout")

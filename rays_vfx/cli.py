@@ -148,12 +148,6 @@ def _parser() -> argparse.ArgumentParser:
     planes.add_argument("--no-fill", action="store_true", help="no occlusion fill (plain layered blur)")
     _declared(render, params.DEFOCUS)
     render.add_argument("--overwrite", action="store_true", help="render every frame (default: skip up-to-date ones)")
-    render.add_argument(
-        "--aovs",
-        choices=("defocus", "passthrough"),
-        default="defocus",
-        help="other channels: defocused like the beauty (IDs/cryptomatte untouched), or all untouched",
-    )
     _channel_flags(render)
     color = render.add_argument_group("colour (OpenColorIO)")
     color.add_argument("--ocio", help="OCIO config (default: $OCIO, else ocio://studio-config-latest)")
@@ -199,6 +193,12 @@ def _parser() -> argparse.ArgumentParser:
     params.param("width_px").add_to(compare, default=1280)
     compare.add_argument("-o", "--output", type=Path, required=True, help="PNG")
     return parser
+
+
+def command_parser(command: str) -> argparse.ArgumentParser:
+    """The parser of one command (its flags: what the Python API's keywords are named after)."""
+    sub = next(a for a in _parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices[command]
 
 
 def _farm_flags(parser: argparse.ArgumentParser) -> None:

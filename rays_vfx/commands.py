@@ -35,10 +35,10 @@ _PRELOAD = {
         "rays_vfx.pipeline.executors",
         "rays_vfx.pipeline.render_graph",
         "rays_vfx.pipeline.shot",
-        "rays_vfx.render.composite",
+        "rays_vfx.renderer.composite",
     ),
-    "run": ("rays_vfx.pipeline.executors", "rays_vfx.pipeline.shot", "rays_vfx.render.composite"),
-    "info": ("rays_vfx.io.color", "rays_vfx.io.deep"),
+    "run": ("rays_vfx.pipeline.executors", "rays_vfx.pipeline.shot", "rays_vfx.renderer.composite"),
+    "info": ("rays_vfx.io.color", "rays_vfx.io.flat"),
     "dpsf": ("rays_vfx.dpsf", "rays_vfx.reports"),
     "contact-sheet": ("rays_vfx.reports", "rays_vfx.io.flat"),
     "compare-methods": ("rays_vfx.reports",),
@@ -71,13 +71,14 @@ def _channels(args: argparse.Namespace):
 
 def _info(args: argparse.Namespace) -> None:
     from rays_vfx.io.color import describe_input_colorspace
-    from rays_vfx.io.deep import is_deep, read_deep
-    from rays_vfx.io.exr import read_parts
+    from rays_vfx.io.exr import is_deep, read_parts
     from rays_vfx.io.flat import aov_channels, read_views
     from rays_vfx.io.values import FAR_DEPTH_THRESHOLD, depth_from_inverse
     from rays_vfx.io.views import parse_views
 
     if is_deep(args.file):
+        from rays_vfx.io.deep import read_deep  # (numba: deep input only)
+
         deep = read_deep(args.file, rgba_layer=args.rgba_layer, depth_channel=args.depth_channel)
         found = deep.channels
         counts = np.bincount(deep.pixel, minlength=deep.height * deep.width)
@@ -138,7 +139,7 @@ def _with_defaults(given: dict[str, Any], declarations: Iterable[params.Param]) 
     return {p.name: given.get(p.name, p.default) for p in declarations}
 
 
-def _optics_node(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+def optics_node(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     """The optics node of a render without USD: (node type, parameters) from the flags."""
     if args.eye is not None:
         if args.fov_deg is None:
@@ -151,7 +152,7 @@ def _optics_node(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     return "Camera", _with_defaults(_given(args, params.LENS), params.LENS) | _given(args, params.REAL_LENS)
 
 
-def _render_graph(args: argparse.Namespace):
+def render_graph_of(args: argparse.Namespace):
     """The graph ``render`` describes, and its frames."""
     import json
 
@@ -167,7 +168,7 @@ def _render_graph(args: argparse.Namespace):
         for flag in ("camera", "eye_prim", "usd_allowed_roots"):
             if getattr(args, flag):
                 raise InputError(f"--{flag.replace('_', '-')} needs a USD stage (--usd or a .usda input)")
-        node, optics = _optics_node(args)
+        node, optics = optics_node(args)
         source, target, frame_text = args.input, args.output, args.frames or "0"
     else:
         shot = shot_defaults(usd, camera=args.camera, eye=args.eye_prim, allowed_roots=args.usd_allowed_roots)
@@ -199,41 +200,87 @@ def _render_graph(args: argparse.Namespace):
 
 
 def _render(args: argparse.Namespace) -> None:
-    graph, frames = _render_graph(args)
+    render_job(args)
+
+
+@dataclasses.dataclass
+class RenderReport:
+    """What a render job did: every frame's output file and status ("rendered", "passed through": no depth of
+    field, "up to date": resumed), and how many DPSF banks it built (the others came from the cache)."""
+
+    frames: dict[int, tuple[Path, str]] = dataclasses.field(default_factory=dict)
+    banks_built: int = 0
+
+    @property
+    def written(self) -> list[Path]:
+        """The files this job wrote (not those already up to date)."""
+        return [path for path, status in self.frames.values() if status != "up to date"]
+
+
+#: Called after each frame with (frames done, frames in the job, the frame, its status).
+Progress = Callable[[int, int, int, str], None]
+
+
+def render_job(args: argparse.Namespace, progress: Progress | None = None) -> RenderReport:
+    """The ``render`` command: its graph (saved if ``--save-graph``), run over its frames."""
+    graph, frames = render_graph_of(args)
     if args.save_graph:
         graph.save(args.save_graph)
         LOG.info(f"{args.save_graph}: graph of {len(graph.nodes)} nodes, frames {graph.frames}")
-    _execute(graph, frames, overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers)
+    return execute(graph, frames, overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers,
+                   progress=progress)  # fmt: skip
 
 
-def _execute(graph, frames: list[int], *, overwrite: bool, scheduler: str | None, workers: int | None) -> None:
-    """Hand the graph to an executor: Dask when asked, else the local sequence executor; one line per frame."""
+def execute(
+    graph,
+    frames: list[int],
+    *,
+    overwrite: bool,
+    scheduler: str | None,
+    workers: int | None,
+    progress: Progress | None = None,
+) -> RenderReport:
+    """Hand the graph to an executor: Dask when asked, else the local sequence executor; one line per frame
+    (and ``progress`` called; without it, a bar on a terminal)."""
     from rays_vfx.cli import check_stopped
-
-    if scheduler or workers:
-        from rays_vfx.pipeline.distributed import render_on_cluster
-
-        done = render_on_cluster(graph, frames, scheduler=scheduler, workers=workers or 0, overwrite=overwrite)
-        for frame, status in _progress(done, len(frames)):
-            LOG.info(f"frame {frame}: {status}")
-        return
-    from rays_vfx.pipeline.executors import run_frames, writers
+    from rays_vfx.pipeline.executors import writers
     from rays_vfx.pipeline.frame import shared_banks
 
     builds = shared_banks().builds
     names = writers(graph)
-    for frame, status, report in _progress(run_frames(graph, frames, overwrite=overwrite), len(frames)):
+    report = RenderReport()
+    for frame, status, timing in _frames_run(graph, frames, overwrite, scheduler, workers, progress):
         check_stopped()
-        target = graph.nodes[names[0]].writes(frame)[0] if names else f"frame {frame}"
-        if report is None:
+        target = graph.nodes[names[0]].writes(frame)[0] if names else Path(f"frame {frame}")
+        report.frames[frame] = (target, status)
+        if progress is not None:
+            progress(len(report.frames), len(frames), frame, status)
+        if timing is None:
             reason = "fStop = 0, no depth of field: passed through" if status == "passed through" else status
             LOG.info(f"{target}: {reason}")
             continue
-        timing = ", ".join(f"{k} {v:.2f}s" for k, v in report.seconds.items())
-        LOG.info(f"{target}: {report.planes} planes, {report.step_diopters:.4f} D apart, "
-                 f"largest kernel {report.largest_kernel_px:.0f} px ({timing})")  # fmt: skip
-    if shared_banks().builds > builds:
-        LOG.info(f"{len(frames)} frame(s), {shared_banks().builds - builds} DPSF bank(s) built")
+        seconds = ", ".join(f"{k} {v:.2f}s" for k, v in timing.seconds.items())
+        LOG.info(f"{target}: {timing.planes} planes, {timing.step_diopters:.4f} D apart, "
+                 f"largest kernel {timing.largest_kernel_px:.0f} px ({seconds})")  # fmt: skip
+    report.banks_built = shared_banks().builds - builds
+    if report.banks_built:
+        LOG.info(f"{len(frames)} frame(s), {report.banks_built} DPSF bank(s) built")
+    return report
+
+
+def _frames_run(graph, frames, overwrite, scheduler, workers, progress) -> Iterator[tuple[int, str, Any]]:
+    """(frame, status, report or None) as the executor finishes each frame."""
+    if scheduler or workers:
+        from rays_vfx.pipeline.distributed import render_on_cluster
+
+        done = render_on_cluster(graph, frames, scheduler=scheduler, workers=workers or 0, overwrite=overwrite)
+        for frame, status in done if progress else _progress(done, len(frames)):
+            yield frame, status, None
+        return
+    from rays_vfx.pipeline.executors import run_frames
+
+    run = run_frames(graph, frames, overwrite=overwrite)
+    yield from run if progress else _progress(run, len(frames))
 
 
 def _dpsf(args: argparse.Namespace) -> None:
@@ -267,7 +314,7 @@ def _run(args: argparse.Namespace) -> None:
 
     graph = load_graph(args.graph)
     frames = parse_frames(args.frames or graph.frames or "1")
-    _execute(graph, frames, overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers)
+    execute(graph, frames, overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers)
 
 
 def _contact_sheet(args: argparse.Namespace) -> None:

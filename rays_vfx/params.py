@@ -119,10 +119,10 @@ class Param:
         if value is None and self.default is not None:  # unset unless given (a USD stage may say): say the default
             text += f" (default: {self.default})"
         kwargs: dict[str, Any] = {"dest": self.name, "help": text, "required": required}
+        kwargs["type"] = self.argparse_type()  # the same check, and message, wherever the value comes from
         if self.choices is not None:
             kwargs["choices"] = self.choices
         else:
-            kwargs["type"] = self.argparse_type()
             kwargs["metavar"] = self.unit.upper().replace(" ", "_") or self.kind.__name__.upper()
         parser.add_argument(self.flag, default=value, **kwargs)
 
@@ -233,6 +233,9 @@ DEFOCUS = (
     _p("holdout", "--holdout", str, None, "",
        "deep EXR (or flat RGBA + Z) of an element composited later: what lies behind it is held out, "
        "pixel-sharp, where it covers the frame (a frame pattern follows the frames)", header="rays:holdout"),
+    _p("aovs", "--aovs", str, "defocus", "",
+       "other channels: defocused like the beauty (IDs/cryptomatte untouched), or all passed through untouched",
+       choices=("defocus", "passthrough")),
 )  # fmt: skip
 
 #: Depth planes.

@@ -20,7 +20,7 @@ from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parent
 #: The sources whose compiled passes a frame calls (a change to any of them names a new marker).
-_SOURCES = ("compiled.py", "render")
+_SOURCES = ("compiled.py", "renderer")
 #: The process started by :func:`start_early` until :func:`rays_vfx.compiled.compiling_ahead` adopts it.
 _EARLY: list[subprocess.Popen] = []
 
@@ -63,7 +63,7 @@ def start_early() -> subprocess.Popen | None:
         cache_folder().mkdir(parents=True, exist_ok=True)
     except OSError:  # nowhere writable: numba then compiles in each process
         return None
-    command = ("from rays_vfx.render.composite import FRAME_CALL_ORDER; from rays_vfx.compiled import compile_cold; "
+    command = ("from rays_vfx.renderer.composite import FRAME_CALL_ORDER; from rays_vfx.compiled import compile_cold; "
                "compile_cold(FRAME_CALL_ORDER)")  # fmt: skip
     _EARLY.append(spawn_compiler(command))
     return _EARLY[-1]

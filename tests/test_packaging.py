@@ -18,7 +18,7 @@ stage = Usd.Stage.CreateInMemory()  # a host that opened a stage before importin
 camera = UsdGeom.Camera.Define(stage, "/Cam").GetPrim()
 camera.SetMetadata("apiSchemas", __import__("pxr").Sdf.TokenListOp.Create(prependedItems=["RaysLensAPI"]))
 camera.CreateAttribute("rays:lens:apertureBlades", __import__("pxr").Sdf.ValueTypeNames.Int).Set(6)
-import rays_vfx, rays_vfx.cli, rays_vfx.commands, rays_vfx.pipeline.executors, rays_vfx.render.composite
+import rays_vfx, rays_vfx.cli, rays_vfx.commands, rays_vfx.pipeline.executors, rays_vfx.renderer.composite
 import rays_vfx.reports
 import rays_vfx.io.usd as usd
 from rays_vfx.pipeline.node import discover_nodes

@@ -25,7 +25,7 @@ from rays_vfx.optics.lens import ThinLens
 from rays_vfx.optics.real_lens import RealLens
 
 Header = dict[str, str | float | int]
-#: Field positions per axis for kernels that vary across the frame (5 × 5 banks; rays_vfx.render.field).
+#: Field positions per axis for kernels that vary across the frame (5 × 5 banks; rays_vfx.renderer.field).
 FIELD_GRID = 5
 
 

@@ -91,18 +91,6 @@ def pad_pixels(pixel: np.ndarray, width: int, left: int, top: int, new_width: in
     return (y + top) * new_width + (x + left)
 
 
-def is_deep(path: Path | str) -> bool:
-    """Whether the file's first part is deep (False for unreadable files: the flat reader reports those)."""
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        library_error(oiio)
-        return False
-    try:
-        return bool(inp.spec().deep)
-    finally:
-        inp.close()
-
-
 def detect_deep_channels(
     names: list[str], path: Path, *, rgba_layer: str | None = None, depth_channel: str | None = None
 ) -> DeepChannels:

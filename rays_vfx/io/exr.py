@@ -138,6 +138,18 @@ def set_attribute(spec: oiio.ImageSpec, key: str, value) -> None:
         spec.attribute(key, value)
 
 
+def is_deep(path: Path | str) -> bool:
+    """Whether the file's first part is deep (False for unreadable files: the flat reader reports those)."""
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        library_error(oiio)
+        return False
+    try:
+        return bool(inp.spec().deep)
+    finally:
+        inp.close()
+
+
 def header_of(path: Path | str, part_name: str | None = None) -> oiio.ImageSpec:
     """The header of an image's part named ``part_name`` (default: the first), flat or deep."""
     inp = _open(Path(path))

@@ -155,6 +155,21 @@ def write_like(
     """
     out_path = Path(out_path)
     first = results[0][0]
+    parts = first.parts if first.source is None or own_parts else first.source
+    pixels = rendered_pixels(results, own_parts=own_parts)
+    specs = []
+    for part in parts:
+        spec = oiio.ImageSpec(part.spec)
+        for key, value in (attributes or {}).items():
+            set_attribute(spec, key, value)
+        specs.append(spec)
+    write_parts(out_path, specs, pixels, like=None if own_parts and first.source else first.path, attributes=attributes)
+
+
+def rendered_pixels(results: Sequence[Result], *, own_parts: bool = False) -> list[np.ndarray]:
+    """Each output part's pixels (H, W, C): the input's, with each result's RGBA and channels in their places
+    (in the file's own parts for the views of a multi-view file, unless ``own_parts``)."""
+    first = results[0][0]
     whole = first.source is None or own_parts
     parts = first.parts if whole else first.source
     pixels = [p.pixels.copy() for p in parts]  # type: ignore[union-attr]
@@ -165,13 +180,20 @@ def write_like(
             else:
                 origin = frame.origin[(ref.part, ref.channel)]  # type: ignore[index]
                 pixels[origin.part][:, :, origin.channel] = origin.crop(values)
-    specs = []
-    for part in parts:
-        spec = oiio.ImageSpec(part.spec)
-        for key, value in (attributes or {}).items():
-            set_attribute(spec, key, value)
-        specs.append(spec)
-    write_parts(out_path, specs, pixels, like=None if own_parts and first.source else first.path, attributes=attributes)
+    return pixels
+
+
+def frame_from_arrays(
+    rgba: np.ndarray, depth: np.ndarray, channel_names: Sequence[str], where: str = "<array>"
+) -> FlatFrame:
+    """A flat frame held in memory as a one-part EXR would hold it: ``rgba`` (H, W, C) with the channels
+    ``channel_names`` (R, G, B, then A and AOVs), ``depth`` (H, W) as its Z. ``where`` names it in errors."""
+    spec = oiio.ImageSpec(rgba.shape[1], rgba.shape[0], len(channel_names) + 1, "float")
+    spec.channelnames = (*channel_names[:4], "Z", *channel_names[4:])
+    colour = min(len(channel_names), 4)
+    pixels = np.concatenate([rgba[..., :colour], depth[..., None], rgba[..., colour:]], axis=-1, dtype=np.float32)
+    part = ExrPart(0, "rgba", spec, np.ascontiguousarray(pixels))
+    return _frame(Path(where), [part])
 
 
 def _replacements(frame: FlatFrame, rgba: np.ndarray, channels: Mapping[ChannelRef, np.ndarray]) -> dict:

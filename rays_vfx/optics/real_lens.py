@@ -27,7 +27,7 @@ lens's c_px = A·f·|D − D_f|·W_px/s (rays_vfx.optics.lens), the disc the pla
   centre moves radially with the field position, by ``cat_eye`` × the pupil's diameter × the field radius (the
   distance from the frame's centre over its half-diagonal: 1 at the corners; 1 would close the corners).
   Bokeh stay round at the centre and become cat's eyes towards the corners, narrower along the radius than
-  across it. The kernels then depend on where in the frame a point is (rays_vfx.render.field).
+  across it. The kernels then depend on where in the frame a point is (rays_vfx.renderer.field).
 """
 
 from __future__ import annotations

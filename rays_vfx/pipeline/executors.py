@@ -29,7 +29,7 @@ from rays_vfx.pipeline.frame import FrameReport, shared_banks, shared_spectra
 from rays_vfx.pipeline.graph import Graph
 from rays_vfx.pipeline.node import Node
 from rays_vfx.pipeline.writer import BackgroundWriter, delivering
-from rays_vfx.render.composite import FRAME_CALL_ORDER
+from rays_vfx.renderer.composite import FRAME_CALL_ORDER
 
 FrameStatus = tuple[int, str, FrameReport | None]
 _RESULTS: list[ByteCache] = []

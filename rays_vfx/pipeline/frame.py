@@ -24,11 +24,11 @@ from rays_vfx.io.flat import FlatFrame, aov_channels
 from rays_vfx.io.layout import ChannelRef
 from rays_vfx.io.values import COLOR_LIMIT, depth_from_inverse, depth_to_metres
 from rays_vfx.optics.lens import planar_depth_from_ray_distance
-from rays_vfx.render.convolve import SpectrumCache
-from rays_vfx.render.field import FieldBank, field_positions
-from rays_vfx.render.highlights import highlight_share
-from rays_vfx.render.holdout import Holdout, holdout_from_samples
-from rays_vfx.render.planes import inverse_depth, visible_range_diopters
+from rays_vfx.renderer.convolve import SpectrumCache
+from rays_vfx.renderer.field import FieldBank, field_positions
+from rays_vfx.renderer.highlights import highlight_share
+from rays_vfx.renderer.holdout import Holdout, holdout_from_samples
+from rays_vfx.renderer.planes import inverse_depth, visible_range_diopters
 
 DepthKind = Literal["planar", "distance", "inverse"]
 #: What happens to channels other than colour, alpha and depth: "defocus" (ID and cryptomatte channels are still
@@ -63,7 +63,7 @@ class PlaneOptions:
 
     The 1.5 px default: against the Cycles truth suite (tests/truth) it scores as 1 px does (occluder 42.9/40.0 dB
     against 43.1/39.9 overall/edges, near_focus 46.3/43.4 against 46.2/43.4) with a third fewer planes; 2 px
-    loses 0.5-2 dB. Between planes a pixel's blur is interpolated linearly (see rays_vfx.render.planes)."""
+    loses 0.5-2 dB. Between planes a pixel's blur is interpolated linearly (see rays_vfx.renderer.planes)."""
 
     coc_step_px: float = 1.5
     max_planes: int = 256
@@ -114,7 +114,7 @@ class Plate:
 
     @functools.cached_property
     def highlight_share(self) -> np.ndarray | None:
-        """The flat frame's highlight share (:func:`rays_vfx.render.highlights.highlight_share`), found once: every
+        """The flat frame's highlight share (:func:`rays_vfx.renderer.highlights.highlight_share`), found once: every
         frame of a still, and its AOVs, share it."""
         return highlight_share(self.frame.rgba)  # type: ignore[union-attr]
 

@@ -21,7 +21,6 @@ from rays_vfx.errors import InputError
 from rays_vfx.io.aperture import read_aperture
 from rays_vfx.io.documents import parse_json
 from rays_vfx.io.lens_design import read_lens_design
-from rays_vfx.io.usd import camera_sample, eye_at, find_camera, find_shot, has_api, open_stage, shot_settings
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.eye import Eye, EyeView
 from rays_vfx.optics.lens import ThinLens
@@ -42,6 +41,8 @@ def stage_at(path: Path | str, allowed_roots: str | None = None):
 
 @functools.lru_cache(maxsize=8)
 def _open(path: str, allowed_roots: str, _stamp):
+    from rays_vfx.io.usd import open_stage  # pxr: imported by USD shots only
+
     return open_stage(path, allowed_roots or None)
 
 
@@ -61,6 +62,8 @@ def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str |
                   allowed_roots: str | None = None) -> ShotDefaults:  # fmt: skip
     """The shot's settings (``camera`` and ``eye`` override the shot prim's), with the camera and eye prims
     resolved and checked."""
+    from rays_vfx.io.usd import find_camera, find_shot, has_api, shot_settings
+
     stage = stage_at(usd_path, allowed_roots)
     shot = find_shot(stage)
     settings = shot_settings(shot) if shot else None
@@ -89,6 +92,8 @@ def usd_optics(
 ) -> FrameOptics:
     """The optics at ``time_code``: the camera's lens (None for fStop = 0), or the eye prim's eye seeing through
     the camera's field of view; the caller's ``overrides`` applied; the header says where they came from."""
+    from rays_vfx.io.usd import camera_sample, eye_at, find_camera
+
     stage = stage_at(usd_path, allowed_roots)
     sample = camera_sample(find_camera(stage, camera), time_code)
     optics: Any

@@ -42,7 +42,8 @@ def _other_value(plug):
             except RaysError:
                 continue
     if plug.type is str and plug.check is not None:  # a declared choice or list: another valid value
-        for candidate in ("wave", "ray", "550", "distance", "planar"):
+        declared = getattr(plug.check, "__self__", None)
+        for candidate in (*(getattr(declared, "choices", None) or ()), "550"):
             try:
                 if candidate != plug.default:
                     return plug.check(candidate, "test")

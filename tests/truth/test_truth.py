@@ -15,8 +15,8 @@ from rays_vfx.io.flat import read_flat
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.frame import DepthOptions, PlaneOptions, deep_bank, frame_bank, frame_depth_m
 from rays_vfx.quality import occlusion_edge_mask, psnr_srgb
-from rays_vfx.render.composite import defocus
-from rays_vfx.render.deep import defocus_deep
+from rays_vfx.renderer.composite import defocus
+from rays_vfx.renderer.deep import defocus_deep
 
 DATA = Path(__file__).parent / "data"
 SCENES = json.loads((DATA / "scenes.json").read_text())

@@ -9,16 +9,16 @@ What this renderer does (in the spirit of Kraus & Strengert 2007, "Depth-of-Fiel
 Processing"):
 
 1. Each depth interval's layer is the premultiplied RGBA of its pixels, split linearly between its two planes
-   (see :mod:`rays_vfx.render.planes`).
+   (see :mod:`rays_vfx.renderer.planes`).
 2. The part of each pixel claimed by *nearer* planes is unknown for plane i. Where a thin occluder (a fence
    bar, a wire) hides it, it is filled with the plane's own repeating texture, or interpolated across the
-   occluder where the plane's surface lies on both sides (:func:`~rays_vfx.render.fill.fill_thin_holes`); the
+   occluder where the plane's surface lies on both sides (:func:`~rays_vfx.renderer.fill.fill_thin_holes`); the
    rest is filled by a pull-push pyramid (normalised convolution at every scale) from the pixels where plane i
    is known to be present or absent, so the plane's colour *and coverage* continue under the occluder as far as
    its neighbourhood suggests.
 3. The filled layer is convolved with the plane's DPSF and composited over the result so far, far to near, to
    first order across the aperture: a blurred edge hides what lies behind it from one side of the lens only
-   (:mod:`rays_vfx.render.visibility`).
+   (:mod:`rays_vfx.renderer.visibility`).
 4. Where the input is opaque everywhere the result is divided by its accumulated coverage: the fill's small
    coverage deficits (where it had little to go on) do not darken the frame.
 
@@ -39,7 +39,7 @@ import numpy as np
 from rays_vfx.compiled import EPS, side_by_side
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.fft import next_smooth_size
-from rays_vfx.render.convolve import (
+from rays_vfx.renderer.convolve import (
     DIRECT_MAX_RADIUS_PX,
     SpectrumCache,
     convolve_direct,
@@ -48,8 +48,8 @@ from rays_vfx.render.convolve import (
     reduced_kernel,
     rgba_kernel,
 )
-from rays_vfx.render.edges import EdgeSplit, add_far_fragments, split_edges
-from rays_vfx.render.fill import (
+from rays_vfx.renderer.edges import EdgeSplit, add_far_fragments, split_edges
+from rays_vfx.renderer.fill import (
     BRIDGE_REACH_PX,
     TextureBudget,
     TextureFill,
@@ -59,17 +59,17 @@ from rays_vfx.render.fill import (
     pull_push_fill,
     reduce_area,
 )
-from rays_vfx.render.highlights import (
+from rays_vfx.renderer.highlights import (
     Highlights,
     add_highlights,
     highlight_share,
     restore_highlights,
     take_highlights,
 )
-from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, over_held, transmittance
-from rays_vfx.render.layers import extract_interval, interval_boxes, normalise_coverage, over_in_place, split_layer
-from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth
-from rays_vfx.render.visibility import (
+from rays_vfx.renderer.holdout import Holdout, interval_depth_m, normalise_held, over_held, transmittance
+from rays_vfx.renderer.layers import extract_interval, interval_boxes, normalise_coverage, over_in_place, split_layer
+from rays_vfx.renderer.planes import assign_intervals, interval_count, inverse_depth
+from rays_vfx.renderer.visibility import (
     MOMENT_GRID_PX,
     MOMENT_MIN_RADIUS_PX,
     HighlightRays,
@@ -94,9 +94,9 @@ class RenderSettings:
     """How to render. ``naive`` is the reference path: every plane full-frame through one FFT size."""
 
     fill_occluded: bool = True
-    #: Blur HDR highlights apart (:mod:`rays_vfx.render.highlights`).
+    #: Blur HDR highlights apart (:mod:`rays_vfx.renderer.highlights`).
     highlights: bool = True
-    #: Split anti-aliased edge pixels into their two surfaces (:mod:`rays_vfx.render.edges`).
+    #: Split anti-aliased edge pixels into their two surfaces (:mod:`rays_vfx.renderer.edges`).
     split_edges: bool = True
     crop: bool = True
     direct_max_radius_px: int = DIRECT_MAX_RADIUS_PX
@@ -104,9 +104,9 @@ class RenderSettings:
     reduced_min_radius_px: int = REDUCED_MIN_RADIUS_PX
     #: Largest reduction (area-averaging moves a point by up to (factor − 1)/2 pixels).
     max_reduction: int = 8
-    #: Composite to first order in the aperture (:mod:`rays_vfx.render.visibility`).
+    #: Composite to first order in the aperture (:mod:`rays_vfx.renderer.visibility`).
     aperture_moments: bool = True
-    #: Trace HDR highlights' rays through the nearer layers (:class:`~rays_vfx.render.visibility.HighlightRays`;
+    #: Trace HDR highlights' rays through the nearer layers (:class:`~rays_vfx.renderer.visibility.HighlightRays`;
     #: not with a holdout, whose highlights blur with their layers).
     highlight_rays: bool = True
 
@@ -144,7 +144,7 @@ def window(box: tuple[slice, slice], margin: int, height: int, width: int) -> tu
 
 #: The compiled passes in the order a frame first calls them ("module:function"; rays_vfx.compiled.compiling_ahead
 #: compiles them ahead from the last).
-FRAME_CALL_ORDER = tuple(f"rays_vfx.render.{name}" for name in (
+FRAME_CALL_ORDER = tuple(f"rays_vfx.renderer.{name}" for name in (
     "highlights:_share", "planes:_assign", "layers:_row_extents", "layers:_extract", "edges:_add", "highlights:_count",
     "highlights:_take", "fill:_pull_known_rows", "fill:_pull_values_rows", "fill:_push_rows", "layers:_split",
     "convolve:_pad_planar", "convolve:_multiply_add", "highlights:_scatter", "visibility:_over", "fill:_bridge_rows",
@@ -181,7 +181,7 @@ def edge_gap_diopters(bank: DpsfBank) -> float:
 
 
 def frame_edge_split(rgba: np.ndarray, depth_m: np.ndarray, bank: DpsfBank) -> EdgeSplit | None:
-    """The edge pixels of a frame split for ``bank`` (:mod:`rays_vfx.render.edges`)."""
+    """The edge pixels of a frame split for ``bank`` (:mod:`rays_vfx.renderer.edges`)."""
     return split_edges(rgba, depth_m, edge_gap_diopters(bank), bank.focus_diopters)
 
 
@@ -230,7 +230,7 @@ def defocus(
 ) -> np.ndarray:
     """Defocus premultiplied ``rgba`` (H, W, 4) with planar ``depth_m`` (H, W; inf = far) through ``bank``.
     ``share`` is each pixel's highlight share and ``split`` its split edge pixels; by default ``rgba``'s own
-    (an AOV stack gets the beauty's). ``holdout`` holds out what lies behind it (:mod:`rays_vfx.render.holdout`)."""
+    (an AOV stack gets the beauty's). ``holdout`` holds out what lies behind it (:mod:`rays_vfx.renderer.holdout`)."""
     cache = cache if cache is not None else SpectrumCache()
     share = (share if share is not None else highlight_share(rgba)) if settings.highlights else None
     opaque = rgba[..., 3].min() >= 1 - EPS
@@ -337,14 +337,14 @@ def blur_interval(
 ) -> Callable[[], Blurred]:
     """Fill, split and blur one depth interval's layer (H, W, 4): ``near_share`` is the coverage going to the
     near plane (t·A), ``known`` the share of each pixel known for this interval (None: no fill), ``share`` each
-    pixel's highlight share (:mod:`rays_vfx.render.highlights`; None: none). Wide kernels run at reduced
+    pixel's highlight share (:mod:`rays_vfx.renderer.highlights`; None: none). Wide kernels run at reduced
     resolution. Highlights of wide kernels go to ``defer`` (it returns whether it takes them) to be traced apart.
     Thin holes in sharp layers get the layer's repeating texture while the frame's ``texture`` budget lasts
     (None: they are only bridged), filled with the rest or, if ``holes_now``, now (for a caller that reads the
     layer as filled before its blur runs). What draws on those budgets is done now (in interval order); returns
     the rest, to run on any thread: it gives the blurred layer at the layer's resolution and, if ``moments`` and
-    the kernels are wider than :data:`~rays_vfx.render.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
-    (:mod:`rays_vfx.render.visibility`; else None)."""
+    the kernels are wider than :data:`~rays_vfx.renderer.visibility.MOMENT_MIN_RADIUS_PX`, its aperture moments
+    (:mod:`rays_vfx.renderer.visibility`; else None)."""
     bank, lo, hi, settings = interval.bank, interval.lo, interval.hi, interval.settings
     radius = max(bank.radius_px(lo), bank.radius_px(hi))
     # both kernels run at one resolution, so the smaller one decides how far it may drop

@@ -9,9 +9,9 @@ from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
 from rays_vfx.io.deep import DeepFrame
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.render.composite import defocus
-from rays_vfx.render.deep import defocus_deep
-from rays_vfx.render.holdout import holdout_from_samples, transmittance
+from rays_vfx.renderer.composite import defocus
+from rays_vfx.renderer.deep import defocus_deep
+from rays_vfx.renderer.holdout import holdout_from_samples, transmittance
 
 H, W = 96, 128
 LENS = ThinLens(50.0, 1.4, 2.0, 36.0)

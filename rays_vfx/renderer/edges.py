@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rays_vfx.compiled import _jit_serial
-from rays_vfx.render.opencv import cv2
-from rays_vfx.render.planes import inverse_depth
+from rays_vfx.renderer.opencv import cv2
+from rays_vfx.renderer.planes import inverse_depth
 
 #: Coverages outside this range are left whole (the pixel is one surface, up to noise).
 MIN_COVERAGE, MAX_COVERAGE = 0.05, 0.95
@@ -55,7 +55,7 @@ class EdgeSplit:
     def with_far_highlights(self, share: np.ndarray) -> np.ndarray:
         """The highlight ``share`` (H, W) with the edge pixels whose far side holds a highlight taken too: their
         far fragment has that side's colour (a light beside a silhouette), which must not be filled or blurred
-        softer (:mod:`rays_vfx.render.highlights`)."""
+        softer (:mod:`rays_vfx.renderer.highlights`)."""
         far_side = (_neighbours(share[..., None], self.pixels)[..., 0] * self.far).max(axis=1)
         out = share.copy()
         out.reshape(-1)[self.pixels] = np.maximum(share.reshape(-1)[self.pixels], far_side)

@@ -1,6 +1,6 @@
 import numpy as np
 
-from rays_vfx.render.planes import assign_intervals, interval_count, inverse_depth, visible_range_diopters
+from rays_vfx.renderer.planes import assign_intervals, interval_count, inverse_depth, visible_range_diopters
 
 PLANES = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
 

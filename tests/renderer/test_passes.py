@@ -11,8 +11,8 @@ import pytest
 from scipy import ndimage
 
 from rays_vfx import compiled
-from rays_vfx.render import convolve, fill, layers
-from rays_vfx.render import planes as plane_passes
+from rays_vfx.renderer import convolve, fill, layers
+from rays_vfx.renderer import planes as plane_passes
 
 RNG = np.random.default_rng(7)
 
@@ -197,11 +197,11 @@ from rays_vfx import compiled
 from rays_vfx.io.deep import DeepFrame
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.executors import FRAME_CALL_ORDER
-from rays_vfx.render.composite import defocus
-from rays_vfx.render.deep import defocus_deep
-from rays_vfx.render.holdout import holdout_from_samples
+from rays_vfx.renderer.composite import defocus
+from rays_vfx.renderer.deep import defocus_deep
+from rays_vfx.renderer.holdout import holdout_from_samples
 from rays_vfx.synthetic import card_scene
-from tests.render.test_composite import bank_for
+from tests.renderer.test_composite import bank_for
 
 from rays_vfx import precompile
 
@@ -249,7 +249,7 @@ def test_a_compiling_process_started_early_is_the_one_compiling_ahead_adopts_and
     """The command line starts compiling at its first moment on a cache without the marker; the sequence's
     compiling_ahead then runs that process (no second one) and stops it when the sequence ends."""
     from rays_vfx import precompile
-    from rays_vfx.render.composite import FRAME_CALL_ORDER
+    from rays_vfx.renderer.composite import FRAME_CALL_ORDER
 
     monkeypatch.setenv("RAYS_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(compiled, "_CACHED", set())

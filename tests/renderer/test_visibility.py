@@ -1,4 +1,4 @@
-"""First-order visibility across the aperture (rays_vfx.render.visibility) against a brute-force ray tracer: every
+"""First-order visibility across the aperture (rays_vfx.renderer.visibility) against a brute-force ray tracer: every
 ray from a pixel through a point of the thin lens's aperture meets the (fully recorded) layers front to back."""
 
 from pathlib import Path
@@ -6,13 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import rays_vfx.render.visibility as visibility
+import rays_vfx.renderer.visibility as visibility
 from rays_vfx.dpsf.thin_lens import aperture_kernel
 from rays_vfx.io.deep import DeepFrame
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.render.composite import RenderSettings
-from rays_vfx.render.deep import defocus_deep
-from tests.render.test_composite import bank_for
+from rays_vfx.renderer.composite import RenderSettings
+from rays_vfx.renderer.deep import defocus_deep
+from tests.renderer.test_composite import bank_for
 
 HEIGHT, WIDTH = 64, 96
 LENS = ThinLens(85.0, 1.4, 2.5, 36.0 * WIDTH / 480)

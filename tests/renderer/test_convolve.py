@@ -4,7 +4,7 @@ from scipy import ndimage
 
 from rays_vfx.dpsf.thin_lens import aperture_kernel
 from rays_vfx.fft import next_smooth_size
-from rays_vfx.render.convolve import SpectrumCache, convolve_direct, convolve_fft, pad_edges
+from rays_vfx.renderer.convolve import SpectrumCache, convolve_direct, convolve_fft, pad_edges
 
 ALL_EDGES = (True, True, True, True)
 
@@ -62,7 +62,7 @@ def test_smooth_sizes_and_spectrum_cache():
 
 @pytest.mark.parametrize("factor", [2, 4, 8])
 def test_reduced_kernel_is_the_kernel_at_coarser_pixels(factor):
-    from rays_vfx.render.convolve import reduced_kernel
+    from rays_vfx.renderer.convolve import reduced_kernel
 
     kernel = aperture_kernel(48.0, blades=5, rotation_deg=10)
     reduced = reduced_kernel(kernel, factor)

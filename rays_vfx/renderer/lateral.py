@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rays_vfx.render.opencv import cv2
+from rays_vfx.renderer.opencv import cv2
 
 
 def scale_channels(image: np.ndarray, scales: Sequence[float], centre_px: tuple[float, float]) -> np.ndarray:

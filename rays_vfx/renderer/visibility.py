@@ -12,7 +12,7 @@ is the blurred layer; each layer also gets its first moments μ = E[u′·f(u)] 
 by D − D_f (turned by 180° behind focus), so the kernel's point x is reached through aperture point
 u′ = sign(D − D_f)·C^(−1/2)·x, C = Σ K·x·xᵀ: the same u′ for every plane. Compositing keeps the result's mean and
 moments, with E[f·g] ≈ f̄·ḡ + μ_f·μ_g and μ_(f·g) ≈ f̄·μ_g + ḡ·μ_f. That is exact for two layers where either
-varies linearly across the aperture (a blurred edge over a gradient; tests/render/test_visibility.py checks it
+varies linearly across the aperture (a blurred edge over a gradient; tests/renderer/test_visibility.py checks it
 against a ray tracer to 6e-4) and reduces to "over" where the moments vanish (a layer in focus, or one the same
 for every ray). For an eye's or an aberrated lens's kernels, which are not a scaled aperture, it is an
 approximation of the same order.
@@ -35,7 +35,7 @@ import numpy as np
 
 from rays_vfx.compiled import _ONE, _ZERO, _jit_serial, by_rows
 from rays_vfx.dpsf.bank import DpsfBank
-from rays_vfx.render.convolve import (
+from rays_vfx.renderer.convolve import (
     DIRECT_MAX_RADIUS_PX,
     Edges,
     SpectrumCache,
@@ -43,8 +43,8 @@ from rays_vfx.render.convolve import (
     reduced_kernel,
     rgba_kernel,
 )
-from rays_vfx.render.fill import enlarge, reduce_area
-from rays_vfx.render.highlights import Highlights, add_highlights, scatter_weighted
+from rays_vfx.renderer.fill import enlarge, reduce_area
+from rays_vfx.renderer.highlights import Highlights, add_highlights, scatter_weighted
 
 #: Layers blurred by kernels up to this radius get no moments (the direct filters' kernels): on the moment grid
 #: they are too coarse to help (down to 2 px they cost up to 1.3 dB on the truth suite).
@@ -226,7 +226,7 @@ def over_moments(
     means (``back`` the whole frame's, ``front`` the region's) with their moments on the moment grid (a layer
     without moments goes by plain "over" and :func:`attenuate_moments`). ``held`` (a holdout's transmittance
     over the region) scales what the front layer brings, and ``uncovered`` (H, W) ·= 1 − front.a, as
-    :func:`rays_vfx.render.holdout.over_held` does. Means are updated per pixel with their cell's moments,
+    :func:`rays_vfx.renderer.holdout.over_held` does. Means are updated per pixel with their cell's moments,
     moments per grid cell from the cell's mean coverage and colour."""
     rows, cols = region
     cells = grid_shape(*front.shape[:2])

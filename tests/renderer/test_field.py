@@ -12,8 +12,8 @@ from rays_vfx.dpsf.real_lens import real_lens_bank
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.optics.real_lens import RealLens
 from rays_vfx.pipeline.frame import PlaneOptions, frame_bank
-from rays_vfx.render.composite import RenderSettings, defocus
-from rays_vfx.render.field import FieldBank, defocus_across_field
+from rays_vfx.renderer.composite import RenderSettings, defocus
+from rays_vfx.renderer.field import FieldBank, defocus_across_field
 
 HEIGHT, WIDTH = 120, 180
 #: Stated bound: each point's blur within this L1 distance (half the summed absolute difference, 0 … 1) of the

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.render.composite import RenderSettings, defocus, frame_edge_split
-from rays_vfx.render.edges import split_edges
-from tests.render.test_composite import bank_for
+from rays_vfx.renderer.composite import RenderSettings, defocus, frame_edge_split
+from rays_vfx.renderer.edges import split_edges
+from tests.renderer.test_composite import bank_for
 
 H, W = 64, 96
 CARD, WALL = np.array([0.9, 0.5, 0.2, 1.0], np.float32), np.array([0.1, 0.3, 0.6, 1.0], np.float32)
@@ -85,7 +85,7 @@ def test_an_edge_pixel_beside_a_light_has_its_far_fragment_blurred_as_a_highligh
     """A card's anti-aliased edge over an HDR light: the mixed pixel's far fragment has the light's colour, so it
     is taken as highlight (kept out of the fill and the reduced path) although the mixed pixel itself is not
     bright enough to be one; pixels with no light on their far side keep their share."""
-    from rays_vfx.render.highlights import highlight_share
+    from rays_vfx.renderer.highlights import highlight_share
 
     rgba, depth = _edge_frame(0.9, 2.0)
     light = np.array([10.0, 9.0, 8.0, 1.0], np.float32)

@@ -12,7 +12,7 @@ import numpy as np
 import scipy.fft
 
 from rays_vfx.compiled import _ONE, _QUARTER, _ZERO, EPS, _jit_serial, by_rows, threads
-from rays_vfx.render.opencv import cv2
+from rays_vfx.renderer.opencv import cv2
 
 
 def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarray]:

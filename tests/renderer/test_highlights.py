@@ -4,11 +4,11 @@ the hidden-surface fill never spreads a highlight's radiance under nearer layers
 import numpy as np
 import pytest
 
-import rays_vfx.render.highlights as highlights
+import rays_vfx.renderer.highlights as highlights
 from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.render.composite import RenderSettings, defocus
+from rays_vfx.renderer.composite import RenderSettings, defocus
 
 W, H = 192, 160
 LENS = ThinLens(focal_length_mm=85.0, f_number=1.2, focus_distance_m=0.8, sensor_width_mm=36.0, blades=6)

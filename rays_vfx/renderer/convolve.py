@@ -16,7 +16,7 @@ import scipy.fft
 from rays_vfx.cache import ByteCache
 from rays_vfx.compiled import _ZERO, _jit_serial, by_rows, threads
 from rays_vfx.fft import next_smooth_size
-from rays_vfx.render.opencv import cv2
+from rays_vfx.renderer.opencv import cv2
 
 #: Kernels up to this radius are applied directly (cv2.filter2D), larger ones by FFT. Two-term windows measured
 #: here (2026-12-14), direct against FFT at r = 5: 259 against 667 ms at 1856×4096, 26 against 33 ms at 464×960,

@@ -6,7 +6,7 @@ The output is Σ_g w_g(x, y) · render_g(x, y), with w_g the bilinear ("tent") w
 which sum to one everywhere. render_g is the ordinary layered render with node g's bank, computed only in the
 window where w_g > 0 plus the blur's reach, so the cost is about four renders of the frame (each pixel lies in
 four nodes' windows) whatever G is. Where the kernels change slowly across a cell this is the per-pixel render
-to second order in the cell size; tests/render/test_field.py measures the error against exact per-pixel
+to second order in the cell size; tests/renderer/test_field.py measures the error against exact per-pixel
 kernels (a brute-force sum of individually rendered points).
 """
 
@@ -74,7 +74,7 @@ def defocus_across_field(
 ) -> np.ndarray:
     """Render premultiplied ``rgba`` (H, W, C) with field-dependent kernels; ``render(rgba, depth, bank, share)``
     is the field-constant renderer, called once per grid node on that node's window (with that window of the
-    per-pixel highlight ``share``, see :mod:`rays_vfx.render.highlights`)."""
+    per-pixel highlight ``share``, see :mod:`rays_vfx.renderer.highlights`)."""
     height, width = depth_m.shape
     # pixel centres in field coordinates (x right, y up), −1 … 1 over the frame
     fx = (np.arange(width) + 0.5) / width * 2 - 1

@@ -9,8 +9,8 @@ from scipy import ndimage
 from rays_vfx.dpsf.bank import uniform_planes
 from rays_vfx.dpsf.thin_lens import aperture_kernel, plane_step_diopters, thin_lens_bank
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.render.composite import RenderSettings, defocus
-from rays_vfx.render.fill import pull_push_fill
+from rays_vfx.renderer.composite import RenderSettings, defocus
+from rays_vfx.renderer.fill import pull_push_fill
 
 LENS = ThinLens(focal_length_mm=50.0, f_number=1.4, focus_distance_m=3.0, sensor_width_mm=36.0)
 W, H = 160, 120
@@ -66,7 +66,7 @@ def test_in_focus_content_is_unchanged():
     bank = bank_for(depth)
     out = defocus(rgba, depth, bank)
     # (+1: a wall pixel on the card's edge whose colour fits a mix of card and wall is split, and the card's
-    # share of it is blurred from there; see rays_vfx.render.edges)
+    # share of it is blurred from there; see rays_vfx.renderer.edges)
     radius = math.ceil(LENS.coc_diameter_px(1.0, W) / 2) + 2
     far = ndimage.distance_transform_edt(depth != 1.0) > radius
     assert np.allclose(out[far], rgba[far], atol=1e-6)
@@ -223,7 +223,7 @@ def test_intervals_blurred_side_by_side_give_the_frame_one_after_another_gives(m
     runs in interval order on the calling thread: any lookahead, and any run, gives the same frame to the bit."""
     import threading
 
-    from rays_vfx.render import composite, fill, visibility
+    from rays_vfx.renderer import composite, fill, visibility
     from rays_vfx.synthetic import card_scene
 
     rgba, depth = card_scene(320, 180, highlights=40)

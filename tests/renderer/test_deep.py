@@ -8,10 +8,10 @@ from rays_vfx.errors import InputError
 from rays_vfx.io.deep import read_deep, write_deep
 from rays_vfx.io.exr import read_parts
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.render.composite import RenderSettings, defocus
-from rays_vfx.render.deep import defocus_deep
+from rays_vfx.renderer.composite import RenderSettings, defocus
+from rays_vfx.renderer.deep import defocus_deep
 from rays_vfx.synthetic import card_scene
-from tests.render.test_composite import bank_for, scatter_reference
+from tests.renderer.test_composite import bank_for, scatter_reference
 
 LENS = ThinLens(50.0, 1.4, 3.0, 36.0)
 
@@ -145,7 +145,7 @@ def test_a_tilted_floor_across_interval_boundaries_hides_what_it_hides(monkeypat
     samples behind the floor to leak; with the rule switched off the seams come back."""
     from pathlib import Path
 
-    import rays_vfx.render.deep as deep_render
+    import rays_vfx.renderer.deep as deep_render
     from rays_vfx.io.deep import DeepFrame
 
     height, width = 128, 128
@@ -179,7 +179,7 @@ def test_nothing_recorded_behind_a_blurred_bar_is_nothing_there(monkeypatch):
     past its silhouette behind the bar, and it shows through the bar's blurred edge as a halo."""
     from pathlib import Path
 
-    import rays_vfx.render.deep as deep_render
+    import rays_vfx.renderer.deep as deep_render
     from rays_vfx.io.deep import DeepFrame
 
     height, width = 96, 128

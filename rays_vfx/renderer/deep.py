@@ -20,7 +20,7 @@ import numpy as np
 from rays_vfx.compiled import _jit_serial, by_rows, side_by_side
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.io.deep import DeepFrame
-from rays_vfx.render.composite import (
+from rays_vfx.renderer.composite import (
     INTERVALS_AHEAD,
     Blurred,
     IntervalBlur,
@@ -32,13 +32,13 @@ from rays_vfx.render.composite import (
     interval_planes,
     window,
 )
-from rays_vfx.render.convolve import SpectrumCache
-from rays_vfx.render.fill import TextureBudget
-from rays_vfx.render.highlights import highlight_share
-from rays_vfx.render.holdout import Holdout, interval_depth_m, normalise_held, transmittance
-from rays_vfx.render.layers import normalise_coverage
-from rays_vfx.render.planes import assign_intervals, interval_count
-from rays_vfx.render.visibility import HighlightRays, Occluders, attenuate_moments, frame_moments, under_moments
+from rays_vfx.renderer.convolve import SpectrumCache
+from rays_vfx.renderer.fill import TextureBudget
+from rays_vfx.renderer.highlights import highlight_share
+from rays_vfx.renderer.holdout import Holdout, interval_depth_m, normalise_held, transmittance
+from rays_vfx.renderer.layers import normalise_coverage
+from rays_vfx.renderer.planes import assign_intervals, interval_count
+from rays_vfx.renderer.visibility import HighlightRays, Occluders, attenuate_moments, frame_moments, under_moments
 
 #: A pixel's samples right behind a surface at most this many intervals nearer are taken as hidden by it (that
 #: surface goes on into their interval beside the pixel); 0: every recorded sample is shown as it is. One interval
@@ -113,7 +113,7 @@ Gathered = tuple[tuple[slice, slice], np.ndarray, np.ndarray, np.ndarray, np.nda
 
 def _window(pixel: np.ndarray, height: int, width: int, margin: int) -> tuple[slice, slice]:
     """Window of the (row-major) ``pixel`` indices: their bounding box grown by ``margin`` (see
-    :func:`rays_vfx.render.composite.window`)."""
+    :func:`rays_vfx.renderer.composite.window`)."""
     top, bottom, left, right = _box(pixel, width)
     return window((slice(top, bottom + 1), slice(left, right + 1)), margin, height, width)
 
@@ -135,7 +135,7 @@ def defocus_deep(
     holdout: Holdout | None = None,
 ) -> np.ndarray:
     """Defocus a deep frame through ``bank``: premultiplied RGBA (H, W, 4); ``holdout`` holds out what lies
-    behind it (:mod:`rays_vfx.render.holdout`)."""
+    behind it (:mod:`rays_vfx.renderer.holdout`)."""
     cache = cache if cache is not None else SpectrumCache()
     height, width = deep.height, deep.width
     pixel, rgba, depth = slice_volumes(deep, bank.step_diopters)
