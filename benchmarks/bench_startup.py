@@ -4,8 +4,8 @@ of a sequence, `oiiotool --info` and a warm cache, all measured in the same run.
     .venv/bin/python benchmarks/bench_startup.py [--repeats 3]
 
 * one-frame task: ``rays-vfx render still.exr -o out.exr`` as a fresh process (warm compile and bank caches);
-* marginal frame: (a 7-frame sequence of the same still − a 1-frame one) / 6, each a fresh process, so start-up
-  cancels; every frame renders (the output changes name, nothing is up to date);
+* marginal frame: (a 7-frame plate, each frame its own pixels, − its first frame alone) / 6, each a fresh
+  process, so start-up cancels;
 * ``info`` against ``oiiotool --info`` on the same file;
 * a cold first render (empty ``$RAYS_CACHE_DIR``: nothing compiled, no bank on disk) against a warm one.
 
@@ -47,14 +47,16 @@ def _seconds(command: list[str], env: dict[str, str], repeats: int, before=None)
 
 
 def _case(folder: Path, width: int, height: int, env: dict[str, str], repeats: int) -> None:
-    rgba, depth = card_scene(width, height)
-    still = folder / f"still_{width}.exr"
-    write_rgba_z(still, rgba, depth.astype(np.float32), {})
+    for frame in range(1, 8):  # a plate: each frame its own pixels (a still's frames would share one render)
+        rgba, depth = card_scene(width, height, seed=frame)
+        write_rgba_z(folder / f"plate_{width}.{frame:04d}.exr", rgba, depth.astype(np.float32), {})
+    still = folder / f"plate_{width}.0001.exr"
+    plate = [*RAYS, "render", str(folder / f"plate_{width}.####.exr"), *LENS, "-q", "--overwrite"]
     render = [*RAYS, "render", str(still), *LENS, "-q", "--overwrite"]
     subprocess.run([*render, "-o", str(folder / "warm.exr")], env=env, check=True)  # caches warm
     one = _seconds([*render, "-o", str(folder / "one.exr")], env, repeats)
-    first = _seconds([*render, "-o", str(folder / "seq1.####.exr"), "--frames", "1"], env, repeats)
-    seven = _seconds([*render, "-o", str(folder / "seq7.####.exr"), "--frames", "1-7"], env, repeats)
+    first = _seconds([*plate, "-o", str(folder / "seq1.####.exr"), "--frames", "1"], env, repeats)
+    seven = _seconds([*plate, "-o", str(folder / "seq7.####.exr"), "--frames", "1-7"], env, repeats)
     marginal = (seven - first) / 6
     print(f"{width}x{height}: one-frame task {one:.2f} s; marginal frame {marginal:.2f} s; task − marginal "
           f"{one - marginal:.2f} s; task / marginal {one / marginal:.2f}×")  # fmt: skip

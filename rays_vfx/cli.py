@@ -40,6 +40,8 @@ environment:
   OCIO                      OpenColorIO config when --ocio is not given
   RAYS_MEMORY_BUDGET_MB     memory a job may plan to use, MiB (default 8192)
   RAYS_MAX_DEEP_SAMPLES     most samples in one deep frame (default 60000000)
+  RAYS_BANK_CACHE_MB        DPSF banks kept on disk for later tasks (default 1024; 0: none)
+  RAYS_CACHE_DIR            cache folder for compiled passes and banks (default ~/.cache/rays_vfx)
   RAYS_USD_ALLOWED_ROOTS    extra folders USD layers may come from (os.pathsep-separated)
   RAYS_NODE_MANIFESTS       JSON node manifests (os.pathsep-separated)
   RAYS_DEBUG                set to 1 for tracebacks of internal errors

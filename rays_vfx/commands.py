@@ -10,17 +10,13 @@ import importlib
 import logging
 import math
 import sys
+import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from rays_vfx import params
 from rays_vfx.errors import InputError
-from rays_vfx.io.sequence import frame_path, parse_frames
-from rays_vfx.optics.eye import Eye
-from rays_vfx.optics.lens import ThinLens
 
 LOG = logging.getLogger("rays_vfx")
 
@@ -45,9 +41,15 @@ _PRELOAD = {
 }
 
 
+#: Seconds the command's modules took to import (:func:`preload`), for the debug log's breakdown.
+_IMPORTED_S: list[float] = []
+
+
 def preload(command: str) -> None:
+    start = time.perf_counter()
     for module in _PRELOAD.get(command, ()):
         importlib.import_module(module)
+    _IMPORTED_S.append(time.perf_counter() - start)
 
 
 def _progress(items: Iterable[Any], total: int) -> Iterator[Any]:
@@ -63,13 +65,9 @@ def _progress(items: Iterable[Any], total: int) -> Iterator[Any]:
         yield from tqdm(items, total=total, unit="frame", leave=False, file=sys.stderr)
 
 
-def _channels(args: argparse.Namespace):
-    from rays_vfx.pipeline.frame import ChannelOptions
-
-    return ChannelOptions(args.rgba_layer, args.depth_channel, args.rgba_part, args.depth_part)
-
-
 def _info(args: argparse.Namespace) -> None:
+    import numpy as np
+
     from rays_vfx.io.color import describe_input_colorspace
     from rays_vfx.io.exr import is_deep, read_parts
     from rays_vfx.io.flat import aov_channels, read_views
@@ -90,7 +88,7 @@ def _info(args: argparse.Namespace) -> None:
         if deep.z.size:
             LOG.info(f"depth range: {deep.z.min():.6g} .. {deep.zback.max():.6g}")
         return
-    parts = read_parts(args.file)
+    parts = read_parts(args.file, pixels=False)
     for part in parts:
         spec = part.spec
         window = ""
@@ -99,10 +97,9 @@ def _info(args: argparse.Namespace) -> None:
                       f"{spec.full_width}x{spec.full_height}+{spec.full_x}+{spec.full_y})")  # fmt: skip
         LOG.info(f"part {part.index} '{part.name}': {spec.width}x{spec.height}{window}, channels: "
                  f"{', '.join(part.channel_names)}")  # fmt: skip
-    channels = _channels(args)
-    frames = read_views(args.file, views=parse_views(args.views), rgba_layer=channels.rgba_layer,
-                        depth_channel=channels.depth_channel, rgba_part=channels.rgba_part,
-                        depth_part=channels.depth_part)  # fmt: skip
+    frames = read_views(args.file, views=parse_views(args.views), rgba_layer=args.rgba_layer,
+                        depth_channel=args.depth_channel, rgba_part=args.rgba_part,
+                        depth_part=args.depth_part)  # fmt: skip
     if len(frames) > 1 or next(iter(frames)):
         LOG.info(f"views: {', '.join(frames)} (default {next(iter(frames))}); each rendered with its own depth")
     for view, frame in frames.items():
@@ -148,6 +145,8 @@ def optics_node(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
         return "Eye", given | {"eye": args.eye, "focus_distance_m": args.focus_distance_m}
     if args.focal_length_mm is None or args.f_number is None:
         raise InputError("render needs a lens (--focal-length-mm and --fstop) or an eye (--eye)")
+    from rays_vfx.optics.lens import ThinLens
+
     ThinLens(**_with_defaults(_given(args, params.LENS), params.LENS))  # every lens check before any file is read
     return "Camera", _with_defaults(_given(args, params.LENS), params.LENS) | _given(args, params.REAL_LENS)
 
@@ -196,6 +195,8 @@ def render_graph_of(args: argparse.Namespace):
         display={"display": args.display, "view": args.view}, holdout=args.holdout,
     )  # fmt: skip
     graph.frames = frame_text
+    from rays_vfx.io.sequence import parse_frames
+
     return graph, parse_frames(frame_text)
 
 
@@ -206,10 +207,13 @@ def _render(args: argparse.Namespace) -> None:
 @dataclasses.dataclass
 class RenderReport:
     """What a render job did: every frame's output file and status ("rendered", "passed through": no depth of
-    field, "up to date": resumed), and how many DPSF banks it built (the others came from the cache)."""
+    field, "up to date": resumed), and how many DPSF banks it built or read back from the disk cache (the others
+    came from memory)."""
 
     frames: dict[int, tuple[Path, str]] = dataclasses.field(default_factory=dict)
     banks_built: int = 0
+    #: Banks read back from the disk cache (:mod:`rays_vfx.dpsf.cache`), built by an earlier job.
+    banks_read: int = 0
 
     @property
     def written(self) -> list[Path]:
@@ -245,27 +249,48 @@ def execute(
     from rays_vfx.cli import check_stopped
     from rays_vfx.pipeline.executors import writers
     from rays_vfx.pipeline.frame import shared_banks
+    from rays_vfx.pipeline.stopwatch import Stopwatch, timing
 
-    builds = shared_banks().builds
+    banks = shared_banks()
+    builds, reads = banks.builds, banks.disk.reads if banks.disk else 0
     names = writers(graph)
     report = RenderReport()
-    for frame, status, timing in _frames_run(graph, frames, overwrite, scheduler, workers, progress):
-        check_stopped()
-        target = graph.nodes[names[0]].writes(frame)[0] if names else Path(f"frame {frame}")
-        report.frames[frame] = (target, status)
-        if progress is not None:
-            progress(len(report.frames), len(frames), frame, status)
-        if timing is None:
-            reason = "fStop = 0, no depth of field: passed through" if status == "passed through" else status
-            LOG.info(f"{target}: {reason}")
-            continue
-        seconds = ", ".join(f"{k} {v:.2f}s" for k, v in timing.seconds.items())
-        LOG.info(f"{target}: {timing.planes} planes, {timing.step_diopters:.4f} D apart, "
-                 f"largest kernel {timing.largest_kernel_px:.0f} px ({seconds})")  # fmt: skip
-    report.banks_built = shared_banks().builds - builds
-    if report.banks_built:
-        LOG.info(f"{len(frames)} frame(s), {report.banks_built} DPSF bank(s) built")
+    stopwatch = Stopwatch()
+    with timing(stopwatch):
+        for frame, status, frame_report in _frames_run(graph, frames, overwrite, scheduler, workers, progress):
+            check_stopped()
+            _frame_done(report, graph.nodes[names[0]].writes(frame)[0] if names else Path(f"frame {frame}"), frame,
+                        status, frame_report, len(frames), progress)  # fmt: skip
+    report.banks_built = banks.builds - builds
+    report.banks_read = (banks.disk.reads if banks.disk else 0) - reads
+    if report.banks_built or report.banks_read:
+        read = f", {report.banks_read} read back from the bank cache" if report.banks_read else ""
+        LOG.info(f"{len(frames)} frame(s), {report.banks_built} DPSF bank(s) built{read}")
+    LOG.debug(f"where the time went: {_breakdown(stopwatch)}")
     return report
+
+
+def _breakdown(stopwatch) -> str:
+    """Imports, the compiled passes (loaded from the cache or compiled), then each stage's seconds."""
+    compiled = sys.modules.get("rays_vfx.compiled")
+    passes = f"compiled passes {compiled.COMPILER_TIME.seconds:.2f} s, " if compiled is not None else ""
+    imports = f"imports {sum(_IMPORTED_S):.2f} s, " if _IMPORTED_S else ""
+    return f"{imports}{passes}{stopwatch.line()}"
+
+
+def _frame_done(report: RenderReport, target: Path, frame: int, status: str, timing: Any, total: int,
+                progress: Progress | None) -> None:  # fmt: skip
+    """Record and log a finished frame."""
+    report.frames[frame] = (target, status)
+    if progress is not None:
+        progress(len(report.frames), total, frame, status)
+    if timing is None:
+        reason = "fStop = 0, no depth of field: passed through" if status == "passed through" else status
+        LOG.info(f"{target}: {reason}")
+        return
+    seconds = ", ".join(f"{k} {v:.2f}s" for k, v in timing.seconds.items())
+    LOG.info(f"{target}: {timing.planes} planes, {timing.step_diopters:.4f} D apart, "
+             f"largest kernel {timing.largest_kernel_px:.0f} px ({seconds})")  # fmt: skip
 
 
 def _frames_run(graph, frames, overwrite, scheduler, workers, progress) -> Iterator[tuple[int, str, Any]]:
@@ -313,6 +338,8 @@ def _run(args: argparse.Namespace) -> None:
     from rays_vfx.pipeline.graph import load_graph
 
     graph = load_graph(args.graph)
+    from rays_vfx.io.sequence import parse_frames
+
     frames = parse_frames(args.frames or graph.frames or "1")
     execute(graph, frames, overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers)
 
@@ -320,6 +347,7 @@ def _run(args: argparse.Namespace) -> None:
 def _contact_sheet(args: argparse.Namespace) -> None:
     from rays_vfx.io.flat import read_flat
     from rays_vfx.io.paths import refuse_overwriting_inputs
+    from rays_vfx.io.sequence import frame_path, parse_frames
     from rays_vfx.reports import frames_contact_sheet
 
     frames = parse_frames(args.frames)
@@ -338,7 +366,7 @@ def _floats(text: str, flag: str, declared: params.Param) -> list[float]:
 
 def _compare(args: argparse.Namespace) -> None:
     from rays_vfx.io.wavefront_files import load_wavefront
-    from rays_vfx.optics.eye import pixel_pitch_rad
+    from rays_vfx.optics.eye import Eye, pixel_pitch_rad
     from rays_vfx.reports import ray_versus_wave
 
     wavefront, _ = load_wavefront(args.eye)

@@ -21,6 +21,7 @@ import importlib
 import os
 import subprocess
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -69,6 +70,29 @@ class _StopAfterCompiling(event.Listener):
 
 
 event.register("numba:compiler_lock", _StopAfterCompiling())
+
+
+class _CompilerTime(event.Listener):
+    """Seconds spent inside numba's compiler (compiling, or loading a pass from the cache), every thread's."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._local = threading.local()
+
+    def on_start(self, _event: event.Event) -> None:
+        depth = getattr(self._local, "depth", 0)
+        if depth == 0:
+            self._local.start = time.perf_counter()
+        self._local.depth = depth + 1
+
+    def on_end(self, _event: event.Event) -> None:
+        self._local.depth -= 1
+        if self._local.depth == 0:
+            self.seconds += time.perf_counter() - self._local.start
+
+
+COMPILER_TIME = _CompilerTime()
+event.register("numba:compiler_lock", COMPILER_TIME)
 
 
 class _UserCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):

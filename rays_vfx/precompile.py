@@ -25,15 +25,18 @@ _SOURCES = ("compiled.py", "renderer")
 _EARLY: list[subprocess.Popen] = []
 
 
-def cache_folder() -> Path:
-    """Where compiled passes are kept: ``$RAYS_CACHE_DIR``, else the user's cache folder
-    (``$XDG_CACHE_HOME/rays_vfx`` or ``~/.cache/rays_vfx``), never inside the installed package (which
-    ``pip uninstall`` would leave cluttered)."""
+def user_cache_folder() -> Path:
+    """rays_vfx's folder in the user's cache: ``$RAYS_CACHE_DIR``, else ``$XDG_CACHE_HOME/rays_vfx`` or
+    ``~/.cache/rays_vfx``; never inside the installed package (which ``pip uninstall`` would leave cluttered)."""
     explicit = os.environ.get("RAYS_CACHE_DIR")
     if explicit:
-        return Path(explicit) / "numba"
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "rays_vfx" / "numba"
+        return Path(explicit)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "rays_vfx"
+
+
+def cache_folder() -> Path:
+    """Where compiled passes are kept (in :func:`user_cache_folder`)."""
+    return user_cache_folder() / "numba"
 
 
 def frame_passes_marker() -> Path:

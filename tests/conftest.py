@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
@@ -12,6 +13,10 @@ import pytest
 from rays_vfx.io.exr import write_parts
 
 PartSpec = Mapping[str, np.ndarray]
+
+# Tests count the banks they build: none is read back from an earlier run's disk cache (tests/dpsf/
+# test_bank_disk_cache.py turns it on in folders of its own).
+os.environ["RAYS_BANK_CACHE_MB"] = "0"
 
 
 def exr_spec(name: str | None, channels: PartSpec) -> oiio.ImageSpec:

@@ -19,7 +19,6 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
-import scipy.fft
 
 from rays_vfx.dpsf.bank import check_kernel_diameter
 from rays_vfx.dpsf.ray import pupil_samples
@@ -71,6 +70,8 @@ _GRID_BYTES_PER_SAMPLE = 32
 
 def monochromatic_psf(eye: Eye, plane: float, pitch_rad: float, wavelength_nm: float, half: int) -> np.ndarray:
     """Unit-energy wave PSF (2h+1)² at the pixel pitch, image orientation (rows downward)."""
+    import scipy.fft  # (imported when a frame first needs an FFT: 0.17 s)
+
     oversampling, side_mm, n = pupil_grid_size(eye.pupil_diameter_mm, pitch_rad, wavelength_nm, half)
     pupil, phase = _pupil_phase(eye, plane, wavelength_nm, side_mm, n)
     field = scipy.fft.fft2(pupil * np.exp(1j * phase).astype(np.complex64), workers=FFT_WORKERS)

@@ -8,6 +8,8 @@ Environment:
   frame holds about :data:`WORKING_SET_FACTOR` times its decoded float32 size (layers, pyramids, FFT buffers;
   measured at 4K: 1.8 GiB for a 141 MiB RGBA frame). OpenImageIO refuses headers declaring more than half of it.
 * ``RAYS_MAX_DEEP_SAMPLES`` (default 60 000 000): most samples one deep frame may hold (about 40 bytes each).
+* ``RAYS_BANK_CACHE_MB`` (default 1024): DPSF banks kept on disk for the next task (0: none; see
+  :mod:`rays_vfx.dpsf.cache`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from rays_vfx.memory import retain_freed_memory
 WORKING_SET_FACTOR = 14
 _BUDGET = ("RAYS_MEMORY_BUDGET_MB", 8192, 256, 1 << 24)
 _DEEP = ("RAYS_MAX_DEEP_SAMPLES", 60_000_000, 1, 1 << 40)
+_BANKS = ("RAYS_BANK_CACHE_MB", 1024, 0, 1 << 24)
 
 
 def _whole_number(variable: str, default: int, low: int, high: int) -> int:
@@ -45,10 +48,16 @@ def max_deep_samples() -> int:
     return _whole_number(*_DEEP)
 
 
+def bank_cache_mb() -> int:
+    """$RAYS_BANK_CACHE_MB, checked: the DPSF banks kept on disk (0: none)."""
+    return _whole_number(*_BANKS)
+
+
 def check_environment() -> None:
     """Read every environment variable rays_vfx uses, so a bad one fails before any work."""
     memory_budget_mb()
     max_deep_samples()
+    bank_cache_mb()
 
 
 def apply_process_limits() -> None:

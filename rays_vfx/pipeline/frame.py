@@ -15,7 +15,7 @@ import numpy as np
 
 from rays_vfx import __version__, cache
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
-from rays_vfx.dpsf.cache import BankCache
+from rays_vfx.dpsf.cache import BankCache, DiskBanks
 from rays_vfx.dpsf.sources import source_for
 from rays_vfx.errors import InputError, NumericalError
 from rays_vfx.io.deep import DeepFrame, pad_pixels
@@ -164,9 +164,10 @@ _SHARED: dict[str, Any] = {}
 
 
 def shared_banks() -> BankCache:
-    """The process's DPSF-bank cache (its share of $RAYS_CACHE_MB), shared by every graph run."""
+    """The process's DPSF-bank cache (its share of $RAYS_CACHE_MB, and the disk's, $RAYS_BANK_CACHE_MB),
+    shared by every graph run."""
     if "banks" not in _SHARED:
-        _SHARED["banks"] = BankCache(cache.share_bytes("banks"))
+        _SHARED["banks"] = BankCache(cache.share_bytes("banks"), DiskBanks.from_environment())
     return _SHARED["banks"]
 
 

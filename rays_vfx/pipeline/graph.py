@@ -32,6 +32,7 @@ from rays_vfx.errors import InputError
 from rays_vfx.io.documents import read_json
 from rays_vfx.io.paths import refuse_overwriting_inputs, write_text_atomically
 from rays_vfx.pipeline.node import Node, discover_nodes
+from rays_vfx.pipeline.stopwatch import timed
 
 SCHEMA = "rays_vfx.Graph.2"
 #: Most nodes in one graph.
@@ -110,9 +111,10 @@ class Graph:
             key = hashes[name]
             wiring = self.wiring.get(name, {})
             inputs = {plug: results[up] for plug, up in wiring.items()} | {"__hash__": key}
+            stage = self.types.get(name, name)
 
-            def compute(node=self.nodes[name], inputs=inputs) -> Any:
-                return node.compute(inputs, frame)
+            def compute(node=self.nodes[name], inputs=inputs, stage=stage) -> Any:
+                return timed(stage, lambda: node.compute(inputs, frame))()
 
             results[name] = cache.get(key, compute) if name in keep and cache is not None else compute()
         return results

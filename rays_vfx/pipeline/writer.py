@@ -15,6 +15,8 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from types import TracebackType
 
+from rays_vfx.pipeline.stopwatch import timed
+
 #: A function that performs a frame's write: now (:func:`run_now`) or later (:meth:`BackgroundWriter.submit`).
 Deliver = Callable[[Callable[[], object]], None]
 
@@ -30,7 +32,7 @@ _DELIVER: contextvars.ContextVar[Deliver] = contextvars.ContextVar("rays_vfx_del
 def deliver(write: Callable[[], object]) -> None:
     """Perform a Write node's ``write`` the way the running executor chose (now, unless inside
     :func:`delivering`)."""
-    _DELIVER.get()(write)
+    _DELIVER.get()(timed("writing", write))
 
 
 @contextlib.contextmanager

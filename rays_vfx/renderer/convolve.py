@@ -11,7 +11,6 @@ import math
 from collections.abc import Hashable, Sequence
 
 import numpy as np
-import scipy.fft
 
 from rays_vfx.cache import ByteCache
 from rays_vfx.compiled import _ZERO, _jit_serial, by_rows, threads
@@ -36,6 +35,8 @@ class SpectrumCache(ByteCache):
 
 def kernel_spectrum(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """rfft2 of ``kernel`` ((k, k), or (C, k, k) per channel) centred on the origin (wrapped) of ``shape``."""
+    import scipy.fft  # (imported when a frame first needs an FFT: 0.17 s)
+
     size = kernel.shape[-1]
     half = size // 2
     placed = np.zeros((*kernel.shape[:-2], *shape), dtype=np.float32)
@@ -104,6 +105,8 @@ def convolve_fft_sets(
 ) -> list[np.ndarray]:
     """:func:`convolve_fft` of the same ``layers`` with each set of kernels (one per layer): the layers'
     forward transforms are shared, each set has its inverse."""
+    import scipy.fft  # (imported when a frame first needs an FFT: 0.17 s)
+
     radius = max(k.shape[-1] // 2 for kernels in kernel_sets for k in kernels)
     height, width, channels = layers[0].shape
     shape = pad_to or (next_smooth_size(height + 2 * radius), next_smooth_size(width + 2 * radius))

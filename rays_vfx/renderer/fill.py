@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.fft
 
 from rays_vfx.compiled import _ONE, _QUARTER, _ZERO, EPS, _jit_serial, by_rows, threads
 from rays_vfx.renderer.opencv import cv2
@@ -450,6 +449,8 @@ class SelfDifference:
 def self_difference(value: np.ndarray, mask: np.ndarray, reach: int) -> SelfDifference:
     """:class:`SelfDifference` of ``value`` weighted by ``mask``, for every shift at once from FFT correlations:
     Σ m·m′(v − v′)² = C(mv², m) + C(m, mv²) − 2 C(mv, mv), where C(f, g)(s) = Σ f(x) g(x + s)."""
+    import scipy.fft  # (imported when a frame first needs an FFT: 0.17 s)
+
     height, width = value.shape
     shape = (scipy.fft.next_fast_len(height + reach), scipy.fft.next_fast_len(width + reach, real=True))
     spectra = [scipy.fft.rfft2(a, s=shape, workers=threads()) for a in (mask, mask * value, mask * value * value)]

@@ -1,0 +1,67 @@
+"""A command imports only what it uses: a farm task's start-up is paid by every task (benchmarks/bench_startup.py
+measures it); here, which libraries each command loads, in a fresh interpreter."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from rays_vfx.io.exr import write_rgba_z
+from rays_vfx.synthetic import card_scene
+
+#: Libraries that cost a tenth of a second or more to import, and what uses them.
+HEAVY = ("numpy", "numba", "scipy", "cv2", "OpenImageIO", "PyOpenColorIO", "pxr", "dask", "distributed",
+         "matplotlib", "tqdm")  # fmt: skip
+LENS = ["--focal-length-mm", "50", "--fstop", "2", "--focus-distance-m", "3", "--sensor-width-mm", "36"]
+
+
+def _imported(*argv: str) -> set[str]:
+    code = (f"import sys, json; from rays_vfx.cli import main; code = main({list(argv)!r}); "
+            f"print(json.dumps([code, [m for m in {HEAVY!r} if m in sys.modules]]))")  # fmt: skip
+    env = os.environ | {"RAYS_COMPILE_AHEAD": "0"}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    code, modules = json.loads(done.stdout.strip().splitlines()[-1])
+    assert code == 0, done.stderr
+    return set(modules)
+
+
+@pytest.fixture(scope="module")
+def plate(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("startup")
+    rgba, depth = card_scene(96, 64)
+    write_rgba_z(folder / "plate.exr", rgba, depth, {})
+    return folder
+
+
+def test_help_imports_none_of_them():
+    assert _imported("--help") == set()
+    assert _imported("render", "--help") == set()
+
+
+def test_info_of_a_flat_frame_reads_and_describes_it_and_no_more(plate):
+    assert _imported("info", str(plate / "plate.exr")) == {"numpy", "OpenImageIO", "PyOpenColorIO"}
+
+
+def test_a_plain_render_loads_the_renderer_but_no_scheduler_stage_reader_plots_or_bars(plate):
+    loaded = _imported("render", str(plate / "plate.exr"), "-o", str(plate / "out.exr"), *LENS)
+    assert {"numpy", "numba", "OpenImageIO", "PyOpenColorIO"} <= loaded
+    assert loaded.isdisjoint({"pxr", "dask", "distributed", "matplotlib", "tqdm"}), loaded
+
+
+def test_what_is_used_is_loaded(plate):
+    """The check above can fail: a USD camera loads pxr."""
+    from pxr import Usd
+
+    from rays_vfx.io.usd import author_camera
+
+    stage = Usd.Stage.CreateNew(str(plate / "cam.usda"))
+    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=24, f_number=2,
+                  focus_distance_m=3)  # fmt: skip
+    stage.GetRootLayer().Save()
+    loaded = _imported("render", str(plate / "plate.exr"), "-o", str(plate / "usd.exr"), "--usd",
+                       str(plate / "cam.usda"), "--frames", "1")  # fmt: skip
+    assert "pxr" in loaded and loaded.isdisjoint({"dask", "matplotlib"})
