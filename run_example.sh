@@ -28,7 +28,10 @@ $rays render example_shots/double_gauss/lights.exr -o renders/double_gauss/bokeh
   --focal-length-mm 50 --fstop 2 --focus-distance-m 0.8 --sensor-width-mm 24 \
   --lens-design example_shots/double_gauss/double_gauss_f2.seq
 
-# 5. One eye's DPSF bank, with its contact sheet and wavefront/MTF plot beside it.
+# 5. Monovision: a presbyope's stereo pair, the right eye corrected for distance and the left for near (+1.50 add).
+$rays render example_shots/monovision/monovision.usda
+
+# 6. One eye's DPSF bank, with its contact sheet and wavefront/MTF plot beside it.
 $rays dpsf --eye keratoconus --pupil-mm 5 --fov-deg 46 --width-px 640 --focus-distance-m 2 \
   -o renders/room/keratoconus_bank.exr
-echo "done: renders/example, renders/tin_toy (see contact_sheet.png), renders/room, renders/snellen, renders/double_gauss"
+echo "done: renders/example, renders/tin_toy (see contact_sheet.png), renders/room, renders/snellen, renders/double_gauss, renders/monovision"

@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+import rays_vfx  # noqa: E402
 from rays_vfx.dpsf import eye_bank  # noqa: E402
 from rays_vfx.dpsf.bank import uniform_planes  # noqa: E402
 from rays_vfx.io.wavefront_files import load_wavefront  # noqa: E402
@@ -57,7 +58,36 @@ def main() -> None:
     ray_versus_wave(Eye(normal, 6.0, math.inf, chromatic_aberration=False), HERE / "ray_vs_wave.png",
                     pupils_mm=(2.0, 3.0, 4.5, 6.0), defocus_diopters=(0, 0.25, 0.5, 1, 1.5, 2, 3),
                     pixel_pitch_rad=pixel_pitch_rad(46.0, 1280))  # fmt: skip
-    print("wrote", *(HERE / n for n in ("patients.png", "keratoconus_contact.png", "ray_vs_wave.png")))
+    monovision_figure()
+    print("wrote", *(HERE / n for n in ("patients.png", "keratoconus_contact.png", "ray_vs_wave.png",
+                                        "monovision.png")))  # fmt: skip
+
+
+def monovision_figure() -> None:
+    """The monovision example shot (example_shots/make_example.py) through rays_vfx.render: each eye's view."""
+    import sys
+    import tempfile
+
+    sys.path.insert(0, str(HERE.parent / "example_shots"))
+    import make_example
+
+    from rays_vfx.io.flat import read_views
+
+    with tempfile.TemporaryDirectory() as folder:
+        stage = make_example.monovision(Path(folder))
+        rays_vfx.render(stage, Path(folder) / "seen.exr")
+        views = read_views(Path(folder) / "seen.exr")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    titles = {"left": "left eye (OS): near prescription, plano add +1.50: the book at 0.67 m sharp",
+              "right": "right eye (OD): distance prescription, plano: the room sharp"}  # fmt: skip
+    for ax, view in zip(axes, ("left", "right"), strict=True):  # the book and the person, pixel for pixel
+        ax.imshow(srgb_encode(views[view].rgba[150:510, 60:600, :3]))
+        ax.set_title(titles[view], fontsize=9)
+        ax.axis("off")
+    fig.suptitle("Monovision: a presbyope (no accommodation, 3.5 mm pupils) with one eye for distance and one for "
+                 "near", fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(HERE / "monovision.png", dpi=80)
 
 
 if __name__ == "__main__":

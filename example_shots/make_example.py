@@ -11,6 +11,10 @@
   the keratoconic eye was measured over 5 mm and is simulated there), accommodated to 2 m.
 * ``snellen/``: a tumbling-E acuity chart at 6 m (rows 20/200 … 20/20; a 20/20 letter subtends 5 arcmin), 10°
   field of view, seen by the same patients accommodated to 6 m.
+* ``monovision/``: a presbyope's monovision fitting, as a stereo pair (right and left views 64 mm apart, one
+  multi-view EXR): a book at 0.67 m, a person at 3 m, a picture at 6 m. Neither eye accommodates; the right eye
+  wears its distance prescription (plano), the left its near one (plano, add +1.50: sharp at 0.67 m), each seeing
+  its own view through a 3.5 mm pupil.
 
 Renders go to ``renders/`` (the shot prims name their outputs there); nothing generated is committed.
 """
@@ -43,6 +47,13 @@ ROOM_CARDS = (
     Card(2.0, (0.48, 0.50), (0.18, 0.50), (0.80, 0.25, 0.25)),  # a person at 2 m
     Card(3.5, (0.75, 0.42), (0.16, 0.30), (0.25, 0.55, 0.85), round=False),  # a picture frame
 )
+MONOVISION_CARDS = (
+    Card(0.67, (0.20, 0.72), (0.26, 0.36), (0.85, 0.80, 0.65), round=False),  # a book held at reading distance
+    Card(3.0, (0.55, 0.50), (0.14, 0.55), (0.25, 0.55, 0.85)),  # a person across the room
+    Card(6.0, (0.82, 0.42), (0.12, 0.30), (0.30, 0.75, 0.35), round=False),  # a picture on the far wall
+)
+#: Half the distance between the eyes of the monovision pair, m (an adult's interpupillary distance is ~64 mm).
+HALF_IPD_M = 0.032
 #: Patients of the room and the chart: prim name → (preset or None for authored coefficients, simulation pupil).
 PATIENTS = {
     "AberrationFree": ("aberration_free", 5.7),
@@ -194,6 +205,65 @@ def still(outdir: Path, width: int = 960, height: int = 540) -> Path:
     return write_frame(outdir / "still" / "scene.exr", rgba, depth)
 
 
+def write_stereo(path: Path, views: dict[str, tuple[np.ndarray, np.ndarray]]) -> Path:
+    """A single-part multi-view EXR: the first view's channels bare (the default view), the others'
+    prefixed with their view's name, as OpenEXR's multiView convention writes them."""
+    names, pixels = [], []
+    for index, (view, (rgba, depth)) in enumerate(views.items()):
+        prefix = "" if index == 0 else f"{view}."
+        names += [prefix + c for c in "RGBAZ"]
+        pixels.append(np.concatenate([rgba, depth[..., None]], axis=-1))
+    height, width = views[next(iter(views))][1].shape
+    spec = oiio.ImageSpec(width, height, len(names), oiio.HALF)
+    spec.channelnames = tuple(names)
+    spec.channelformats = tuple(oiio.FLOAT if n.endswith("Z") else oiio.HALF for n in names)
+    spec.attribute("compression", "zip")
+    spec.attribute("multiView", oiio.TypeDesc(f"string[{len(views)}]"), tuple(views))
+    spec.attribute("oiio:ColorSpace", "ACEScg")
+    spec.attribute("DateTime", "")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_parts(path, [spec], [np.concatenate(pixels, axis=-1)])
+    return path
+
+
+def _printed(rgba: np.ndarray, depth: np.ndarray, offset_m: float, focal_px: float) -> None:
+    """Lines of "words" on the book (the nearest card), fixed to the page: each eye sees them shifted with it."""
+    book = MONOVISION_CARDS[0]
+    rows, cols = np.nonzero(depth == book.depth_m)
+    page_x = cols + offset_m * focal_px / book.depth_m  # where on the page each pixel looks
+    words = np.random.default_rng(1).random((64, 256)) < 0.7
+    ink = (rows % 9 < 4) & words[(rows // 9) % 64, (page_x // 14).astype(int) % 256] & (page_x % 14 < 11)
+    rgba[rows[ink], cols[ink], :3] *= 0.15
+
+
+def monovision(outdir: Path, width: int = 960, height: int = 540) -> Path:
+    views = {}
+    for view, offset in (("right", HALF_IPD_M), ("left", -HALF_IPD_M)):
+        rgba, depth = card_scene(width, height, cards=MONOVISION_CARDS, focal_length_mm=50.0, sensor_width_mm=36.0,
+                                 eye_offset_m=offset, seed=3)  # fmt: skip
+        _printed(rgba, depth, offset, 50.0 * width / 36.0)
+        views[view] = (rgba, depth)
+    write_stereo(outdir / "monovision" / "pair.exr", views)
+    stage = new_stage(outdir / "monovision" / "monovision.usda", meters_per_unit=1.0)
+    author_camera(stage, "/World/Cam", focal_length_mm=50.0, horizontal_aperture_mm=36.0,
+                  vertical_aperture_mm=36.0 * height / width, f_number=0.0, focus_distance_m=3.0)  # fmt: skip
+    stage.DefinePrim("/Eyes", "Scope")
+    for name, side, rx in (("Right", "OD", "plano"), ("Left", "OS", "plano add +1.50")):
+        eye = stage.DefinePrim(f"/Eyes/{name}", "Scope")
+        eye.ApplyAPI("RaysEyeAPI")
+        eye.GetAttribute("rays:eye:preset").Set("aberration_free")
+        eye.GetAttribute("rays:eye:pupilDiameterMm").Set(3.5)
+        eye.GetAttribute("rays:eye:accommodationDiopters").Set(0.0)  # a presbyope: no accommodation left
+        eye.GetAttribute("rays:eye:side").Set(side)
+        eye.GetAttribute("rays:eye:rx").Set(rx)
+    shot_prim(stage, input="pair.exr", output=RENDERS / "monovision" / "monovision.exr", frames="1",
+              camera="/World/Cam", eye="/Eyes/Right")  # fmt: skip
+    stage.GetPrimAtPath("/Shot").GetRelationship("rays:shot:eye").SetTargets([Sdf.Path("/Eyes/Right"),
+                                                                              Sdf.Path("/Eyes/Left")])  # fmt: skip
+    stage.GetRootLayer().Save()
+    return outdir / "monovision" / "monovision.usda"
+
+
 def lights(outdir: Path, width: int = 640, height: int = 360) -> Path:
     """Point lights on a 9 × 5 grid across the frame, far behind a dark wall's focus: each blurs into the lens's
     bokeh at its own field position."""
@@ -210,7 +280,7 @@ def lights(outdir: Path, width: int = 640, height: int = 360) -> Path:
 
 
 def main(outdir: Path) -> None:
-    for made in (still(outdir), tin_toy(outdir), room(outdir), snellen(outdir), lights(outdir)):
+    for made in (still(outdir), tin_toy(outdir), room(outdir), snellen(outdir), lights(outdir), monovision(outdir)):
         print(f"wrote {made}")
 
 

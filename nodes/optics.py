@@ -70,7 +70,11 @@ class Eye(_Optics):
 
     plugs = USD_PLUGS | {
         "eye_prim": Plug(str, "", "prim with RaysEyeAPI in 'usd'"),
-        "eye": Plug(str, "aberration_free", "preset name or wavefront file"),
+        "eye": Plug(
+            str,
+            "aberration_free",
+            "preset name or wavefront file (empty: none, for a chain whose views each have their own)",
+        ),  # fmt: skip
         "pupil_mm": Plug(float, None, "simulation pupil (mm); None: the measured one"),
         "focus_distance_m": Plug.declared("focus_distance_m", default=2.0, doc="accommodation distance (m)"),
         "fov_deg": Plug.declared("fov_deg", default=46.0),
@@ -79,10 +83,32 @@ class Eye(_Optics):
         "plane_step_d": Plug.declared("plane_step_d"),
         "no_lca": Plug.declared("no_lca"),
         "no_sce": Plug.declared("no_sce"),
+        "rx": Plug.declared("rx"),
+        "vertex_mm": Plug.declared("vertex_mm"),
+        "view": Plug(
+            str,
+            "",
+            "the view of a stereo frame this eye sees (empty: every view not given an eye of its "
+            "own); chain one Eye node per view through 'also'",
+        ),  # fmt: skip
     }
+    #: Another Eye node's optics: the eyes of the other views (a pair's two eyes are two nodes, one per view).
+    optional_inputs = ("also",)
 
     def compute(self, inputs: dict[str, Any], frame: int) -> FrameOptics:
+        own = self._own(frame)
+        also: FrameOptics | None = inputs.get("also")
+        view = self.params["view"]
+        if also is None:
+            return FrameOptics(own.optics, own.header, {view: own.optics} if view else {})
+        if not view:
+            return FrameOptics(own.optics, own.header, dict(also.views))
+        return FrameOptics(also.optics, also.header, also.views | {view: own.optics})
+
+    def _own(self, frame: int) -> FrameOptics:
         p = self.params
+        if not (p["eye_prim"] if p["usd"] else p["eye"]):  # the base of a chain whose views each have an eye
+            return FrameOptics(None)
         if p["usd"]:
             return self._from_usd(frame, p["eye_prim"])
         focus = math.inf if p["focus_distance_m"] <= 0 else p["focus_distance_m"]
@@ -97,5 +123,7 @@ class Eye(_Optics):
                 plane_step_d=p["plane_step_d"],
                 no_lca=p["no_lca"],
                 no_sce=p["no_sce"],
+                rx=p["rx"],
+                vertex_mm=p["vertex_mm"],
             )
         )

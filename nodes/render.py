@@ -96,16 +96,22 @@ class DPSFBank(Node):
     def compute(self, inputs: dict[str, Any], frame: int) -> DpsfBank | FieldBank | ViewBanks | None:
         optics: FrameOptics = inputs["optics"]
         plate: Plate = inputs["plate"]
-        if optics.optics is None:
+        if optics.optics is None and not optics.views:
             return None
         planes = PlaneOptions(self.params["coc_step_px"], self.params["max_planes"])
         if plate.deep is not None:
+            optics.check_views([], plate.path)
             return deep_bank(optics.optics, plate.deep, planes, shared_banks())  # FieldBank: refused by Defocus
+        optics.check_views([view.frame.view or "" for view in plate.views], plate.path)
         banks = []
         for view in plate.views:
             where = f"{view.path} (view {view.frame.view})" if view.frame.view else str(view.path)
-            banks.append(frame_bank(optics.optics, view.depth_m(optics.optics), view.frame.rgba[..., 3], planes,
-                                    shared_banks(), width=view.frame.film.width_px, where=where))  # fmt: skip
+            own = optics.for_view(view.frame.view)
+            if own is None:
+                raise InputError(f"{where}: no eye for this view (give --eye {view.frame.view}=EYE, or --eye EYE for "
+                                 "every view)")  # fmt: skip
+            banks.append(frame_bank(own, view.depth_m(own), view.frame.rgba[..., 3], planes, shared_banks(),
+                                    width=view.frame.film.width_px, where=where))  # fmt: skip
         return banks[0] if len(banks) == 1 else ViewBanks(tuple(banks))
 
 
@@ -129,8 +135,11 @@ class Defocus(Node):
             if inputs.get("holdout") is not None:
                 raise InputError(f"{plate.path}: a holdout (--holdout) needs a plate of one view; give --views")
             banks = view_banks(inputs["bank"], len(plate.views))
-            pairs = zip(plate.views, banks, strict=True)
-            rendered = [self._one(inputs | {"plate": view, "bank": bank}) for view, bank in pairs]
+            optics: FrameOptics = inputs["optics"]
+            rendered = []
+            for view, bank in zip(plate.views, banks, strict=True):
+                own = FrameOptics(optics.for_view(view.frame.view))
+                rendered.append(self._one(inputs | {"plate": view, "bank": bank, "optics": own}))
             return dataclasses.replace(rendered[0], other_views=tuple(rendered[1:]))
         return self._one(inputs)
 
@@ -239,7 +248,12 @@ class Write(Node):
         for view in image.views:
             refuse_non_finite(target, {"colour": view.rgba} | {ref.name: values for ref, values in view.aovs.items()})
         first_bank = view_banks(inputs["bank"], 1)[0]  # a multi-view plate's first view stands for all
-        header = optics_header(optics.optics, first_bank) | optics.header | image.header
+        seen = next(iter(optics.views.values())) if optics.optics is None and optics.views else optics.optics
+        header = optics_header(seen, first_bank) | optics.header | image.header
+        for view, own in optics.views.items():  # each view's own eye
+            said = optics_header(own, first_bank).items()
+            header[f"rays:view:{view}"] = "; ".join(f"{k.removeprefix('rays:')} {v}" for k, v in said
+                                                    if k != "rays:software")  # fmt: skip
         header |= {"rays:color": color.describe(), "rays:inputHash": plate.input_hash}
         header |= {"rays:jobHash": inputs["__hash__"]} if "__hash__" in inputs else {}
         if plate.deep is not None:

@@ -56,7 +56,8 @@ def render(
     """Render EXR frames (a file, a frame pattern or a USD shot), as ``rays-vfx render input -o output``
     with the flags as keywords: ``frames="1001-1096"``, ``usd=``, ``camera=``, ``overwrite=True``, a lens
     (``focal_length_mm``, ``fstop``, ``focus_distance_m``, ``sensor_width_mm``, ``blades``, …) or an eye (``eye``,
-    ``pupil_mm``, ``fov_deg``, …). ``progress(done, total, frame, status)`` is called after every frame.
+    ``pupil_mm``, ``fov_deg``, …; ``eye`` and ``rx`` also as a mapping of view → value, each view of a stereo
+    frame through its own eye). ``progress(done, total, frame, status)`` is called after every frame.
     Returns each frame's file and status, and how many DPSF banks were built."""
     arguments = [os.fspath(input)] + (["-o", os.fspath(output)] if output is not None else [])
     return render_job(_flags(arguments, keywords), progress)
@@ -115,7 +116,7 @@ def make_optics(**keywords: Any) -> Any:
     node_type, plugs = optics_node(_flags([_ARRAY, "-o", f"{_ARRAY}.exr"], keywords))
     from rays_vfx.pipeline.node import discover_nodes
 
-    given = {name: value for name, value in plugs.items() if value is not None}  # unset: the node's default
+    given = {name: value for name, value in plugs.items() if value is not None and name != "views"}
     return discover_nodes()[node_type](**given).compute({}, 0).optics
 
 
@@ -212,7 +213,15 @@ def _keyword(action: argparse.Action) -> str:
 
 
 def _checked(action: argparse.Action, keyword: str, value: Any) -> Any:
-    """``value`` for ``action``'s flag, checked as the flag would be; an error names ``keyword``."""
+    """``value`` for ``action``'s flag, checked as the flag would be; an error names ``keyword``. A flag given
+    once per view (``eye``, ``rx``) takes a value for every view, or a mapping of view → value."""
+    if isinstance(action, argparse._AppendAction):
+        items = [f"{view}={item}" for view, item in value.items()] if isinstance(value, Mapping) else [value]
+        return [_one_checked(action, keyword, item) for item in items]
+    return _one_checked(action, keyword, value)
+
+
+def _one_checked(action: argparse.Action, keyword: str, value: Any) -> Any:
     declared = params.BY_NAME.get(action.dest)
     value = os.fspath(value) if isinstance(value, os.PathLike) else value
     if keyword == "frames" and isinstance(value, Sequence) and not isinstance(value, str):

@@ -92,7 +92,9 @@ def _eye_flags(parser: argparse.ArgumentParser, *, required: bool, defaults: boo
     group = parser.add_argument_group("eye (a viewer)")
     from rays_vfx.io.presets import preset_names  # JSON only: cheap
 
-    group.add_argument("--eye", required=required, help=f"preset ({', '.join(preset_names())}) or wavefront file")
+    per_view = "" if required else "; VIEW=EYE for one view of a stereo frame, repeated per view"
+    group.add_argument("--eye", required=required, action="store" if required else "append",
+                       help=f"preset ({', '.join(preset_names())}) or wavefront file{per_view}")  # fmt: skip
     for declared in params.EYE:
         if declared.name != "fov_deg":
             declared.add_to(group, default=... if defaults else None)

@@ -9,6 +9,7 @@ import dataclasses
 import importlib
 import logging
 import math
+import re
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -136,13 +137,48 @@ def _with_defaults(given: dict[str, Any], declarations: Iterable[params.Param]) 
     return {p.name: given.get(p.name, p.default) for p in declarations}
 
 
+#: A view name before "=" in a per-view flag's value (``--eye left=myope_3d``).
+_VIEW = re.compile(r"^([A-Za-z_][\w.-]*)=(.*)$")
+
+
+def per_view(values: list[str] | str | None, flag: str) -> tuple[str | None, dict[str, str]]:
+    """A per-view flag's values (given once or more): (the bare value, for every view; VIEW=VALUE by view)."""
+    if values is None or isinstance(values, str):
+        return values, {}
+    bare, views = None, {}
+    for value in values:
+        match = _VIEW.match(value)
+        if match is None:
+            if bare is not None:
+                raise InputError(f"{flag}: given twice for every view ({bare!r}, {value!r}); write VIEW=VALUE")
+            bare = value
+        elif match[1] in views:
+            raise InputError(f"{flag}: given twice for view {match[1]!r}")
+        else:
+            views[match[1]] = match[2]
+    return bare, views
+
+
 def optics_node(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
-    """The optics node of a render without USD: (node type, parameters) from the flags."""
-    if args.eye is not None:
+    """The optics node of a render without USD: (node type, parameters) from the flags; an eye per view
+    (``--eye VIEW=...``, ``--rx VIEW=...``) is a chain of Eye nodes in ``"views"``, view → parameters."""
+    eye, eyes = per_view(args.eye, "--eye")
+    rx, prescriptions = per_view(getattr(args, "rx", None), "--rx")
+    if eye is not None or eyes:
         if args.fov_deg is None:
             raise InputError("--eye needs --fov-deg (the frame's horizontal field of view)")
-        given = _given(args, params.EYE) | {"plane_step_d": args.plane_step_d}
-        return "Eye", given | {"eye": args.eye, "focus_distance_m": args.focus_distance_m}
+        given = {k: v for k, v in _given(args, params.EYE).items() if k != "rx"}  # (rx: per view, below)
+        base = given | {"plane_step_d": args.plane_step_d, "focus_distance_m": args.focus_distance_m,
+                        "eye": eye or ""} | ({"rx": rx} if rx else {})  # fmt: skip
+        views = {}
+        for view in dict.fromkeys([*eyes, *prescriptions]):
+            views[view] = base | {"view": view, "eye": eyes.get(view, eye or "")}
+            views[view] |= {"rx": prescriptions[view]} if view in prescriptions else {}
+            if not views[view]["eye"]:
+                raise InputError(f"--rx {view}=...: view {view!r} has no eye (give --eye {view}=EYE or --eye EYE)")
+        return "Eye", base | ({"views": views} if views else {})
+    if rx is not None or prescriptions:
+        raise InputError("--rx needs an eye (--eye) to wear it")
     if args.focal_length_mm is None or args.f_number is None:
         raise InputError("render needs a lens (--focal-length-mm and --fstop) or an eye (--eye)")
     from rays_vfx.optics.lens import ThinLens
@@ -177,10 +213,13 @@ def render_graph_of(args: argparse.Namespace):
             raise InputError(f"{usd}: no input or output pattern (give them, or author a RaysShotAPI prim)")
         overrides = _given(args, params.LENS + params.REAL_LENS + params.EYE) | ({"eye": args.eye} if args.eye else {})
         overrides |= {"plane_step_d": args.plane_step_d} if args.plane_step_d is not None else {}
-        node = "Eye" if shot.eye else "Camera"
+        node = "Eye" if shot.eye or shot.view_eyes else "Camera"
         optics = {"usd": str(Path(usd).absolute()), "camera": shot.camera,
                   "time_code_offset": shot.time_code_offset, "usd_allowed_roots": args.usd_allowed_roots,
                   "overrides": json.dumps(overrides) if overrides else None, "eye_prim": shot.eye or None}  # fmt: skip
+        if shot.view_eyes:  # a stereo pair: each view through its own eye prim, no eye for any other view
+            optics |= {"eye_prim": None, "views": {view: optics | {"eye_prim": path, "view": view}
+                                                   for view, path in shot.view_eyes.items()}}  # fmt: skip
         if node == "Camera":
             optics.pop("eye_prim")
     planes = _given(args, params.PLANES)
@@ -312,13 +351,17 @@ def _dpsf(args: argparse.Namespace) -> None:
     from rays_vfx.dpsf import eye_bank
     from rays_vfx.dpsf.bank import uniform_planes
     from rays_vfx.dpsf.bank_file import write_bank
-    from rays_vfx.optics.eye import pixel_pitch_rad
+    from rays_vfx.dpsf.sources import source_for
+    from rays_vfx.optics.eye import pixel_pitch_rad, refraction_text
     from rays_vfx.pipeline.shot import eye_view
     from rays_vfx.reports import contact_sheet, wavefront_and_mtf
 
+    rx, by_view = per_view(args.rx, "--rx")
+    if by_view:
+        raise InputError("--rx VIEW=...: dpsf builds one eye's bank; give the prescription alone")
     view = eye_view(args.eye, fov_deg=args.fov_deg, focus_distance_m=args.focus_distance_m, pupil_mm=args.pupil_mm,
                     method=args.method, wavelengths_nm=args.wavelengths_nm, plane_step_d=args.plane_step_d,
-                    no_lca=args.no_lca, no_sce=args.no_sce)  # fmt: skip
+                    no_lca=args.no_lca, no_sce=args.no_sce, rx=rx, vertex_mm=args.vertex_mm)  # fmt: skip
     eye = view.eye
     pitch = pixel_pitch_rad(args.fov_deg, args.width_px)
     if args.near_d < args.far_d:
@@ -326,10 +369,15 @@ def _dpsf(args: argparse.Namespace) -> None:
     planes = uniform_planes(args.far_d, args.near_d, args.plane_step_d, anchor_diopters=eye.accommodation_diopters,
                             max_planes=512)  # fmt: skip
     bank = eye_bank(eye, planes, pitch, view.wavelengths_nm, method=view.method)
-    write_bank(bank, args.output)
+    worn = f" wearing {view.prescription}: eye + lens {refraction_text(eye.wavefront)}" if view.prescription else ""
+    write_bank(bank, args.output, attributes={k: v for k, v in source_for(view).header(view).items()
+                                              if k in (params.param("rx").header, "rays:refraction")})  # fmt: skip
     stem = args.output.with_suffix("")
-    contact_sheet(bank, stem.with_name(stem.name + "_contact.png"), title=str(args.eye))
-    wavefront_and_mtf(eye, stem.with_name(stem.name + "_wavefront_mtf.png"), title=str(args.eye))
+    title = f"{args.eye}{' + ' + str(view.prescription) if view.prescription else ''}"
+    contact_sheet(bank, stem.with_name(stem.name + "_contact.png"), title=title)
+    wavefront_and_mtf(eye, stem.with_name(stem.name + "_wavefront_mtf.png"), title=title)
+    if worn:
+        LOG.info(f"{args.eye}{worn}")
     LOG.info(f"{args.output}: {len(planes)} planes {planes[0]:.2f}..{planes[-1]:.2f} D, {view.method} method, "
              f"{pitch * 180 * 60 / math.pi:.3f} arcmin/px; {view.description}")  # fmt: skip
 

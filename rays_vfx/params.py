@@ -41,6 +41,8 @@ class Param:
     excluded: tuple[float, ...] = ()
     usd: str | None = None
     header: str | None = None
+    #: A flag that may be given once per view of a stereo frame, as VIEW=VALUE (a bare value: every view).
+    per_view: bool = False
 
     def check(self, value: Any, where: str | None = None) -> Any:
         """``value`` converted to the parameter's type and checked against its range; an error names ``where``
@@ -95,7 +97,8 @@ class Param:
     def help_text(self) -> str:
         """The flag's help: documentation, unit and range (argparse adds the default)."""
         extra = self._range_text().strip()
-        return f"{self.doc}{f' ({extra})' if extra else ''}"
+        per_view = "; VIEW=VALUE for one view of a stereo frame, repeated per view" if self.per_view else ""
+        return f"{self.doc}{f' ({extra})' if extra else ''}{per_view}"
 
     def argparse_type(self) -> Callable[[str], Any]:
         """A converter for argparse: the same check, reported as argparse's one-line error."""
@@ -119,6 +122,8 @@ class Param:
         if value is None and self.default is not None:  # unset unless given (a USD stage may say): say the default
             text += f" (default: {self.default})"
         kwargs: dict[str, Any] = {"dest": self.name, "help": text, "required": required}
+        if self.per_view:
+            kwargs["action"] = "append"
         kwargs["type"] = self.argparse_type()  # the same check, and message, wherever the value comes from
         if self.choices is not None:
             kwargs["choices"] = self.choices
@@ -186,6 +191,13 @@ EYE = (
     _p("wavelengths_nm", "--wavelengths-nm", str, "450,550,610", "nm",
        "wavelengths, comma-separated (one gives a monochromatic bank)", usd="rays:eye:wavelengthsNm",
        header="rays:wavelengthsNm"),
+    _p("rx", "--rx", str, None, "",
+       "a spectacle or contact-lens prescription worn in front of the eye, as written: '-2.00 -0.75 x 180' "
+       "(minus or plus cylinder), '+1.50 DS', 'plano', with 'add +1.50' for the near prescription",
+       usd="rays:eye:rx", header="rays:rx", per_view=True),
+    _p("vertex_mm", "--vertex-mm", float, 12.0, "mm",
+       "vertex distance: how far in front of the cornea the prescription's lens sits (0: a contact lens)", 0, 25,
+       usd="rays:eye:vertexDistanceMm", header="rays:vertexDistanceMm"),
     _p("no_lca", "--no-lca", bool, False, "", "no longitudinal chromatic aberration"),
     _p("no_sce", "--no-sce", bool, False, "", "no Stiles-Crawford apodisation"),
 )  # fmt: skip

@@ -55,14 +55,21 @@ def card_scene(
     sensor_width_mm: float = 36.0,
     highlights: int = 24,
     seed: int = 7,
+    eye_offset_m: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Premultiplied RGBA (H, W, 4) and planar depth in metres (H, W), float32, of an opaque scene."""
+    """Premultiplied RGBA (H, W, 4) and planar depth in metres (H, W), float32, of an opaque scene, seen from a
+    camera moved ``eye_offset_m`` to the right (one eye of a stereo pair: a surface at depth z shifts
+    offset·f/z pixels to the left; highlights are on the wall then, where they are not hidden)."""
     rng = np.random.default_rng(seed)
     focal_px = focal_length_mm * width / sensor_width_mm
+
+    def shift_px(depth_m: np.ndarray | float) -> np.ndarray | float:  # how far a surface at that depth moves left
+        return eye_offset_m * focal_px / depth_m
+
     rows = np.arange(height, dtype=np.float32)[:, None] + 0.5 - height / 2.0
     cols = np.arange(width, dtype=np.float32)[None, :] + 0.5 - width / 2.0
     rgb = np.empty((height, width, 3), dtype=np.float32)
-    wall = 0.25 + 0.5 * _texture(rng, height, width, 24)
+    wall = np.roll(0.25 + 0.5 * _texture(rng, height, width, 24), -round(shift_px(wall_depth_m)), axis=1)
     rgb[:] = wall[..., None] * np.array([0.55, 0.5, 0.45], dtype=np.float32)
     depth = np.full((height, width), wall_depth_m, dtype=np.float32)
 
@@ -70,7 +77,8 @@ def card_scene(
     with np.errstate(divide="ignore"):
         ground = np.where(rows > 0, camera_height_m * focal_px / rows, np.inf) * np.ones_like(cols)
     on_ground = ground < depth
-    checker = ((np.floor(cols / 40) + np.floor(np.minimum(ground, 1e6) * 2)) % 2).astype(np.float32)
+    seen_cols = cols + shift_px(np.minimum(ground, 1e6)) if eye_offset_m else cols
+    checker = ((np.floor(seen_cols / 40) + np.floor(np.minimum(ground, 1e6) * 2)) % 2).astype(np.float32)
     ground_rgb = (0.15 + 0.25 * checker)[..., None] * np.array([0.6, 0.55, 0.4], dtype=np.float32)
     rgb[on_ground] = ground_rgb[on_ground]
     depth[on_ground] = ground[on_ground]
@@ -78,17 +86,22 @@ def card_scene(
     u = (cols + width / 2.0) / width
     v = (rows + height / 2.0) / height
     for card in sorted(cards, key=lambda c: -c.depth_m):
-        du = (u - card.centre[0]) / (card.size[0] / 2)
+        du = (u + shift_px(card.depth_m) / width - card.centre[0]) / (card.size[0] / 2)
         dv = (v - card.centre[1]) / (card.size[1] / 2)
         inside = (du**2 + dv**2 <= 1) if card.round else (np.abs(du) <= 1) & (np.abs(dv) <= 1)
         inside = inside & (card.depth_m < depth)
-        shade = 0.6 + 0.4 * _texture(rng, height, width, 8)
+        shade = np.roll(0.6 + 0.4 * _texture(rng, height, width, 8), -round(shift_px(card.depth_m)), axis=1)
         rgb[inside] = (shade[..., None] * np.array(card.color, dtype=np.float32))[inside]
         depth[inside] = card.depth_m
 
     for _ in range(highlights):
         y, x = rng.integers(0, height), rng.integers(0, width)
-        rgb[y, x] = rng.uniform(10.0, 50.0) * np.array([1.0, 0.9, 0.7], dtype=np.float32)
+        value = rng.uniform(10.0, 50.0) * np.array([1.0, 0.9, 0.7], dtype=np.float32)
+        if eye_offset_m:  # on the wall, where the wall is seen
+            x = (x - round(shift_px(wall_depth_m))) % width
+            if depth[y, x] != wall_depth_m:
+                continue
+        rgb[y, x] = value
 
     rgba = np.concatenate([rgb, np.ones((height, width, 1), dtype=np.float32)], axis=-1)
     return rgba, depth

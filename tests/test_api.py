@@ -280,9 +280,14 @@ def _readme_examples() -> list[str]:
 
 def test_the_readme_python_examples_run(tmp_path, monkeypatch):
     examples = _readme_examples()
-    assert len(examples) >= 2
+    assert len(examples) >= 3
     shutil.copytree(ROOT / "example_shots" / "room", tmp_path / "example_shots" / "room")
+    sys.path.insert(0, str(ROOT / "example_shots"))
+    import make_example
+
+    make_example.monovision(tmp_path / "example_shots")  # what ./run_example.sh makes first
     monkeypatch.chdir(tmp_path)
     for example in examples:
         exec(compile(example, "README.md", "exec"), {})  # noqa: S102
     assert (tmp_path / "renders" / "python" / "keratoconus.exr").is_file()
+    assert (tmp_path / "renders" / "python" / "monovision.exr").is_file()

@@ -22,8 +22,9 @@ from rays_vfx.io.exr import read_parts, write_parts
 _ARCMIN_PER_RAD = 180 * 60 / math.pi
 
 
-def write_bank(bank: DpsfBank, path: Path | str) -> None:
-    """Write ``bank`` to ``path`` (atomically)."""
+def write_bank(bank: DpsfBank, path: Path | str, attributes: dict[str, str | float | int] | None = None) -> None:
+    """Write ``bank`` to ``path`` (atomically), with header ``attributes`` on every part (what the optics were:
+    an eye's prescription, say)."""
     size = max(k.shape[-1] for k in bank.kernels)
     specs, pixels = [], []
     for i, (plane, kernel) in enumerate(zip(bank.diopters, bank.kernels, strict=True)):
@@ -43,6 +44,8 @@ def write_bank(bank: DpsfBank, path: Path | str) -> None:
             spec.attribute("rays:pixelPitchArcmin", float(bank.pixel_pitch_rad * _ARCMIN_PER_RAD))
         if bank.pupil_diameter_mm is not None:
             spec.attribute("rays:pupilDiameterMm", float(bank.pupil_diameter_mm))
+        for key, value in (attributes or {}).items():
+            spec.attribute(key, value)
         specs.append(spec)
         pixels.append(np.moveaxis(kernel, 0, -1) if kernel.ndim == 3 else kernel[..., None])
     write_parts(Path(path), specs, pixels)

@@ -20,7 +20,7 @@ from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.dpsf.real_lens import real_lens_bank
 from rays_vfx.dpsf.thin_lens import plane_step_diopters, thin_lens_bank
 from rays_vfx.errors import InputError
-from rays_vfx.optics.eye import EyeView, pixel_pitch_rad
+from rays_vfx.optics.eye import EyeView, pixel_pitch_rad, refraction_text
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.optics.real_lens import RealLens
 
@@ -60,13 +60,21 @@ def _lens_header(lens: ThinLens) -> Header:
 
 def _eye_header(view: EyeView) -> Header:
     eye = view.eye
-    return {
+    header: Header = {
         "rays:eye": view.description or eye.wavefront.source,
         "rays:pupilDiameterMm": float(eye.pupil_diameter_mm),
         "rays:focusDistanceM": float(eye.focus_distance_m),
         "rays:fovDeg": float(view.fov_deg),
         "rays:wavelengthsNm": ",".join(f"{w:g}" for w in view.wavelengths_nm),
     }
+    if view.prescription is not None:
+        worn = view.prescription
+        header |= {
+            params.param("rx").header: str(worn),
+            params.param("vertex_mm").header: float(worn.vertex_mm),
+            "rays:refraction": f"eye + lens {refraction_text(eye.wavefront)}",
+        }  # type: ignore[dict-item]
+    return header
 
 
 def _eye_bank(view: EyeView, diopters: np.ndarray, width_px: int, _at=(0.0, 0.0)) -> DpsfBank:

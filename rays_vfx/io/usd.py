@@ -38,6 +38,7 @@ from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.wavefront_files import load_wavefront
 from rays_vfx.optics.eye import Eye
 from rays_vfx.optics.lens import ThinLens
+from rays_vfx.optics.prescription import Prescription, parse_rx
 from rays_vfx.optics.wavefront import Wavefront
 from rays_vfx.optics.zernike import nm_from_ansi, nm_from_noll
 from rays_vfx.usd_schemas import PLUGIN_DIR
@@ -144,6 +145,21 @@ class ShotSettings:
     time_code_offset: float
     input_colorspace: str
     output_colorspace: str
+    #: Every eye the shot names: one, or one per eye of a stereo pair (:func:`view_of_eye` says which view).
+    eyes: tuple[str, ...] = ()
+
+
+#: The view of a stereo EXR each eye sees, by its rays:eye:side (Nuke's and OpenEXR's usual view names).
+VIEW_OF_SIDE = {"OD": "right", "OS": "left"}
+
+
+def view_of_eye(prim: Usd.Prim) -> str:
+    """The view an eye prim sees in a stereo pair: "right" for rays:eye:side OD, "left" for OS."""
+    where = prim.GetStage().GetRootLayer().identifier
+    side = str(_get(prim, "rays:eye:side", Usd.TimeCode.Default(), where))
+    if side not in VIEW_OF_SIDE:
+        raise InputError(f"{where}: {prim.GetPath()}.rays:eye:side = {side!r}: expected OD or OS")
+    return VIEW_OF_SIDE[side]
 
 
 def _roots(text: str | None) -> list[Path]:
@@ -417,6 +433,17 @@ def eye_at(prim: Usd.Prim, time_code: float) -> tuple[Eye, tuple[float, ...], st
     return eye, wavelengths, method, description
 
 
+def prescription_at(prim: Usd.Prim, time_code: float) -> Prescription | None:
+    """The prescription the RaysEyeAPI prim's eye wears (rays:eye:rx at its vertex distance), None: none."""
+    where = prim.GetStage().GetRootLayer().identifier
+    time = Usd.TimeCode(time_code)
+    text = str(_get(prim, params.param("rx").usd, time, where))
+    if not text:
+        return None
+    vertex = _checked(prim, "vertex_mm", time, where)
+    return parse_rx(text, vertex_mm=vertex, where=f"{where}: {prim.GetPath()}.{params.param('rx').usd}")
+
+
 def _authored_wavefront(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> Wavefront:
     indices = list(_get(prim, "rays:eye:zernikeIndices", time, where))
     values = list(_get(prim, "rays:eye:zernikeCoefficientsUm", time, where))
@@ -458,10 +485,12 @@ def shot_settings(prim: Usd.Prim) -> ShotSettings:
         value = str(_get(prim, name, time, where))
         return str(folder / value) if value and not Path(value).is_absolute() else value
 
-    def target(name: str) -> str | None:
+    def targets(name: str) -> tuple[str, ...]:
         relationship = prim.GetRelationship(name)
-        targets = relationship.GetTargets() if relationship else []
-        return str(targets[0]) if targets else None
+        return tuple(str(t) for t in relationship.GetTargets()) if relationship else ()
+
+    def target(name: str) -> str | None:
+        return next(iter(targets(name)), None)
 
     return ShotSettings(
         input=path("rays:shot:input"),
@@ -472,6 +501,7 @@ def shot_settings(prim: Usd.Prim) -> ShotSettings:
         time_code_offset=float(_get(prim, "rays:shot:timeCodeOffset", time, where)),
         input_colorspace=str(_get(prim, "rays:shot:inputColorspace", time, where)),
         output_colorspace=str(_get(prim, "rays:shot:outputColorspace", time, where)),
+        eyes=targets("rays:shot:eye"),
     )
 
 

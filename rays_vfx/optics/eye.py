@@ -17,6 +17,7 @@ Conventions (see ``../shared/reference/optics_conventions.md``):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -25,6 +26,7 @@ import numpy as np
 
 from rays_vfx import params
 from rays_vfx.errors import InputError
+from rays_vfx.optics.prescription import Prescription, sphero_cylinder
 from rays_vfx.optics.wavefront import Wavefront
 
 #: Thibos et al. 1992 chromatic-eye constants (λ in µm, result in diopters).
@@ -124,6 +126,8 @@ class EyeView:
     wavelengths_nm: tuple[float, ...] = (450.0, 550.0, 610.0)
     plane_step_diopters: float = 0.25
     description: str = ""
+    #: The lens worn in front of the eye (already in ``eye``'s wavefront: :func:`wearing`), None: none.
+    prescription: Prescription | None = None
 
     def __post_init__(self) -> None:
         params.check("fov_deg", self.fov_deg, "view: fov_deg")
@@ -135,3 +139,22 @@ class EyeView:
     def pinhole_camera_mm(self) -> tuple[float, float]:
         """(focal length, film width) in mm of the pinhole camera with this field of view (36 mm film)."""
         return 18.0 / math.tan(math.radians(self.fov_deg) / 2), 36.0
+
+
+def wearing(view: EyeView, prescription: Prescription | None) -> EyeView:
+    """``view`` with ``prescription`` worn in front of the eye instead of the lens it wore (None: none)."""
+    wavefront = view.eye.wavefront
+    if view.prescription is not None:
+        wavefront = view.prescription.taken_off(wavefront)
+    if prescription is not None:
+        wavefront = prescription.worn_by(wavefront)
+    eye = dataclasses.replace(view.eye, wavefront=wavefront)
+    return dataclasses.replace(view, eye=eye, prescription=prescription)
+
+
+def refraction_text(wavefront: Wavefront) -> str:
+    """The refraction of a wavefront's second-order terms as a minus-cylinder prescription and power vector."""
+    vector = wavefront.power_vector()
+    sphere, cylinder, axis = sphero_cylinder(vector)
+    written = f"{sphere:+.2f} DS" if abs(cylinder) < 0.005 else f"{sphere:+.2f} {cylinder:+.2f} x {axis:.0f}"
+    return f"{written} (M {vector.M:+.2f} D, J0 {vector.J0:+.2f} D, J45 {vector.J45:+.2f} D)"

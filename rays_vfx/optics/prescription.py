@@ -8,7 +8,7 @@ seen by the examiner (TABO), as the wavefront's x axis is.
 
 Power vectors (Thibos, Wheeler & Horner 1997, Optom. Vis. Sci. 74:367): a sphero-cylinder S, C × A is
 M = S + C/2, J0 = −(C/2)·cos 2A, J45 = −(C/2)·sin 2A; back, C = −2·√(J0² + J45²), S = M − C/2,
-A = ½·atan2(J45, J0) (+90° for a minus cylinder's axis). Transposing (S + C, −C × A + 90) leaves M, J0 and J45 as
+A = ½·atan2(J45, J0) (+90° for the plus-cylinder form). Transposing (S + C, −C × A + 90) leaves M, J0 and J45 as
 they are, which is why either form is accepted.
 
 A lens worn ``vertex_mm`` in front of the cornea acts there with the effective power F/(1 − d·F) in each
@@ -35,7 +35,7 @@ from rays_vfx.optics.wavefront import PowerVector, Wavefront
 _NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)"
 _RX = re.compile(
     rf"^\s*(?P<sphere>{_NUMBER}|plano|pl)\s*(?:DS)?"
-    rf"(?:\s*/?\s*(?P<cylinder>{_NUMBER})\s*(?:DC)?\s*[x×@]\s*(?P<axis>{_NUMBER}))?"
+    rf"(?:(?:\s+|\s*/\s*)(?P<cylinder>{_NUMBER})\s*(?:DC)?\s*[x×@]\s*(?P<axis>{_NUMBER}))?"
     rf"(?:\s*,?\s*add\s*(?P<add>{_NUMBER}))?\s*$",
     re.IGNORECASE,
 )
@@ -85,15 +85,21 @@ class Prescription:
 
     def worn_by(self, wavefront: Wavefront) -> Wavefront:
         """``wavefront`` with this lens in front of it: its corneal power vector's Zernike terms added."""
+        return self._added(wavefront, 1.0)
+
+    def taken_off(self, wavefront: Wavefront) -> Wavefront:
+        """The wavefront :meth:`worn_by` was given (the terms are linear in the lens's power vector)."""
+        return self._added(wavefront, -1.0)
+
+    def _added(self, wavefront: Wavefront, sign: float) -> Wavefront:
         lens = self.corneal_power_vector()
         r2 = wavefront.pupil_radius_mm**2
         added = {(2, 0): lens.M * r2 / (4 * math.sqrt(3)), (2, 2): lens.J0 * r2 / (2 * math.sqrt(6)),
                  (2, -2): lens.J45 * r2 / (2 * math.sqrt(6))}  # fmt: skip
         coefficients = dict(wavefront.coefficients_um)
         for term, value in added.items():
-            coefficients[term] = coefficients.get(term, 0.0) + value
-        return Wavefront(coefficients, wavefront.pupil_diameter_mm, wavefront.wavelength_nm,
-                         f"{wavefront.source} + {self}")  # fmt: skip
+            coefficients[term] = coefficients.get(term, 0.0) + sign * value
+        return Wavefront(coefficients, wavefront.pupil_diameter_mm, wavefront.wavelength_nm, wavefront.source)
 
 
 def _effective(power_d: float, vertex_m: float) -> float:
@@ -115,7 +121,7 @@ def sphero_cylinder(vector: PowerVector, *, minus_cylinder: bool = True) -> tupl
     [0, 180), 0 for a sphere."""
     cylinder = -2 * math.hypot(vector.J0, vector.J45)
     sphere = vector.M - cylinder / 2
-    axis = 0.5 * math.degrees(math.atan2(vector.J45, vector.J0)) + 90 if cylinder else 0.0
+    axis = 0.5 * math.degrees(math.atan2(vector.J45, vector.J0)) if cylinder else 0.0
     if not minus_cylinder and cylinder:
         sphere, cylinder, axis = sphere + cylinder, -cylinder, axis + 90
     return sphere, cylinder, round(axis % 180, 9) % 180

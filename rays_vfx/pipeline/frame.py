@@ -6,7 +6,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -82,10 +82,24 @@ class FrameReport:
 @dataclass(frozen=True)
 class FrameOptics:
     """A frame's optics (a thin lens, an eye's view, any registered source; None: no depth of field) and what
-    the output header should say about where they came from (a USD stage, camera and time code)."""
+    the output header should say about where they came from (a USD stage, camera and time code). ``views``
+    gives views of a stereo frame optics of their own (each eye its own eye and prescription); the others
+    see through ``optics``."""
 
     optics: Any
     header: Header = field(default_factory=dict)
+    views: dict[str, Any] = field(default_factory=dict)
+
+    def for_view(self, view: str | None) -> Any:
+        return self.views.get(view or "", self.optics)
+
+    def check_views(self, names: Sequence[str], where: Any) -> None:
+        """Refuse optics given for a view the plate does not have (``names``: its views)."""
+        unknown = sorted(set(self.views) - set(names))
+        if unknown:
+            known = f"its views: {', '.join(names)}" if any(names) else "it has no views (not a stereo EXR)"
+            raise InputError(f"{where}: optics given for view(s) {', '.join(unknown)} (--eye/--rx VIEW=...), but "
+                             f"{known}")  # fmt: skip
 
 
 @dataclass(eq=False)

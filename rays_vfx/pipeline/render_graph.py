@@ -28,21 +28,32 @@ def render_graph(
     holdout: str | None = None,
 ) -> Graph:
     """The standard graph; every dict holds node parameters (None values are left at the node's default).
-    ``optics_node`` is "Camera" or "Eye"; ``color`` (config, input colourspace) applies to the input and the
-    output alike, ``display`` (display, view) to display-referred outputs; ``holdout`` (a file or frame
-    pattern) is read by its own Read node into the Defocus node's optional holdout input."""
+    ``optics_node`` is "Camera" or "Eye" (``optics["views"]``, view → parameters: a node per view, chained
+    through their ``also`` input, after the one for the other views); ``color`` (config, input colourspace)
+    applies to the input and the output alike, ``display`` (display, view) to display-referred outputs;
+    ``holdout`` (a file or frame pattern) is read by its own Read node into the Defocus node's optional holdout
+    input."""
     color = _given(color or {})
     input, output = str(Path(input).absolute()), str(Path(output).absolute())  # as a saved graph holds them
     held = {"holdout": "holdout"} if holdout else {}
+    optics = dict(optics)
+    chain = {"optics": {"type": optics_node, "params": _given(optics | {"views": None})}}
+    for view, view_params in (optics.get("views") or {}).items():  # one node per view, each taking the last
+        chain[f"optics_{view}"] = {
+            "type": optics_node,
+            "params": _given(view_params),
+            "inputs": {"also": list(chain)[-1]},
+        }
+    last = list(chain)[-1]
     spec = {
         "read": {"type": "Read", "params": {"path": input} | _given(read or {})},
         "colour": {"type": "ColorTransform", "params": color, "inputs": {"plate": "read"}},
-        "optics": {"type": optics_node, "params": _given(optics)},
-        "bank": {"type": "DPSFBank", "params": _given(bank or {}), "inputs": {"optics": "optics", "plate": "colour"}},
+        **chain,
+        "bank": {"type": "DPSFBank", "params": _given(bank or {}), "inputs": {"optics": last, "plate": "colour"}},
         "defocus": {"type": "Defocus", "params": _given(defocus or {}),
-                    "inputs": {"plate": "colour", "bank": "bank", "optics": "optics"} | held},
+                    "inputs": {"plate": "colour", "bank": "bank", "optics": last} | held},
         "write": {"type": "Write", "params": {"path": output} | color | _given(display or {}),
-                  "inputs": {"image": "defocus", "plate": "colour", "optics": "optics", "bank": "bank"}},
+                  "inputs": {"image": "defocus", "plate": "colour", "optics": last, "bank": "bank"}},
     }  # fmt: skip
     if holdout:  # read like the plate (its depth's kind and unit), channels found on their own
         depth = {k: v for k, v in _given(read or {}).items() if k in ("depth_kind", "depth_unit_m")}

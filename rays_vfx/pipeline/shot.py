@@ -22,8 +22,9 @@ from rays_vfx.io.aperture import read_aperture
 from rays_vfx.io.documents import parse_json
 from rays_vfx.io.lens_design import read_lens_design
 from rays_vfx.io.wavefront_files import load_wavefront
-from rays_vfx.optics.eye import Eye, EyeView
+from rays_vfx.optics.eye import Eye, EyeView, wearing
 from rays_vfx.optics.lens import ThinLens
+from rays_vfx.optics.prescription import parse_rx
 from rays_vfx.optics.real_lens import RealLens
 from rays_vfx.pipeline.frame import FrameOptics
 
@@ -56,13 +57,15 @@ class ShotDefaults:
     camera: str
     eye: str
     time_code_offset: float
+    #: A stereo pair's eyes, view → eye prim (the shot names one eye per view; empty: one eye or none).
+    view_eyes: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str | None = None,
                   allowed_roots: str | None = None) -> ShotDefaults:  # fmt: skip
     """The shot's settings (``camera`` and ``eye`` override the shot prim's), with the camera and eye prims
     resolved and checked."""
-    from rays_vfx.io.usd import find_camera, find_shot, has_api, shot_settings
+    from rays_vfx.io.usd import find_camera, find_shot, has_api, shot_settings, view_of_eye
 
     stage = stage_at(usd_path, allowed_roots)
     shot = find_shot(stage)
@@ -77,8 +80,19 @@ def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str |
     frames = settings.frames if settings else ""
     if not frames:
         frames = f"{int(stage.GetStartTimeCode() - offset)}-{int(stage.GetEndTimeCode() - offset)}"
+    view_eyes: dict[str, str] = {}
+    if eye is None and settings and len(settings.eyes) > 1:  # a stereo pair: an eye per view
+        for path in settings.eyes:
+            prim = stage.GetPrimAtPath(path)
+            if not prim or not has_api(prim, "RaysEyeAPI"):
+                raise InputError(f"{usd_path}: rays:shot:eye names {path}, which is no prim with RaysEyeAPI")
+            view = view_of_eye(prim)
+            if view in view_eyes:
+                raise InputError(f"{usd_path}: rays:shot:eye names two eyes for the {view} view ({view_eyes[view]}, "
+                                 f"{path}): give each its rays:eye:side, OD or OS")  # fmt: skip
+            view_eyes[view] = path
     return ShotDefaults(settings.input if settings else "", settings.output if settings else "", frames,
-                        str(camera_prim.GetPath()), eye_path or "", offset)  # fmt: skip
+                        str(camera_prim.GetPath()), eye_path or "", offset, view_eyes)  # fmt: skip
 
 
 def usd_optics(
@@ -92,7 +106,7 @@ def usd_optics(
 ) -> FrameOptics:
     """The optics at ``time_code``: the camera's lens (None for fStop = 0), or the eye prim's eye seeing through
     the camera's field of view; the caller's ``overrides`` applied; the header says where they came from."""
-    from rays_vfx.io.usd import camera_sample, eye_at, find_camera
+    from rays_vfx.io.usd import camera_sample, eye_at, find_camera, prescription_at
 
     stage = stage_at(usd_path, allowed_roots)
     sample = camera_sample(find_camera(stage, camera), time_code)
@@ -103,7 +117,8 @@ def usd_optics(
             raise InputError(f"{usd_path}: no eye prim at {eye}")
         seen_by, wavelengths, method, description = eye_at(prim, time_code)
         step = params.param("plane_step_d").default
-        optics = EyeView(seen_by, sample.fov_deg, method, wavelengths, step, description)
+        optics = wearing(EyeView(seen_by, sample.fov_deg, method, wavelengths, step, description),
+                         prescription_at(prim, time_code))  # fmt: skip
     else:
         optics = real_lens(sample.lens(), **sample.real_lens_extras)
     overrides = dict(overrides or {})
@@ -163,8 +178,9 @@ def apply_overrides(optics: Any, overrides: Mapping[str, Any]) -> Any:
             updated = dataclasses.replace(base, **kept)
         return updated
     eye = optics.eye
-    if "eye" in overrides:
-        eye = dataclasses.replace(eye, wavefront=load_wavefront(overrides["eye"])[0])
+    if "eye" in overrides:  # another eye, wearing the stage's lens
+        naked = load_wavefront(overrides["eye"])[0]
+        eye = dataclasses.replace(eye, wavefront=optics.prescription.worn_by(naked) if optics.prescription else naked)
     eye_changes = {"pupil_mm": "pupil_diameter_mm", "focus_distance_m": "focus_distance_m"}
     eye = dataclasses.replace(eye, **{field: overrides[k] for k, field in eye_changes.items() if k in overrides})
     if overrides.get("no_lca"):
@@ -175,7 +191,14 @@ def apply_overrides(optics: Any, overrides: Mapping[str, Any]) -> Any:
     changes: dict[str, Any] = {field: overrides[k] for k, field in view.items() if k in overrides}
     if "wavelengths_nm" in overrides:
         changes["wavelengths_nm"] = params.wavelengths(overrides["wavelengths_nm"])
-    return dataclasses.replace(optics, eye=eye, **changes)
+    view = dataclasses.replace(optics, eye=eye, **changes)
+    worn = view.prescription
+    vertex = overrides.get("vertex_mm", worn.vertex_mm if worn else params.param("vertex_mm").default)
+    if overrides.get("rx"):  # another lens
+        return wearing(view, parse_rx(overrides["rx"], vertex_mm=vertex))
+    if "vertex_mm" in overrides and worn is not None:  # the stage's lens, worn elsewhere
+        return wearing(view, dataclasses.replace(worn, vertex_mm=vertex))
+    return view
 
 
 def real_lens(
@@ -210,11 +233,15 @@ def eye_view(
     plane_step_d: float | None = None,
     no_lca: bool = False,
     no_sce: bool = False,
+    rx: str | None = None,
+    vertex_mm: float = params.param("vertex_mm").default,
 ) -> EyeView:
     """An eye (a preset or wavefront file) seeing a frame of ``fov_deg``: the measured pupil unless ``pupil_mm``,
-    the measurement's wavelength as the chromatic reference (555 nm where it does not say)."""
+    the measurement's wavelength as the chromatic reference (555 nm where it does not say), wearing the
+    prescription ``rx`` (:func:`rays_vfx.optics.prescription.parse_rx`) ``vertex_mm`` in front of the cornea."""
     wavefront, description = load_wavefront(eye)
     pupil = params.check("pupil_mm", pupil_mm, "eye: pupil_mm") if pupil_mm is not None else wavefront.pupil_diameter_mm
     seen = Eye(wavefront, pupil, focus_distance_m, wavefront.wavelength_nm or 555.0, not no_lca, not no_sce)
     step = params.param("plane_step_d").default if plane_step_d is None else plane_step_d
-    return EyeView(seen, fov_deg, method, params.wavelengths(wavelengths_nm), step, description)
+    view = EyeView(seen, fov_deg, method, params.wavelengths(wavelengths_nm), step, description)
+    return wearing(view, parse_rx(rx, vertex_mm=vertex_mm) if rx else None)

@@ -104,9 +104,11 @@ def test_every_eye_parameter_reaches_the_kernels_and_the_hash():
 
     eye = discover_nodes()["Eye"]
     base = dict(eye="myope_3d", pupil_mm=4.0, focus_distance_m=2.0, fov_deg=20.0, method="ray",
-                wavelengths_nm="450,550,610", plane_step_d=0.25, no_lca=False, no_sce=False)  # fmt: skip
+                wavelengths_nm="450,550,610", plane_step_d=0.25, no_lca=False, no_sce=False, rx="-1.00 DS",
+                vertex_mm=12.0)  # fmt: skip
     changed = dict(eye="astigmatic", pupil_mm=3.0, focus_distance_m=1.0, fov_deg=30.0, method="wave",
-                   wavelengths_nm="500,600", plane_step_d=0.5, no_lca=True, no_sce=True)  # fmt: skip
+                   wavelengths_nm="500,600", plane_step_d=0.5, no_lca=True, no_sce=True, rx="-2.00 -1.00 x 90",
+                   vertex_mm=0.0)  # fmt: skip
     assert {p.name for p in params.EYE} <= set(base) | {"fov_deg"}
     planes = np.array([0.0, 0.5, 1.0])
 
