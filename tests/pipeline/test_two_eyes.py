@@ -83,3 +83,23 @@ def test_per_view_eyes_on_a_frame_without_views_are_refused(tmp_path, capsys):
     alone = _alone(tmp_path, STEREO, "")
     assert main(["render", str(alone), "-o", str(tmp_path / "x.exr"), *EYES, "--eye", "left=myope_3d"]) == 2
     assert "it has no views" in capsys.readouterr().err
+
+
+def test_a_usd_shot_naming_two_eyes_gives_each_view_the_eye_of_its_side(tmp_path):
+    import sys
+
+    from tests.test_api import ROOT
+
+    sys.path.insert(0, str(ROOT / "example_shots"))
+    import make_example
+
+    stage = make_example.monovision(tmp_path, 192, 108)  # right eye OD plano, left eye OS plano add +1.50
+    assert main(["render", str(stage), "-o", str(tmp_path / "pair.exr"), "-q"]) == 0
+    for view, prim in (("right", "/Eyes/Right"), ("left", "/Eyes/Left")):
+        alone = tmp_path / f"{view}.exr"
+        assert main(["render", str(stage), "-o", str(alone), "--eye-prim", prim, "--views", view, "-q"]) == 0
+        prefix = "" if view == "right" else "left."
+        np.testing.assert_array_equal(_channels(tmp_path / "pair.exr", None, "RGBA", prefix),
+                                      _channels(alone, None, "RGBA", prefix))  # fmt: skip
+    spec = oiio.ImageInput.open(str(tmp_path / "pair.exr")).spec()
+    assert "add +1.50" in spec.getattribute("rays:view:left") and "add" not in spec.getattribute("rays:view:right")
