@@ -18,6 +18,7 @@ from rays_vfx.io.color import ColorOptions, config_identity, pipeline_for
 from rays_vfx.io.exr import write_rgba_z
 from rays_vfx.io.flat import write_like
 from rays_vfx.io.sequence import frame_path
+from rays_vfx.io.views import has_view_placeholder, parse_views, with_view
 from rays_vfx.optics.real_lens import RealLens
 from rays_vfx.pipeline.frame import (
     FrameOptics,
@@ -227,19 +228,28 @@ class Write(Node):
         **COLOR_PLUGS,
         "display": Plug(str, "", "OCIO display for display-referred outputs (empty: the config's default)"),
         "view": Plug(str, "", "OCIO view (empty: the display's default)"),
+        "views": Plug(str, "", "with %V (the view's name) or %v (its first letter) in the path: the views, "
+                      "comma-separated, each written to a file of its own"),  # fmt: skip
     }
 
     def writes(self, frame: int) -> list[Path]:
-        if not self.params["path"]:
+        path = self.params["path"]
+        if not path:
             raise InputError("Write: 'path' is empty: give the output file or frame pattern")
-        return [frame_path(self.params["path"], frame)]
+        if not has_view_placeholder(path):
+            return [frame_path(path, frame)]
+        views = parse_views(self.params["views"])
+        if not views:
+            raise InputError(f"{path}: %V or %v names a file per view, but the input has no views")
+        return [frame_path(with_view(path, view), frame) for view in views]
 
     def hash(self, frame: int, input_hashes) -> str:  # the code and the config's content decide pixels too
         extra = f"{hashing.code_identity()}:{config_identity(self.params['config'] or None)}"
         return f"{super().hash(frame, input_hashes)}:{extra}"
 
     def compute(self, inputs: dict[str, Any], frame: int) -> Written:
-        (target,) = self.writes(frame)
+        targets = self.writes(frame)
+        target = targets[0]
         image: Rendered = inputs["image"]
         plate: Plate = inputs["plate"]
         optics: FrameOptics = inputs["optics"]
@@ -256,14 +266,24 @@ class Write(Node):
                                                     if k != "rays:software")  # fmt: skip
         header |= {"rays:color": color.describe(), "rays:inputHash": plate.input_hash}
         header |= {"rays:jobHash": inputs["__hash__"]} if "__hash__" in inputs else {}
+        status = "rendered" if image.report else "passed through"
         if plate.deep is not None:
             header["rays:deepSamples"] = len(plate.deep.z)
             write_exr = partial(write_rgba_z, target, image.rgba, image.z, film=image.film)
-        else:
-            results = [
-                (view.frame, done.rgba, done.aovs | finite_pass_through(view.frame, done.aovs))
-                for view, done in zip(plate.views, image.views, strict=True)
-            ]  # a NaN the input had: finite
-            write_exr = partial(write_like, results, target)
-        deliver(partial(color.write, target, image.rgba, header, write_exr))
-        return Written(target, "rendered" if image.report else "passed through", image.report)
+            deliver(partial(color.write, target, image.rgba, header, write_exr))
+            return Written(target, status, image.report)
+        results = [
+            (view.frame, done.rgba, done.aovs | finite_pass_through(view.frame, done.aovs))
+            for view, done in zip(plate.views, image.views, strict=True)
+        ]  # a NaN the input had: finite
+        if not has_view_placeholder(self.params["path"]):
+            deliver(partial(color.write, target, image.rgba, header, partial(write_like, results, target)))
+            return Written(target, status, image.report)
+        by_view = {result[0].view: result for result in results}
+        for view, path in zip(parse_views(self.params["views"]), targets, strict=True):
+            if view not in by_view:
+                raise InputError(f"{plate.path}: has no view {view!r} for {path} (its views: {', '.join(by_view)})")
+            result = by_view[view]
+            write_exr = partial(write_like, [result], path, own_parts=True)
+            deliver(partial(color.write, path, result[1], header | {"rays:view": view}, write_exr))
+        return Written(target, status, image.report)

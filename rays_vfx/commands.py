@@ -223,6 +223,10 @@ def render_graph_of(args: argparse.Namespace):
         if node == "Camera":
             optics.pop("eye_prim")
     planes = _given(args, params.PLANES)
+    from rays_vfx.io.sequence import parse_frames
+
+    frame_list = parse_frames(frame_text)
+    display = {"display": args.display, "view": args.view, "views": _output_views(target, source, frame_list, args)}
     graph = render_graph(
         input=source, output=target, optics_node=node, optics=optics,
         read={"rgba_layer": args.rgba_layer, "depth_channel": args.depth_channel, "rgba_part": args.rgba_part,
@@ -231,12 +235,26 @@ def render_graph_of(args: argparse.Namespace):
         bank={k: planes.get(k) for k in ("coc_step_px", "max_planes")},
         defocus={"fill_occluded": not args.no_fill, "aovs": args.aovs},
         color={"config": args.ocio, "input_colorspace": args.input_colorspace},
-        display={"display": args.display, "view": args.view}, holdout=args.holdout,
+        display=display, holdout=args.holdout,
     )  # fmt: skip
     graph.frames = frame_text
-    from rays_vfx.io.sequence import parse_frames
+    return graph, frame_list
 
-    return graph, parse_frames(frame_text)
+
+def _output_views(target: str, source: str, frames: list[int], args: argparse.Namespace) -> str | None:
+    """The views an output pattern with %V or %v writes a file each for: ``--views``, else every view of the
+    input's first frame (None: the output names one file)."""
+    from rays_vfx.io.exr import read_parts
+    from rays_vfx.io.sequence import frame_path
+    from rays_vfx.io.views import file_views, has_view_placeholder, parse_views
+
+    if not has_view_placeholder(target):
+        return None
+    views = parse_views(args.views) or file_views(read_parts(frame_path(source, frames[0]), pixels=False))
+    if not views:
+        raise InputError(f"-o {target}: %V or %v names a file per view, but {frame_path(source, frames[0])} has no "
+                         "views")  # fmt: skip
+    return ",".join(views)
 
 
 def _render(args: argparse.Namespace) -> None:

@@ -18,6 +18,8 @@ up, and the ten parts of a stereo frame render as its one-part form does.
 
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,3 +119,17 @@ def view_parts(parts: list[ExrPart], views: list[str], view: str) -> ViewParts:
         out.append(ExrPart(index=index, name=part.name, spec=spec, pixels=pixels))
         origin |= {(index, j): ChannelOrigin(part.index, k, **placed) for j, (k, _) in enumerate(chosen)}
     return ViewParts(view, out, origin)
+
+
+#: Nuke's view placeholders in a file name: %V the view's name, %v its first letter.
+_VIEW_PLACEHOLDER = re.compile(r"%[Vv]")
+
+
+def has_view_placeholder(pattern: str) -> bool:
+    """Whether an output pattern writes one file per view (``%V`` or ``%v`` in it, as Nuke's Write node)."""
+    return bool(_VIEW_PLACEHOLDER.search(str(pattern)))
+
+
+def with_view(pattern: str, view: str) -> str:
+    """``pattern`` with its view placeholders filled for ``view`` (%V: the name, %v: its first letter)."""
+    return _VIEW_PLACEHOLDER.sub(lambda m: view if m[0] == "%V" else view[:1], str(pattern))

@@ -87,12 +87,12 @@ def _frames(graph: Graph, frames: list[int], overwrite: bool) -> Iterator[FrameS
     # write N − 1 and read N + 1 beside N; on a fresh install, the compiled passes are compiled on both cores
     with compiling_ahead(FRAME_CALL_ORDER), BackgroundWriter() as writer, delivering(writer.submit), ahead:
         for position, frame in enumerate(frames):
-            targets = {name: graph.nodes[name].writes(frame)[0] for name in names}
-            for target in targets.values():
+            targets = {name: graph.nodes[name].writes(frame) for name in names}  # (a file per view with %V)
+            for target in (path for paths in targets.values() for path in paths):
                 remove_stale_temporaries(target)
             start = time.perf_counter()
             hashes = graph.hashes(frame)
-            if not overwrite and targets and all(_done(t, hashes[n]) for n, t in targets.items()):
+            if not overwrite and targets and all(_done(t, hashes[n]) for n, ts in targets.items() for t in ts):
                 yield frame, "up to date", None
                 continue
             ready = {}

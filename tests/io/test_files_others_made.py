@@ -242,3 +242,29 @@ def test_openexrs_damaged_files_are_refused_in_one_line(tmp_path, capsys, damage
 
 def test_the_damaged_file_set_is_there():
     assert len(DAMAGED) == 12
+
+
+def test_a_view_placeholder_writes_a_file_per_view_each_as_the_view_alone(stereo, tmp_path, capsys):
+    pattern = tmp_path / "dof.%V.####.exr"
+    args = ["render", str(SAMPLES / "multipart.####.exr"), "-o", str(pattern), "--frames", "1", *STEREO_LENS]
+    assert main(args) == 0
+    for view, prefix in (("right", ""), ("left", "left.")):
+        written = tmp_path / f"dof.{view}.0001.exr"
+        parts = oiio_parts(written)
+        assert view in {spec.getattribute("view") for spec in parts} <= {view, None}  # that view's parts alone
+        colour = next(spec.getattribute("name") for spec in parts if "R" in spec.channelnames)
+        np.testing.assert_array_equal(_channels(written, colour, "RGBA"),
+                                      _channels(stereo / "singlepart.exr", None, "RGBA", prefix))  # fmt: skip
+    capsys.readouterr()
+    assert main(args) == 0 and capsys.readouterr().out.count("up to date") == 1  # resumed: both views there
+    (tmp_path / "dof.left.0001.exr").unlink()
+    assert main(args) == 0 and (tmp_path / "dof.left.0001.exr").is_file()  # one view missing: rendered again
+    short = ["render", str(SAMPLES / "singlepart.0001.exr"), "-o", str(tmp_path / "v_%v.exr"), "--views", "left",
+             *STEREO_LENS]  # fmt: skip
+    assert main(short) == 0 and (tmp_path / "v_l.exr").is_file() and not (tmp_path / "v_r.exr").exists()
+
+
+def test_a_view_placeholder_without_views_is_refused(tmp_path, capsys):
+    alone = _alone(tmp_path, SAMPLES / "singlepart.0001.exr", "")
+    assert main(["render", str(alone), "-o", str(tmp_path / "o.%V.exr"), *STEREO_LENS]) == 2
+    assert "has no views" in capsys.readouterr().err
