@@ -17,8 +17,10 @@ from rays_vfx.io import hashing
 from rays_vfx.io.color import ColorOptions, config_identity, pipeline_for
 from rays_vfx.io.exr import write_rgba_z
 from rays_vfx.io.flat import write_like
+from rays_vfx.io.lens_attributes import lens_attributes
 from rays_vfx.io.sequence import frame_path
 from rays_vfx.io.views import has_view_placeholder, parse_views, with_view
+from rays_vfx.optics.lens import ThinLens
 from rays_vfx.optics.real_lens import RealLens
 from rays_vfx.pipeline.frame import (
     FrameOptics,
@@ -228,8 +230,12 @@ class Write(Node):
         **COLOR_PLUGS,
         "display": Plug(str, "", "OCIO display for display-referred outputs (empty: the config's default)"),
         "view": Plug(str, "", "OCIO view (empty: the display's default)"),
-        "views": Plug(str, "", "with %V (the view's name) or %v (its first letter) in the path: the views, "
-                      "comma-separated, each written to a file of its own"),  # fmt: skip
+        "views": Plug(
+            str,
+            "",
+            "with %V (the view's name) or %v (its first letter) in the path: the views, "
+            "comma-separated, each written to a file of its own",
+        ),  # fmt: skip
     }
 
     def writes(self, frame: int) -> list[Path]:
@@ -265,6 +271,10 @@ class Write(Node):
             header[f"rays:view:{view}"] = "; ".join(f"{k.removeprefix('rays:')} {v}" for k, v in said
                                                     if k != "rays:software")  # fmt: skip
         header |= {"rays:color": color.describe(), "rays:inputHash": plate.input_hash}
+        lens = seen.lens if isinstance(seen, RealLens) else seen if isinstance(seen, ThinLens) else None
+        if lens is not None and plate.frame is not None:  # the lens it was rendered with, as OpenEXR says it
+            film = plate.frame.film
+            header |= lens_attributes(lens, film.height_px / film.width_px)
         header |= {"rays:jobHash": inputs["__hash__"]} if "__hash__" in inputs else {}
         status = "rendered" if image.report else "passed through"
         if plate.deep is not None:

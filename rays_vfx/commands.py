@@ -72,6 +72,7 @@ def _info(args: argparse.Namespace) -> None:
     from rays_vfx.io.color import describe_input_colorspace
     from rays_vfx.io.exr import is_deep, read_parts
     from rays_vfx.io.flat import aov_channels, read_views
+    from rays_vfx.io.lens_attributes import describe, lens_in_header
     from rays_vfx.io.values import FAR_DEPTH_THRESHOLD, depth_from_inverse
     from rays_vfx.io.views import parse_views
 
@@ -109,6 +110,8 @@ def _info(args: argparse.Namespace) -> None:
                  f"; AOVs {aovs}")  # fmt: skip
     frame = next(iter(frames.values()))
     layout = frame.layout
+    lens = lens_in_header(parts[layout.color[0].part].spec, str(args.file))
+    LOG.info(f"lens in the header: {describe(lens) if lens else 'none (no OpenEXR camera attributes)'}")
     LOG.info(f"colourspace: {describe_input_colorspace(frame.parts[layout.color[0].part].spec, args.ocio)}")
     depth = frame.depth_raw
     kind = params.param("depth_kind")
@@ -198,6 +201,8 @@ def render_graph_of(args: argparse.Namespace):
     if usd is None:
         if args.output is None:
             raise InputError("render needs -o/--output")
+        if args.eye is None:
+            _lens_from_file(args)
         if args.focus_distance_m is None:
             raise InputError("render needs --focus-distance-m (or a USD camera with --usd)")
         for flag in ("camera", "eye_prim", "usd_allowed_roots"):
@@ -239,6 +244,28 @@ def render_graph_of(args: argparse.Namespace):
     )  # fmt: skip
     graph.frames = frame_text
     return graph, frame_list
+
+
+def _lens_from_file(args: argparse.Namespace) -> None:
+    """Lens flags not given, from the standard camera attributes of the first input frame's header (OpenEXR
+    3.2's ``focus``, ``aperture``, focal lengths and ``sensorOverallDimensions``): flags win, and each value
+    taken is logged with the attribute it came from."""
+    from rays_vfx.io.exr import header_of
+    from rays_vfx.io.lens_attributes import describe, lens_in_header
+    from rays_vfx.io.sequence import frame_path, parse_frames
+
+    missing = [name for name in ("focal_length_mm", "f_number", "focus_distance_m", "sensor_width_mm")
+               if getattr(args, name) is None]  # fmt: skip
+    if not missing:
+        return
+    path = frame_path(args.input, parse_frames(args.frames or "0")[0])
+    if not path.is_file():
+        return  # (the render says so, naming the frame)
+    found = {k: v for k, v in lens_in_header(header_of(path), str(path)).items() if k in missing}
+    for name, (value, _) in found.items():
+        setattr(args, name, value)
+    if found:
+        LOG.info(f"{path}: lens from its header: {describe(found)}")
 
 
 def _output_views(target: str, source: str, frames: list[int], args: argparse.Namespace) -> str | None:

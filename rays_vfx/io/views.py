@@ -19,7 +19,6 @@ up, and the ten parts of a stereo frame render as its one-part form does.
 from __future__ import annotations
 
 import re
-
 from dataclasses import dataclass
 
 import numpy as np

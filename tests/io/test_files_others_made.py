@@ -268,3 +268,67 @@ def test_a_view_placeholder_without_views_is_refused(tmp_path, capsys):
     alone = _alone(tmp_path, SAMPLES / "singlepart.0001.exr", "")
     assert main(["render", str(alone), "-o", str(tmp_path / "o.%V.exr"), *STEREO_LENS]) == 2
     assert "has no views" in capsys.readouterr().err
+
+
+def _camera_frame(path: Path, **attributes) -> Path:
+    """A frame written by the OpenEXR library with OpenEXR 3.2's camera attributes (as a camera or Nuke would)."""
+    import OpenEXR
+
+    from rays_vfx.synthetic import card_scene
+
+    rgba, depth = card_scene(240, 135)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage} | attributes
+    OpenEXR.File(header, {c: rgba[..., k].copy() for k, c in enumerate("RGBA")} | {"Z": depth}).write(str(path))
+    return path
+
+
+CAMERA = {
+    "focus": 1.2,
+    "aperture": 1.4,
+    "effectiveFocalLength": 50.0,
+    "nominalFocalLength": 48.0,
+    "pinholeFocalLength": 49.0,
+    "tStop": 1.6,
+    "sensorOverallDimensions": (np.float32(30.0), np.float32(16.875)),
+}
+
+
+def test_a_frame_carrying_its_lens_renders_with_no_lens_flags_and_says_where_each_value_came_from(tmp_path, capsys):
+    from rays_vfx.io.exr import header_of
+    from rays_vfx.io.lens_attributes import lens_in_header
+
+    frame = _camera_frame(tmp_path / "cam.exr", **CAMERA)
+    assert main(["info", str(frame)]) == 0
+    said = capsys.readouterr().out
+    assert "--fstop 1.4 (from aperture)" in said and "--focal-length-mm 50 (from effectiveFocalLength)" in said
+    assert main(["render", str(frame), "-o", str(tmp_path / "own.exr")]) == 0
+    assert "lens from its header" in capsys.readouterr().out
+    f32 = lambda v: repr(float(np.float32(v)))  # noqa: E731 (the file holds float32)
+    flags = ["--focal-length-mm", "50", "--fstop", f32(1.4), "--focus-distance-m", f32(1.2), "--sensor-width-mm", "30"]
+    assert main(["render", str(frame), "-o", str(tmp_path / "flags.exr"), *flags]) == 0
+    np.testing.assert_array_equal(_channels(tmp_path / "own.exr", None, "RGBA"),
+                                  _channels(tmp_path / "flags.exr", None, "RGBA"))  # fmt: skip
+    assert main(["render", str(frame), "-o", str(tmp_path / "f4.exr"), "--fstop", "4"]) == 0  # a flag wins
+    used = lens_in_header(header_of(tmp_path / "f4.exr"), "f4.exr")  # the output says the lens it used
+    assert {k: v for k, (v, _) in used.items()} == pytest.approx(
+        {"f_number": 4.0, "focal_length_mm": 50.0, "focus_distance_m": 1.2, "sensor_width_mm": 30.0}
+    )
+    assert not np.array_equal(
+        _channels(tmp_path / "f4.exr", None, "RGBA"), _channels(tmp_path / "own.exr", None, "RGBA")
+    )
+
+
+def test_a_frame_without_focal_length_falls_back_to_the_pinhole_and_a_bad_value_is_named(tmp_path, capsys):
+    from rays_vfx.io.exr import header_of
+    from rays_vfx.io.lens_attributes import lens_in_header
+
+    partial = {k: v for k, v in CAMERA.items() if k != "effectiveFocalLength"}
+    found = lens_in_header(header_of(_camera_frame(tmp_path / "p.exr", **partial)), "p.exr")
+    assert found["focal_length_mm"] == (49.0, "pinholeFocalLength")
+    _camera_frame(tmp_path / "bad.exr", **(CAMERA | {"aperture": 0.1}))
+    assert main(["render", str(tmp_path / "bad.exr"), "-o", str(tmp_path / "x.exr")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.exr: attribute aperture: must be in [0.5, 1e+06]" in err and not (tmp_path / "x.exr").exists()
+    _camera_frame(tmp_path / "none.exr")
+    assert main(["render", str(tmp_path / "none.exr"), "-o", str(tmp_path / "y.exr")]) == 2
+    assert "--focus-distance-m" in capsys.readouterr().err
