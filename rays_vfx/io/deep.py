@@ -10,6 +10,7 @@ per-pixel arrays (7 s for such a frame); OpenImageIO's Python DeepData reads one
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,11 +20,13 @@ import OpenImageIO as oiio
 
 from rays_vfx.compiled import _jit_serial
 from rays_vfx.errors import InputError, MissingFileError
-from rays_vfx.io.deep_decode import read_deep_samples
+from rays_vfx.io.deep_decode import NotDecoded, read_deep_samples
 from rays_vfx.io.exr import FilmWindow, film_window, library_error
 from rays_vfx.io.layout import find_color_channels, find_depth_channel
 from rays_vfx.io.limits import max_deep_samples
 from rays_vfx.io.values import ALPHA_TOLERANCE, COLOR_LIMIT, FAR_DEPTH_THRESHOLD, check_rgba
+
+LOG = logging.getLogger("rays_vfx")
 
 
 @dataclass(frozen=True)
@@ -146,7 +149,12 @@ def read_deep(
     names = list(spec.channelnames)
     channels = detect_deep_channels(names, path, rgba_layer=rgba_layer, depth_channel=depth_channel)
     wanted = [*channels.rgba, channels.z] + ([channels.zback] if channels.zback else [])
-    counts, columns = read_deep_samples(path, wanted, max_deep_samples()) or _binding_samples(path, wanted)
+    try:
+        counts, columns = read_deep_samples(path, wanted, max_deep_samples())
+    except NotDecoded as why:
+        LOG.warning(f"{path}: {why}: read through the OpenEXR binding, one Python object per pixel (about 20× "
+                    "slower than the bulk decoder)")  # fmt: skip
+        counts, columns = _binding_samples(path, wanted)
     total = int(counts.sum())
     if total > max_deep_samples():
         raise InputError(
@@ -207,7 +215,7 @@ def _refuse(path: Path, rgba: np.ndarray, z: np.ndarray) -> None:
 
 def _binding_samples(path: Path, names: list[str]) -> tuple[np.ndarray, list[np.ndarray]]:
     """(sample counts (H, W), one float32 array of row-major samples per channel of ``names``) through the OpenEXR
-    binding's per-pixel arrays: the layouts :func:`read_deep_samples` does not decode (multi-part, RLE)."""
+    binding's per-pixel arrays: the layouts :func:`read_deep_samples` does not decode (multi-part, mip-mapped)."""
     try:
         found = OpenEXR.File(str(path), separate_channels=True).parts[0].channels
         cells = [found[name].pixels for name in names]

@@ -5,11 +5,11 @@ The OpenEXR Python binding returns a deep channel as one numpy array per pixel (
 frame at three samples per pixel and six channels: 3 s of reading plus seconds of gathering them up), and the
 OpenImageIO binding reads one value per call. Neither exposes the OpenEXR core library's chunk reads, so this
 module reads the chunks itself, after the OpenEXR file layout (openexr.com, "OpenEXR File Layout": "Deep Data"
-and "Chunk Layout"): a single-part deep scanline or one-level deep tiled file, uncompressed or ZIPS (zlib, the
-byte predictor and the two-half interleave of the OpenEXR zip compressor), the compressions OpenEXR writers use
-for deep data. Anything else (multi-part files, RLE, mip-mapped tiles) returns None and is read through the
-binding. Chunks are inflated and their zip predictor undone on two threads (zlib and the compiled pass release
-the GIL).
+and "Chunk Layout"): a single-part deep scanline or one-level deep tiled file, uncompressed, RLE or ZIPS (run
+lengths or zlib, then the byte predictor and the two-half interleave both compressors apply): every compression
+OpenEXR allows for deep data (its writer refuses ZIP, PIZ and the lossy ones there). Anything else (multi-part
+files, mip-mapped tiles) is read through the binding, with one log line saying why. Chunks are decoded on two
+threads (zlib and the compiled passes release the GIL).
 """
 
 from __future__ import annotations
@@ -28,7 +28,15 @@ from rays_vfx.errors import InputError
 
 _MAGIC = 20000630
 _TILED, _LONG_NAMES, _DEEP, _MULTIPART = 0x200, 0x400, 0x800, 0x1000
-_NONE, _ZIPS = 0, 2
+_NONE, _RLE, _ZIPS = 0, 1, 2
+#: What the decoder takes, by OpenEXR compression number.
+_COMPRESSIONS = {_NONE: "none", _RLE: "RLE", _ZIPS: "ZIPS"}
+
+
+class NotDecoded(Exception):
+    """A valid deep file in a layout this module does not decode (the message says which)."""
+
+
 #: OpenEXR pixel types: UINT, HALF, FLOAT.
 _DTYPES = {0: np.dtype("<u4"), 1: np.dtype("<f2"), 2: np.dtype("<f4")}
 _SCANLINE_CHUNK = struct.Struct("<iQQQ")  # y, packed offset-table size, packed and unpacked sample-data sizes
@@ -52,12 +60,10 @@ class DeepLayout:
 
 def read_deep_samples(path: Path, names: Sequence[str], max_samples: int) -> tuple[np.ndarray, list[np.ndarray]] | None:
     """(samples per pixel (H, W) int64, one float32 array per channel of ``names`` with every sample in
-    row-major pixel order) of a deep EXR, or None where the file is not a layout this module decodes. A chunk
-    that says it holds more than ``max_samples`` samples is refused before it is inflated."""
+    row-major pixel order) of a deep EXR. A chunk that says it holds more than ``max_samples`` samples is refused
+    before it is inflated. :class:`NotDecoded` says the file is a layout this module does not decode."""
     data = path.read_bytes()
     layout = deep_layout(data, path)
-    if layout is None:
-        return None
     known = dict(layout.channels)
     missing = [name for name in names if name not in known]
     if missing:
@@ -81,16 +87,18 @@ def read_deep_samples(path: Path, names: Sequence[str], max_samples: int) -> tup
     return counts, columns
 
 
-def deep_layout(data: bytes, path: Path) -> DeepLayout | None:
-    """The layout of a single-part deep file (None for any other kind); a damaged header is an error."""
+def deep_layout(data: bytes, path: Path) -> DeepLayout:
+    """The layout of a single-part deep file; :class:`NotDecoded` for another kind, a damaged header an error."""
     try:
         magic, version = struct.unpack_from("<ii", data, 0)
     except struct.error:
         raise InputError(f"{path}: damaged or truncated deep image (no header)") from None
     if magic != _MAGIC:
         raise InputError(f"{path}: not an OpenEXR file")
-    if not version & _DEEP or version & _MULTIPART:
-        return None
+    if not version & _DEEP:
+        raise NotDecoded("not a single-part deep image")
+    if version & _MULTIPART:
+        raise NotDecoded("a multi-part deep image")
     attributes, position = _header(data, 8, path)
     try:
         kind = attributes["type"].rstrip(b"\0").decode()
@@ -100,13 +108,17 @@ def deep_layout(data: bytes, path: Path) -> DeepLayout | None:
         channels = _channel_list(attributes["channels"])
     except (KeyError, struct.error, UnicodeDecodeError, IndexError):
         raise InputError(f"{path}: damaged deep image header") from None
-    if compression not in (_NONE, _ZIPS) or kind not in ("deepscanline", "deeptile"):
-        return None
+    if compression not in _COMPRESSIONS:
+        raise NotDecoded(f"deep data with compression {compression}")
+    if kind not in ("deepscanline", "deeptile"):
+        raise NotDecoded(f"a part of type {kind!r}")
     tile = None
     if kind == "deeptile":
         tile_x, tile_y, mode = struct.unpack("<IIB", attributes.get("tiles", b"\0" * 9)[:9])
-        if mode & 0x0F != 0 or tile_x == 0 or tile_y == 0:  # mip- or rip-mapped: through the binding
-            return None
+        if mode & 0x0F != 0:
+            raise NotDecoded("mip- or rip-mapped deep tiles")
+        if tile_x == 0 or tile_y == 0:
+            raise InputError(f"{path}: damaged deep image header (tiles of size 0)")
         tile = (int(tile_y), int(tile_x))
     width, height = x1 - x0 + 1, y1 - y0 + 1
     if width <= 0 or height <= 0 or count <= 0 or position + 8 * count > len(data):
@@ -189,10 +201,14 @@ def _inflate(data: bytes, offset: int, layout: DeepLayout, path: Path, max_sampl
         packed_samples = data[start + table_size : start + table_size + packed_size]
         if len(packed_samples) != packed_size:
             raise ValueError
-        table_zipped = layout.compression == _ZIPS and table_size not in (4 * pixels, full)
-        samples_zipped = layout.compression == _ZIPS and packed_size != unpacked_size
-        table = _unzip(packed_table, full) if table_zipped else np.frombuffer(packed_table, np.uint8)
-        samples = _unzip(packed_samples, unpacked_size) if samples_zipped else np.frombuffer(packed_samples, np.uint8)
+        compressed = layout.compression != _NONE
+        table_packed = compressed and table_size not in (4 * pixels, full)  # (a block that would grow is stored)
+        samples_packed = compressed and packed_size != unpacked_size
+        table = (
+            _unpack(packed_table, full, layout.compression) if table_packed else np.frombuffer(packed_table, np.uint8)
+        )
+        samples = (_unpack(packed_samples, unpacked_size, layout.compression) if samples_packed
+                   else np.frombuffer(packed_samples, np.uint8))  # fmt: skip
         if not 4 * pixels <= len(table) <= full or len(samples) != unpacked_size:
             raise ValueError
     except (struct.error, zlib.error, ValueError):
@@ -200,14 +216,46 @@ def _inflate(data: bytes, offset: int, layout: DeepLayout, path: Path, max_sampl
     return _Chunk(offset, rows, cols, table, samples)
 
 
-def _unzip(packed: bytes, most: int) -> np.ndarray:
-    """A zip block inflated to at most ``most`` bytes (more is damage), its predictor and interleave undone."""
-    inflated = zlib.decompressobj().decompress(packed, most + 1)
-    if len(inflated) > most:
+def _unpack(packed: bytes, most: int, compression: int) -> np.ndarray:
+    """A compressed block expanded to at most ``most`` bytes (more is damage: ValueError), its predictor and
+    interleave undone."""
+    if compression == _ZIPS:
+        expanded = np.frombuffer(zlib.decompressobj().decompress(packed, most + 1), np.uint8)
+    else:
+        runs = np.empty(most + 1, np.uint8)
+        expanded = runs[: _unrle(np.frombuffer(packed, np.int8), runs)]
+        expanded.flags.writeable = False  # (the predictor pass reads a read-only block)
+    if len(expanded) > most:
         raise ValueError
-    out = np.empty(len(inflated), np.uint8)
-    _undo_zip(np.frombuffer(inflated, np.uint8), out)
+    out = np.empty(len(expanded), np.uint8)
+    _undo_zip(expanded, out)
     return out
+
+
+@_jit_serial("(Array(i1, 1, 'C', readonly=True), u1[::1])")
+def _unrle(packed, out):  # pragma: no cover - compiled
+    """OpenEXR's run-length decoding (ImfRle.cpp): a count byte c < 0 is followed by −c literal bytes, c ≥ 0 by
+    one byte repeated c + 1 times. Returns the bytes written, or len(out) where they would not fit (damage)."""
+    read, written, size, room = 0, 0, packed.size, out.size
+    while read < size:
+        count = np.int64(packed[read])
+        read += 1
+        if count < 0:
+            if read - count > size or written - count > room:
+                return room
+            for k in range(-count):
+                out[written + k] = np.uint8(packed[read + k])
+            read -= count
+            written -= count
+        else:
+            if read >= size or written + count + 1 > room:
+                return room
+            value = np.uint8(packed[read])
+            for k in range(count + 1):
+                out[written + k] = value
+            read += 1
+            written += count + 1
+    return written
 
 
 @_jit_serial("(Array(u1, 1, 'C', readonly=True), u1[::1])")
