@@ -57,10 +57,11 @@ class Read(Node):
                 raise InputError(f"{path}: deep input is read from its first part; rgba_part/depth_part do not apply")
             if depth.kind != "planar":
                 raise InputError(f"{path}: deep input needs planar depth (Z/ZBack), not depth kind {depth.kind}")
-            from rays_vfx.io.deep import read_deep  # (the compiled sample gather: deep input only)
+            from rays_vfx.io.deep import read_deep_views  # (the compiled sample gather: deep input only)
 
-            return Plate(path, depth, digest, header_of(path), deep=read_deep(path, depth_unit_m=depth.unit_m,
-                                                                              **channels))  # fmt: skip
+            deep = read_deep_views(path, views=parse_views(p["views"]), depth_unit_m=depth.unit_m, **channels)
+            plates = [Plate(path, depth, digest, header_of(path), deep=frame) for frame in deep.values()]
+            return dataclasses.replace(plates[0], other_views=tuple(plates[1:]))
         frames = read_views(
             path, views=parse_views(p["views"]), rgba_part=p["rgba_part"], depth_part=p["depth_part"], **channels
         )

@@ -15,7 +15,7 @@ from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.errors import InputError
 from rays_vfx.io import hashing
 from rays_vfx.io.color import ColorOptions, config_identity, pipeline_for
-from rays_vfx.io.exr import write_rgba_z
+from rays_vfx.io.exr import write_rgba_z, write_rgba_z_views
 from rays_vfx.io.flat import write_like
 from rays_vfx.io.lens_attributes import lens_attributes
 from rays_vfx.io.sequence import frame_path
@@ -78,8 +78,11 @@ class ColorTransform(Node):
         plate: Plate = inputs["plate"]
         color = pipeline_for(_color_options(self.params), plate.header, "x.exr")
         if plate.deep is not None:
-            deep = dataclasses.replace(plate.deep, rgba=color.linearise(plate.deep.rgba[None])[0])
-            return dataclasses.replace(plate, deep=deep, linear_space=color.linear_space)
+            views = []
+            for view in plate.views:
+                deep = dataclasses.replace(view.deep, rgba=color.linearise(view.deep.rgba[None])[0])
+                views.append(dataclasses.replace(view, deep=deep, linear_space=color.linear_space, other_views=()))
+            return dataclasses.replace(views[0], other_views=tuple(views[1:]))
         views = [
             dataclasses.replace(view, frame=dataclasses.replace(view.frame, rgba=color.linearise(view.frame.rgba)),
                                 linear_space=color.linear_space, other_views=())
@@ -102,17 +105,17 @@ class DPSFBank(Node):
         if optics.optics is None and not optics.views:
             return None
         planes = PlaneOptions(self.params["coc_step_px"], self.params["max_planes"])
-        if plate.deep is not None:
-            optics.check_views([], plate.path)
-            return deep_bank(optics.optics, plate.deep, planes, shared_banks())  # FieldBank: refused by Defocus
-        optics.check_views([view.frame.view or "" for view in plate.views], plate.path)
+        optics.check_views([view.view for view in plate.views], plate.path)
         banks = []
         for view in plate.views:
-            where = f"{view.path} (view {view.frame.view})" if view.frame.view else str(view.path)
-            own = optics.for_view(view.frame.view)
+            where = f"{view.path} (view {view.view})" if view.view else str(view.path)
+            own = optics.for_view(view.view)
             if own is None:
-                raise InputError(f"{where}: no eye for this view (give --eye {view.frame.view}=EYE, or --eye EYE for "
+                raise InputError(f"{where}: no eye for this view (give --eye {view.view}=EYE, or --eye EYE for "
                                  "every view)")  # fmt: skip
+            if view.deep is not None:  # (a FieldBank is refused by Defocus)
+                banks.append(deep_bank(own, view.deep, planes, shared_banks()))
+                continue
             banks.append(frame_bank(own, view.depth_m(own), view.frame.rgba[..., 3], planes, shared_banks(),
                                     width=view.frame.film.width_px, where=where))  # fmt: skip
         return banks[0] if len(banks) == 1 else ViewBanks(tuple(banks))
@@ -141,7 +144,7 @@ class Defocus(Node):
             optics: FrameOptics = inputs["optics"]
             rendered = []
             for view, bank in zip(plate.views, banks, strict=True):
-                own = FrameOptics(optics.for_view(view.frame.view))
+                own = FrameOptics(optics.for_view(view.view))
                 rendered.append(self._one(inputs | {"plate": view, "bank": bank, "optics": own}))
             return dataclasses.replace(rendered[0], other_views=tuple(rendered[1:]))
         return self._one(inputs)
@@ -278,9 +281,18 @@ class Write(Node):
         header |= {"rays:jobHash": inputs["__hash__"]} if "__hash__" in inputs else {}
         status = "rendered" if image.report else "passed through"
         if plate.deep is not None:
-            header["rays:deepSamples"] = len(plate.deep.z)
-            write_exr = partial(write_rgba_z, target, image.rgba, image.z, film=image.film)
-            deliver(partial(color.write, target, image.rgba, header, write_exr))
+            header["rays:deepSamples"] = sum(len(view.deep.z) for view in plate.views)  # type: ignore[union-attr]
+            if has_view_placeholder(self.params["path"]):  # a file per view
+                by_view = {view.view: done for view, done in zip(plate.views, image.views, strict=True)}
+                for name, path in zip(parse_views(self.params["views"]), targets, strict=True):
+                    done = by_view[name]
+                    write_exr = partial(write_rgba_z, path, done.rgba, done.z, film=done.film)
+                    deliver(partial(color.write, path, done.rgba, header | {"rays:view": name}, write_exr))
+                return Written(target, status, image.report)
+            flat = {
+                view.view: (done.rgba, done.z, done.film) for view, done in zip(plate.views, image.views, strict=True)
+            }
+            deliver(partial(color.write, target, image.rgba, header, partial(write_rgba_z_views, target, flat)))
             return Written(target, status, image.report)
         results = [
             (view.frame, done.rgba, done.aovs | finite_pass_through(view.frame, done.aovs))

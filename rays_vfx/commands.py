@@ -271,13 +271,21 @@ def _lens_from_file(args: argparse.Namespace) -> None:
 def _output_views(target: str, source: str, frames: list[int], args: argparse.Namespace) -> str | None:
     """The views an output pattern with %V or %v writes a file each for: ``--views``, else every view of the
     input's first frame (None: the output names one file)."""
-    from rays_vfx.io.exr import read_parts
+    from rays_vfx.io.exr import is_deep, read_parts
     from rays_vfx.io.sequence import frame_path
     from rays_vfx.io.views import file_views, has_view_placeholder, parse_views
 
     if not has_view_placeholder(target):
         return None
-    views = parse_views(args.views) or file_views(read_parts(frame_path(source, frames[0]), pixels=False))
+    first = frame_path(source, frames[0])
+    if is_deep(first):
+        from rays_vfx.io.deep import deep_headers
+
+        names = [str(spec.getattribute("view") or "") for spec in deep_headers(first)]
+        found = names if len(names) > 1 and all(names) else []
+    else:
+        found = file_views(read_parts(first, pixels=False))
+    views = parse_views(args.views) or found
     if not views:
         raise InputError(f"-o {target}: %V or %v names a file per view, but {frame_path(source, frames[0])} has no "
                          "views")  # fmt: skip

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import OpenEXR
@@ -55,6 +57,8 @@ class DeepFrame:
     channels: DeepChannels | None = None
     channel_names: tuple[str, ...] = ()
     film: FilmWindow | None = None
+    #: The view of a stereo deep file (a part each) this frame is (None: not multi-view).
+    view: str | None = None
 
     @property
     def samples_per_pixel(self) -> float:
@@ -119,19 +123,45 @@ def detect_deep_channels(
     return DeepChannels((r, g, b, names[alpha]), z, zback)
 
 
-def deep_header(path: Path | str) -> oiio.ImageSpec:
-    """The header of a deep EXR's first part, validated by OpenImageIO."""
+def deep_header(path: Path | str, part: int = 0) -> oiio.ImageSpec:
+    """The header of a deep EXR's part ``part``, validated by OpenImageIO."""
+    return deep_headers(path)[part]
+
+
+def deep_headers(path: Path | str) -> list[oiio.ImageSpec]:
+    """Every part's header of a deep EXR, validated by OpenImageIO (each part must be deep)."""
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(f"{path}: no such file")
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise InputError(f"{path}: cannot be read as an image: {library_error(oiio)}")
-    spec = inp.spec()
-    inp.close()
-    if not spec.deep:
-        raise InputError(f"{path}: is not a deep image")
-    return spec
+    specs = []
+    try:
+        while inp.seek_subimage(len(specs), 0):
+            specs.append(oiio.ImageSpec(inp.spec()))
+    finally:
+        inp.close()
+    if not specs or not all(spec.deep for spec in specs):
+        raise InputError(f"{path}: is not a deep image (every part deep)")
+    return specs
+
+
+def read_deep_views(path: Path | str, *, views: Sequence[str] = (), **options: Any) -> dict[str, DeepFrame]:
+    """Every view of a deep EXR (OpenEXR's multi-part stereo files: a part per view, each with its ``view``
+    attribute; ``views``: only those, in that order) as a frame of its own; a file without views is one frame
+    under ''. ``options`` as for :func:`read_deep`."""
+    path = Path(path)
+    names = [str(spec.getattribute("view") or "") for spec in deep_headers(path)]
+    if len(names) < 2 or not all(names) or len(set(names)) < len(names):
+        if views:
+            raise InputError(f"{path}: has no views (parts with a view attribute each); --views {','.join(views)}")
+        return {"": read_deep(path, **options)}
+    unknown = [v for v in views if v not in names]
+    if unknown:
+        raise InputError(f"{path}: no view {', '.join(map(repr, unknown))}; the file's views: {', '.join(names)}")
+    return {view: dataclasses.replace(read_deep(path, part=names.index(view), **options), view=view)
+            for view in views or names}  # fmt: skip
 
 
 def read_deep(
@@ -140,21 +170,22 @@ def read_deep(
     depth_unit_m: float = 1.0,
     rgba_layer: str | None = None,
     depth_channel: str | None = None,
+    part: int = 0,
 ) -> DeepFrame:
-    """Read a deep EXR's (scanline or tiled) colour, alpha, Z and optional ZBack samples; depth in metres, far
-    samples dropped. Other channels are ignored (the output is flat RGBA + Z). A frame may hold no samples (a
-    holdout's element out of frame); a plate needs some (the Defocus node says so)."""
+    """Read a deep EXR's (scanline or tiled) colour, alpha, Z and optional ZBack samples (of its part ``part``);
+    depth in metres, far samples dropped. Other channels are ignored (the output is flat RGBA + Z). A frame may
+    hold no samples (a holdout's element out of frame); a plate needs some (the Defocus node says so)."""
     path = Path(path)
-    spec = deep_header(path)
+    spec = deep_header(path, part)
     names = list(spec.channelnames)
     channels = detect_deep_channels(names, path, rgba_layer=rgba_layer, depth_channel=depth_channel)
     wanted = [*channels.rgba, channels.z] + ([channels.zback] if channels.zback else [])
     try:
-        counts, columns = read_deep_samples(path, wanted, max_deep_samples())
+        counts, columns = read_deep_samples(path, wanted, max_deep_samples(), part)
     except NotDecoded as why:
         LOG.warning(f"{path}: {why}: read through the OpenEXR binding, one Python object per pixel (about 20× "
                     "slower than the bulk decoder)")  # fmt: skip
-        counts, columns = _binding_samples(path, wanted)
+        counts, columns = _binding_samples(path, wanted, part)
     total = int(counts.sum())
     if total > max_deep_samples():
         raise InputError(
@@ -213,11 +244,11 @@ def _refuse(path: Path, rgba: np.ndarray, z: np.ndarray) -> None:
     raise InputError(f"{path}: deep samples out of range")  # (check_rgba raises first)
 
 
-def _binding_samples(path: Path, names: list[str]) -> tuple[np.ndarray, list[np.ndarray]]:
+def _binding_samples(path: Path, names: list[str], part: int = 0) -> tuple[np.ndarray, list[np.ndarray]]:
     """(sample counts (H, W), one float32 array of row-major samples per channel of ``names``) through the OpenEXR
     binding's per-pixel arrays: the layouts :func:`read_deep_samples` does not decode (multi-part, mip-mapped)."""
     try:
-        found = OpenEXR.File(str(path), separate_channels=True).parts[0].channels
+        found = OpenEXR.File(str(path), separate_channels=True).parts[part].channels
         cells = [found[name].pixels for name in names]
     except Exception as error:  # the binding raises plain exceptions for damaged files
         raise InputError(f"{path}: damaged or truncated deep image: {error}") from None

@@ -5,10 +5,11 @@ The OpenEXR Python binding returns a deep channel as one numpy array per pixel (
 frame at three samples per pixel and six channels: 3 s of reading plus seconds of gathering them up), and the
 OpenImageIO binding reads one value per call. Neither exposes the OpenEXR core library's chunk reads, so this
 module reads the chunks itself, after the OpenEXR file layout (openexr.com, "OpenEXR File Layout": "Deep Data"
-and "Chunk Layout"): a single-part deep scanline or one-level deep tiled file, uncompressed, RLE or ZIPS (run
+and "Chunk Layout"): a deep scanline or one-level deep tiled part of a single- or multi-part file (a stereo
+render's views are a part each), uncompressed, RLE or ZIPS (run
 lengths or zlib, then the byte predictor and the two-half interleave both compressors apply): every compression
-OpenEXR allows for deep data (its writer refuses ZIP, PIZ and the lossy ones there). Anything else (multi-part
-files, mip-mapped tiles) is read through the binding, with one log line saying why. Chunks are decoded on two
+OpenEXR allows for deep data (its writer refuses ZIP, PIZ and the lossy ones there). Anything else (mip-mapped
+tiles) is read through the binding, with one log line saying why. Chunks are decoded on two
 threads (zlib and the compiled passes release the GIL).
 """
 
@@ -56,14 +57,18 @@ class DeepLayout:
     compression: int
     tile: tuple[int, int] | None
     offsets: np.ndarray
+    #: The part's number, which each of its chunks starts with in a multi-part file (None: single-part).
+    part: int | None = None
 
 
-def read_deep_samples(path: Path, names: Sequence[str], max_samples: int) -> tuple[np.ndarray, list[np.ndarray]] | None:
+def read_deep_samples(
+    path: Path, names: Sequence[str], max_samples: int, part: int = 0
+) -> tuple[np.ndarray, list[np.ndarray]]:
     """(samples per pixel (H, W) int64, one float32 array per channel of ``names`` with every sample in
     row-major pixel order) of a deep EXR. A chunk that says it holds more than ``max_samples`` samples is refused
     before it is inflated. :class:`NotDecoded` says the file is a layout this module does not decode."""
     data = path.read_bytes()
-    layout = deep_layout(data, path)
+    layout = deep_layout(data, path, part)
     known = dict(layout.channels)
     missing = [name for name in names if name not in known]
     if missing:
@@ -87,27 +92,40 @@ def read_deep_samples(path: Path, names: Sequence[str], max_samples: int) -> tup
     return counts, columns
 
 
-def deep_layout(data: bytes, path: Path) -> DeepLayout:
-    """The layout of a single-part deep file; :class:`NotDecoded` for another kind, a damaged header an error."""
+def deep_layout(data: bytes, path: Path, part: int = 0) -> DeepLayout:
+    """The layout of part ``part`` of a deep file (single- or multi-part: then every part's header comes first,
+    then every part's chunk table, and each chunk starts with its part's number); :class:`NotDecoded` for
+    another kind, a damaged header an error."""
     try:
         magic, version = struct.unpack_from("<ii", data, 0)
     except struct.error:
         raise InputError(f"{path}: damaged or truncated deep image (no header)") from None
     if magic != _MAGIC:
         raise InputError(f"{path}: not an OpenEXR file")
-    if not version & _DEEP:
-        raise NotDecoded("not a single-part deep image")
-    if version & _MULTIPART:
-        raise NotDecoded("a multi-part deep image")
-    attributes, position = _header(data, 8, path)
+    if not version & (_DEEP | _MULTIPART):
+        raise NotDecoded("not a deep image")
+    headers, position = [], 8
+    while True:
+        attributes, position = _header(data, position, path)
+        headers.append(attributes)
+        if not version & _MULTIPART or position >= len(data) or data[position] == 0:
+            break
+    position += 1 if version & _MULTIPART else 0  # (the null byte after the last header)
+    if not 0 <= part < len(headers):
+        raise InputError(f"{path}: has no part {part}")
     try:
+        counts = [struct.unpack("<i", header["chunkCount"])[0] for header in headers]
+        attributes = headers[part]
         kind = attributes["type"].rstrip(b"\0").decode()
         x0, y0, x1, y1 = struct.unpack("<iiii", attributes["dataWindow"])
         compression = attributes["compression"][0]
-        (count,) = struct.unpack("<i", attributes["chunkCount"])
         channels = _channel_list(attributes["channels"])
     except (KeyError, struct.error, UnicodeDecodeError, IndexError):
         raise InputError(f"{path}: damaged deep image header") from None
+    if any(c <= 0 for c in counts):
+        raise InputError(f"{path}: damaged deep image header (chunk count)")
+    count = counts[part]
+    position += 8 * sum(counts[:part])
     if compression not in _COMPRESSIONS:
         raise NotDecoded(f"deep data with compression {compression}")
     if kind not in ("deepscanline", "deeptile"):
@@ -124,7 +142,7 @@ def deep_layout(data: bytes, path: Path) -> DeepLayout:
     if width <= 0 or height <= 0 or count <= 0 or position + 8 * count > len(data):
         raise InputError(f"{path}: damaged or truncated deep image (chunk table)")
     offsets = np.frombuffer(data, "<u8", count, position)
-    return DeepLayout(width, height, y0, channels, compression, tile, offsets)
+    return DeepLayout(width, height, y0, channels, compression, tile, offsets, part if len(headers) > 1 else None)
 
 
 def _header(data: bytes, position: int, path: Path) -> tuple[dict[str, bytes], int]:
@@ -175,6 +193,12 @@ def _inflate(data: bytes, offset: int, layout: DeepLayout, path: Path, max_sampl
     """Locate the chunk at byte ``offset`` and decode its two blocks (checking every size against the header's
     and ``max_samples`` before inflating)."""
     try:
+        start_of_chunk = offset
+        if layout.part is not None:  # a multi-part file's chunk names its part
+            (number,) = struct.unpack_from("<i", data, offset)
+            if number != layout.part:
+                raise ValueError
+            offset += 4
         if layout.tile is None:
             y, table_size, packed_size, unpacked_size = _SCANLINE_CHUNK.unpack_from(data, offset)
             start = offset + _SCANLINE_CHUNK.size
@@ -213,7 +237,7 @@ def _inflate(data: bytes, offset: int, layout: DeepLayout, path: Path, max_sampl
             raise ValueError
     except (struct.error, zlib.error, ValueError):
         raise InputError(f"{path}: damaged or truncated deep image (chunk at byte {offset})") from None
-    return _Chunk(offset, rows, cols, table, samples)
+    return _Chunk(start_of_chunk, rows, cols, table, samples)
 
 
 def _unpack(packed: bytes, most: int, compression: int) -> np.ndarray:

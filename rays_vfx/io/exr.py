@@ -302,16 +302,29 @@ def write_rgba_z(
     """Write a new flat EXR: R G B A as half, Z as float (inf where nothing was seen), zip, atomically, with the
     ``attributes`` as OpenImageIO would write them; ``film`` places the pixels (their data window's origin in the
     display window) and gives the display window (None: both are the pixels' own)."""
-    height, width = z.shape
-    film = film or FilmWindow(width, height)
-    x, y = film.display_x_px + film.data_x_px, film.display_y_px + film.data_y_px
-    display = (film.display_x_px, film.display_y_px, film.display_x_px + film.width_px - 1,
-               film.display_y_px + film.height_px - 1)  # fmt: skip
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
-              "dataWindow": (np.array([x, y], np.int32), np.array([x + width - 1, y + height - 1], np.int32)),
-              "displayWindow": (np.array(display[:2], np.int32), np.array(display[2:], np.int32))}  # fmt: skip
-    header |= _exr_attributes(attributes, {})
-    channels = {name: np.ascontiguousarray(rgba[..., k]).astype(np.float16) for k, name in enumerate("RGBA")}
-    channels["Z"] = np.ascontiguousarray(z, dtype=np.float32)
+    write_rgba_z_views(path, {"": (rgba, z, film)}, attributes)
+
+
+def write_rgba_z_views(
+    path: Path | str,
+    views: Mapping[str, tuple[np.ndarray, np.ndarray, FilmWindow | None]],
+    attributes: Mapping[str, str | float | int],
+) -> None:
+    """:func:`write_rgba_z` of one image, or of a stereo frame's views as a part each (named for its view, with
+    its ``view`` attribute, as OpenEXR's multi-view multi-part files are): view → (rgba, z, film)."""
+    parts = []
+    for view, (rgba, z, film) in views.items():
+        height, width = z.shape
+        film = film or FilmWindow(width, height)
+        x, y = film.display_x_px + film.data_x_px, film.display_y_px + film.data_y_px
+        display = (film.display_x_px, film.display_y_px, film.display_x_px + film.width_px - 1,
+                   film.display_y_px + film.height_px - 1)  # fmt: skip
+        header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
+                  "dataWindow": (np.array([x, y], np.int32), np.array([x + width - 1, y + height - 1], np.int32)),
+                  "displayWindow": (np.array(display[:2], np.int32), np.array(display[2:], np.int32))}  # fmt: skip
+        header |= _exr_attributes(attributes, {}) | ({"view": view} if view else {})
+        channels = {name: np.ascontiguousarray(rgba[..., k]).astype(np.float16) for k, name in enumerate("RGBA")}
+        channels["Z"] = np.ascontiguousarray(z, dtype=np.float32)
+        parts.append(OpenEXR.Part(header, channels, view))
     with atomic_output(Path(path)) as tmp:
-        OpenEXR.File([OpenEXR.Part(header, channels, "")]).write(str(tmp))
+        OpenEXR.File(parts).write(str(tmp))

@@ -126,6 +126,11 @@ class Plate:
         """Every view of the plate, this one first (a plate that is not multi-view: itself)."""
         return (self, *self.other_views)
 
+    @property
+    def view(self) -> str:
+        """The view of a multi-view file this plate is ('': none)."""
+        return (self.frame.view if self.frame is not None else self.deep.view) or ""  # type: ignore[union-attr]
+
     @functools.cached_property
     def highlight_share(self) -> np.ndarray | None:
         """The flat frame's highlight share (:func:`rays_vfx.renderer.highlights.highlight_share`), found once: every

@@ -66,25 +66,47 @@ def test_the_library_writes_no_other_compression_for_deep_data(tmp_path):
 def _multi_part(path, single):
     """The deep file ``single`` as the first of two parts (a view each), as a stereo deep render writes them."""
     (part,) = OpenEXR.File(str(single), separate_channels=True).parts
-    header = {k: v for k, v in part.header.items() if k in ("compression", "type", "dataWindow", "displayWindow")}
+    kept = ("compression", "type", "dataWindow", "displayWindow", "tiles")
+    header = {k: v for k, v in part.header.items() if k in kept}
     channels = {name: channel.pixels for name, channel in part.channels.items()}
     parts = [OpenEXR.Part(header | {"view": view}, channels, f"deep_{view}") for view in ("left", "right")]
     OpenEXR.File(parts).write(str(path))
     return path
 
 
-def test_a_layout_the_decoder_does_not_take_falls_back_with_one_log_line(tmp_path, caplog):
-    single = _write(tmp_path / "single.exr", compression=OpenEXR.ZIPS_COMPRESSION, channels=WITH_ZBACK)
+@pytest.mark.parametrize("compression", COMPRESSIONS)
+def test_each_part_of_a_multi_part_deep_file_matches_the_library(tmp_path, compression):
+    single = _write(tmp_path / "single.exr", compression=compression, tile_px=(8, 8), channels=WITH_ZBACK)
     multi = _multi_part(tmp_path / "multi.exr", single)
-    with pytest.raises(NotDecoded, match="multi-part"):
-        read_deep_samples(multi, ["R"], 10**6)
+    names = list(WITH_ZBACK)
+    for part in (0, 1):
+        counts, columns = read_deep_samples(multi, names, 10**6, part)
+        expected_counts, expected = _binding_samples(multi, names, part)
+        np.testing.assert_array_equal(counts, expected_counts)
+        for ours, theirs in zip(columns, expected, strict=True):
+            np.testing.assert_array_equal(ours, theirs)
+
+
+def test_a_layout_the_decoder_does_not_take_falls_back_with_one_log_line(tmp_path, caplog):
+    cells = {n: np.empty((16, 16), dtype=object) for n in ("R", "G", "B", "A", "Z")}
+    for channel in cells.values():
+        for y in range(16):
+            for x in range(16):
+                channel[y, x] = np.full(1 + (x + y) % 2, 0.5 + 0.01 * x, np.float32)
+    tiles = OpenEXR.TileDescription()
+    tiles.xSize = tiles.ySize = 8
+    tiles.mode = OpenEXR.MIPMAP_LEVELS
+    path = tmp_path / "mip.exr"
+    OpenEXR.File({"type": OpenEXR.deeptile, "compression": OpenEXR.ZIPS_COMPRESSION, "tiles": tiles}, cells).write(
+        str(path)
+    )
+    with pytest.raises(NotDecoded, match="mip"):
+        read_deep_samples(path, ["R"], 10**6)
     with caplog.at_level("WARNING", logger="rays_vfx"):
-        fallback = read_deep(multi)
+        frame = read_deep(path)
     (line,) = [r.getMessage() for r in caplog.records if "binding" in r.getMessage()]
-    assert "multi.exr: a multi-part deep image: read through the OpenEXR binding" in line
-    fast = read_deep(single)
-    for name in ("pixel", "rgba", "z", "zback"):
-        np.testing.assert_array_equal(getattr(fallback, name), getattr(fast, name))
+    assert "mip.exr: mip- or rip-mapped deep tiles: read through the OpenEXR binding" in line
+    assert len(frame.z) == sum(1 + (x + y) % 2 for y in range(16) for x in range(16))
 
 
 @pytest.mark.parametrize("where", ["table", "samples", "header", "end"])

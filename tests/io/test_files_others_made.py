@@ -332,3 +332,42 @@ def test_a_frame_without_focal_length_falls_back_to_the_pinhole_and_a_bad_value_
     _camera_frame(tmp_path / "none.exr")
     assert main(["render", str(tmp_path / "none.exr"), "-o", str(tmp_path / "y.exr")]) == 2
     assert "--focus-distance-m" in capsys.readouterr().err
+
+
+def test_a_multi_part_deep_stereo_file_renders_each_part_as_that_view_alone(tmp_path):
+    """Deep renders of a stereo pair are a part per view (view attribute each): each view is defocused from its
+    own samples, written back as a part per view (or a file per view with %V), the same as the view alone."""
+    import OpenEXR
+
+    from rays_vfx.io.deep import write_deep
+
+    width, height = 64, 40
+    for view, shift in (("left", 3), ("right", -3)):
+        samples = []
+        for y in range(height):
+            for x in range(width):
+                pixel = [(0.2, 0.3, 0.4, 1.0, 6.0, 6.0)]
+                if 12 <= y < 28 and 20 + shift <= x < 40 + shift:
+                    pixel.insert(0, (0.9, 0.5, 0.1, 1.0, 1.5, 1.5))
+                if (x * 7 + y * 3) % 41 == 0:
+                    pixel.append((30.0, 30.0, 30.0, 1.0, 5.9, 5.9))
+                samples.append(pixel)
+        write_deep(tmp_path / f"{view}.exr", height, width, samples)
+    parts = []
+    for view in ("left", "right"):
+        (part,) = OpenEXR.File(str(tmp_path / f"{view}.exr"), separate_channels=True).parts
+        header = {k: v for k, v in part.header.items() if k in ("compression", "type", "dataWindow", "displayWindow")}
+        parts.append(OpenEXR.Part(header | {"view": view}, {n: c.pixels for n, c in part.channels.items()}, view))
+    OpenEXR.File(parts).write(str(tmp_path / "stereo.exr"))
+    lens = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3", "--sensor-width-mm", "36", "-q"]
+    assert main(["render", str(tmp_path / "stereo.exr"), "-o", str(tmp_path / "pair.exr"), *lens]) == 0
+    assert main(["render", str(tmp_path / "stereo.exr"), "-o", str(tmp_path / "each.%V.exr"), *lens]) == 0
+    written = {spec.getattribute("view"): spec.getattribute("name") for spec in oiio_parts(tmp_path / "pair.exr")}
+    assert written == {"left": "left", "right": "right"}
+    for view in ("left", "right"):
+        assert main(["render", str(tmp_path / f"{view}.exr"), "-o", str(tmp_path / f"alone_{view}.exr"), *lens]) == 0
+        alone = _channels(tmp_path / f"alone_{view}.exr", None, "RGBAZ")
+        np.testing.assert_array_equal(_channels(tmp_path / "pair.exr", view, "RGBAZ"), alone)
+        np.testing.assert_array_equal(_channels(tmp_path / f"each.{view}.exr", None, "RGBAZ"), alone)
+    left, right = (_channels(tmp_path / "pair.exr", view, "RGBA") for view in ("left", "right"))
+    assert not np.array_equal(left, right)
