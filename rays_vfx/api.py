@@ -178,7 +178,8 @@ def _plate(image: Any, depth: Any, aov_names: Sequence[str], args: argparse.Name
     if len(aov_names) != rgba.shape[2] - len(names):
         raise InputError(f"aov_names: {len(aov_names)} name(s) for {rgba.shape[2] - len(names)} AOV channel(s)")
     frame = frame_from_arrays(rgba, depth, (*names, *map(str, aov_names)), _ARRAY)
-    options = DepthOptions(kind=args.depth_kind, unit_m=args.depth_unit_m)
+    options = DepthOptions(kind=args.depth_kind or params.param("depth_kind").default,
+                           unit_m=args.depth_unit_m or params.param("depth_unit_m").default)  # fmt: skip
     return Plate(frame.path, options, _digest(frame.parts[0].pixels), None, frame=frame)
 
 

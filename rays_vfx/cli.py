@@ -146,7 +146,7 @@ def _parser() -> argparse.ArgumentParser:
     _declared(render.add_argument_group("lens (a camera)"), params.LENS + params.REAL_LENS, default=None)
     _eye_flags(render, required=False, defaults=False)
     params.param("fov_deg").add_to(render)
-    _declared(render.add_argument_group("depth"), params.DEPTH)
+    _declared(render.add_argument_group("depth"), params.DEPTH, default=None)  # (a USD shot may say)
     planes = render.add_argument_group("planes")
     _declared(planes, params.PLANES, default=None)
     planes.add_argument("--no-fill", action="store_true", help="no occlusion fill (plain layered blur)")

@@ -222,6 +222,9 @@ def render_graph_of(args: argparse.Namespace):
         optics = {"usd": str(Path(usd).absolute()), "camera": shot.camera,
                   "time_code_offset": shot.time_code_offset, "usd_allowed_roots": args.usd_allowed_roots,
                   "overrides": json.dumps(overrides) if overrides else None, "eye_prim": shot.eye or None}  # fmt: skip
+        for name in ("input_colorspace", "depth_kind", "depth_unit_m"):  # a flag given wins over the shot
+            if getattr(args, name) is None:
+                setattr(args, name, getattr(shot, name))
         if shot.view_eyes:  # a stereo pair: each view through its own eye prim, no eye for any other view
             optics |= {"eye_prim": None, "views": {view: optics | {"eye_prim": path, "view": view}
                                                    for view, path in shot.view_eyes.items()}}  # fmt: skip

@@ -146,6 +146,9 @@ class ShotSettings:
     input_colorspace: str
     output_colorspace: str
     #: Every eye the shot names: one, or one per eye of a stereo pair (:func:`view_of_eye` says which view).
+    #: How the input's depth is written (rays:shot:depthKind, rays:shot:depthUnitM).
+    depth_kind: str = "planar"
+    depth_unit_m: float = 1.0
     eyes: tuple[str, ...] = ()
 
 
@@ -502,6 +505,12 @@ def shot_settings(prim: Usd.Prim) -> ShotSettings:
         input_colorspace=str(_get(prim, "rays:shot:inputColorspace", time, where)),
         output_colorspace=str(_get(prim, "rays:shot:outputColorspace", time, where)),
         eyes=targets("rays:shot:eye"),
+        depth_kind=params.check(
+            "depth_kind",
+            str(_get(prim, "rays:shot:depthKind", time, where)),
+            f"{where}: {prim.GetPath()}.rays:shot:depthKind",
+        ),
+        depth_unit_m=_checked(prim, "depth_unit_m", time, where, attribute="rays:shot:depthUnitM"),
     )
 
 

@@ -59,6 +59,10 @@ class ShotDefaults:
     time_code_offset: float
     #: A stereo pair's eyes, view → eye prim (the shot names one eye per view; empty: one eye or none).
     view_eyes: dict[str, str] = dataclasses.field(default_factory=dict)
+    #: How the input is read, where the shot says (None: it does not).
+    input_colorspace: str | None = None
+    depth_kind: str | None = None
+    depth_unit_m: float | None = None
 
 
 def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str | None = None,
@@ -91,8 +95,10 @@ def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str |
                 raise InputError(f"{usd_path}: rays:shot:eye names two eyes for the {view} view ({view_eyes[view]}, "
                                  f"{path}): give each its rays:eye:side, OD or OS")  # fmt: skip
             view_eyes[view] = path
+    reading = {"input_colorspace": settings.input_colorspace or None, "depth_kind": settings.depth_kind,
+               "depth_unit_m": settings.depth_unit_m} if settings else {}  # fmt: skip
     return ShotDefaults(settings.input if settings else "", settings.output if settings else "", frames,
-                        str(camera_prim.GetPath()), eye_path or "", offset, view_eyes)  # fmt: skip
+                        str(camera_prim.GetPath()), eye_path or "", offset, view_eyes, **reading)  # fmt: skip
 
 
 def usd_optics(

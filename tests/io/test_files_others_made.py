@@ -371,3 +371,34 @@ def test_a_multi_part_deep_stereo_file_renders_each_part_as_that_view_alone(tmp_
         np.testing.assert_array_equal(_channels(tmp_path / f"each.{view}.exr", None, "RGBAZ"), alone)
     left, right = (_channels(tmp_path / "pair.exr", view, "RGBA") for view in ("left", "right"))
     assert not np.array_equal(left, right)
+
+
+def test_a_usd_shot_says_how_its_input_depth_is_written_and_a_flag_still_wins(tmp_path, write_exr):
+    from pxr import Sdf, Usd
+
+    from rays_vfx.io.usd import author_camera
+    from rays_vfx.synthetic import card_scene
+    from tests.conftest import rgbaz
+
+    rgba, depth = card_scene(160, 90)
+    planar = write_exr("planar.exr", rgbaz(rgba, depth))
+    inverse = write_exr("inverse.exr", rgbaz(rgba, (1 / (depth * 100)).astype(np.float32)))  # 1/Z, Z in cm
+    stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
+    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20.25,
+                  f_number=1.4, focus_distance_m=3)  # fmt: skip
+    shot = stage.DefinePrim("/Shot", "Scope")
+    shot.ApplyAPI("RaysShotAPI")
+    shot.GetAttribute("rays:shot:depthKind").Set("inverse")
+    shot.GetAttribute("rays:shot:depthUnitM").Set(0.01)
+    shot.GetRelationship("rays:shot:camera").SetTargets([Sdf.Path("/Cam")])
+    stage.GetRootLayer().Save()
+    usd = ["--usd", str(tmp_path / "shot.usda"), "--frames", "1", "-q"]
+    assert main(["render", str(inverse), "-o", str(tmp_path / "from_shot.exr"), *usd]) == 0
+    lens = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3", "--sensor-width-mm", "36", "-q"]
+    assert main(["render", str(planar), "-o", str(tmp_path / "planar_out.exr"), *lens]) == 0
+    np.testing.assert_allclose(_channels(tmp_path / "from_shot.exr", None, "RGBA"),
+                               _channels(tmp_path / "planar_out.exr", None, "RGBA"), atol=2e-3)  # fmt: skip
+    flags = ["--depth-kind", "planar", "--depth-unit-m", "1"]  # flags win over the shot
+    assert main(["render", str(planar), "-o", str(tmp_path / "flags.exr"), *usd, *flags]) == 0
+    np.testing.assert_array_equal(_channels(tmp_path / "flags.exr", None, "RGBA"),
+                                  _channels(tmp_path / "planar_out.exr", None, "RGBA"))  # fmt: skip
