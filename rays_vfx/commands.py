@@ -77,18 +77,7 @@ def _info(args: argparse.Namespace) -> None:
     from rays_vfx.io.views import parse_views
 
     if is_deep(args.file):
-        from rays_vfx.io.deep import read_deep  # (numba: deep input only)
-
-        deep = read_deep(args.file, rgba_layer=args.rgba_layer, depth_channel=args.depth_channel)
-        found = deep.channels
-        counts = np.bincount(deep.pixel, minlength=deep.height * deep.width)
-        LOG.info(f"deep image {deep.width}x{deep.height}: {len(deep.z)} samples, {deep.samples_per_pixel:.2f} per "
-                 f"pixel (max {counts.max()}), {int(np.count_nonzero(deep.zback > deep.z))} volumetric")  # fmt: skip
-        LOG.info(f"channels: {', '.join(deep.channel_names)}")
-        LOG.info(f"detected: colour {', '.join(found.rgba[:3])}; alpha {found.rgba[3]}; depth {found.z}"
-                 f"{'; back depth ' + found.zback if found.zback else ' (point samples, no ZBack)'}")  # fmt: skip
-        if deep.z.size:
-            LOG.info(f"depth range: {deep.z.min():.6g} .. {deep.zback.max():.6g}")
+        _info_deep(args)
         return
     parts = read_parts(args.file, pixels=False)
     for part in parts:
@@ -125,6 +114,31 @@ def _info(args: argparse.Namespace) -> None:
                  "infinity/NaN")  # fmt: skip
     else:
         LOG.info(f"depth range: every pixel at infinity or NaN ({far})")
+
+
+def _info_deep(args: argparse.Namespace) -> None:
+    """``info`` of a deep EXR: each view's (part's) samples, channels and depth range."""
+    import numpy as np
+
+    from rays_vfx.io.deep import read_deep_views  # (numba: deep input only)
+    from rays_vfx.io.views import parse_views
+
+    views = read_deep_views(args.file, views=parse_views(args.views), rgba_layer=args.rgba_layer,
+                            depth_channel=args.depth_channel)  # fmt: skip
+    if len(views) > 1:
+        LOG.info(f"views: {', '.join(views)} (a part each); each rendered from its own samples")
+    for view, deep in views.items():
+        named = f" (view {view})" if view else ""
+        found = deep.channels
+        counts = np.bincount(deep.pixel, minlength=deep.height * deep.width)
+        volumetric = int(np.count_nonzero(deep.zback > deep.z))
+        LOG.info(f"deep image{named} {deep.width}x{deep.height}: {len(deep.z)} samples, {deep.samples_per_pixel:.2f} "
+                 f"per pixel (max {counts.max()}), {volumetric} volumetric")  # fmt: skip
+        LOG.info(f"channels{named}: {', '.join(deep.channel_names)}")
+        LOG.info(f"detected{named}: colour {', '.join(found.rgba[:3])}; alpha {found.rgba[3]}; depth {found.z}"
+                 f"{'; back depth ' + found.zback if found.zback else ' (point samples, no ZBack)'}")  # fmt: skip
+        if deep.z.size:
+            LOG.info(f"depth range{named}: {deep.z.min():.6g} .. {deep.zback.max():.6g}")
 
 
 def _given(args: argparse.Namespace, declarations: Iterable[params.Param]) -> dict[str, Any]:

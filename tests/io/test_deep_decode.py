@@ -153,26 +153,33 @@ def _mutations(data: bytes, seed: int) -> bytes:
 
 
 @pytest.mark.parametrize("compression", COMPRESSIONS)
-@pytest.mark.parametrize("tile_px", [None, (8, 8)])
-def test_mutated_files_of_every_layout_are_read_right_or_refused_in_one_error(tmp_path, compression, tile_px):
+@pytest.mark.parametrize("layout", ["scanline", "tiled", "multi-part"])
+def test_mutated_files_of_every_layout_are_read_right_or_refused_in_one_error(tmp_path, compression, layout):
     """Files of each layout mutated at random (the header, offset tables, counts and sample blocks alike): each is
-    read as a frame of finite, consistent samples or refused with an InputError naming it, within time."""
+    read as a frame of finite, consistent samples (every view of a multi-part one) or refused with an InputError
+    naming it, within time."""
     import time
 
-    good = _write(tmp_path / "good.exr", compression=compression, tile_px=tile_px, most=3,
-                  window=((0, 0), (23, 17)), channels=WITH_ZBACK).read_bytes()  # fmt: skip
+    from rays_vfx.io.deep import read_deep_views
+
+    good = _write(tmp_path / "good.exr", compression=compression, tile_px=(8, 8) if layout == "tiled" else None,
+                  most=3, window=((0, 0), (23, 17)), channels=WITH_ZBACK)  # fmt: skip
+    if layout == "multi-part":
+        good = _multi_part(tmp_path / "good_multi.exr", good)
+    data = good.read_bytes()
     refused = 0
     for seed in range(40):
         mutated = tmp_path / f"mutated{seed}.exr"
-        mutated.write_bytes(_mutations(good, seed))
+        mutated.write_bytes(_mutations(data, seed))
         start = time.perf_counter()
         try:
-            frame = read_deep(mutated)
+            frames = read_deep_views(mutated)
         except InputError as error:
             assert str(mutated) in str(error) and "\n" not in str(error)
             refused += 1
         else:
-            assert len(frame.pixel) == len(frame.z) == len(frame.rgba) == len(frame.zback)
-            assert np.isfinite(frame.rgba).all() and (frame.pixel < frame.height * frame.width).all()
+            for frame in frames.values():
+                assert len(frame.pixel) == len(frame.z) == len(frame.rgba) == len(frame.zback)
+                assert np.isfinite(frame.rgba).all() and (frame.pixel < frame.height * frame.width).all()
         assert time.perf_counter() - start < 10, seed
     assert refused >= 10  # the mutations reach the decoder's checks
