@@ -48,6 +48,7 @@ def test_the_wheel_embeds_cleanly(tmp_path):
                    check=True, capture_output=True)  # fmt: skip
     assert (next(target.glob("rays_vfx-*.dist-info")) / "top_level.txt").read_text().split() == ["rays_vfx"]
     assert (next(target.glob("rays_vfx-*.dist-info")) / "licenses" / "LICENSE").is_file()
+    assert (target / "rays_vfx" / "py.typed").is_file() and (target / "rays_vfx" / "api.py").is_file()  # typed API
     (work / "nodes.py").write_text("raise SystemExit('the working folder shadowed the nodes')\n")
     (work / "usd_schemas.py").write_text("raise SystemExit('the working folder shadowed the schemas')\n")
     env = {"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
