@@ -240,8 +240,9 @@ def render_graph_of(args: argparse.Namespace):
             if getattr(args, name) is None:
                 setattr(args, name, getattr(shot, name))
         if shot.view_eyes:  # a stereo pair: each view through its own eye prim, no eye for any other view
-            optics |= {"eye_prim": None, "views": {view: optics | {"eye_prim": path, "view": view}
-                                                   for view, path in shot.view_eyes.items()}}  # fmt: skip
+            optics |= {"eye_prim": None, "views": {
+                view: optics | {"eye_prim": path, "view": view, "camera": shot.view_cameras.get(view, shot.camera)}
+                for view, path in shot.view_eyes.items()}}  # fmt: skip
         if node == "Camera":
             optics.pop("eye_prim")
     planes = _given(args, params.PLANES)

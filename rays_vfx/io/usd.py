@@ -145,11 +145,13 @@ class ShotSettings:
     time_code_offset: float
     input_colorspace: str
     output_colorspace: str
-    #: Every eye the shot names: one, or one per eye of a stereo pair (:func:`view_of_eye` says which view).
     #: How the input's depth is written (rays:shot:depthKind, rays:shot:depthUnitM).
     depth_kind: str = "planar"
     depth_unit_m: float = 1.0
+    #: Every eye the shot names: one, or one per eye of a stereo pair (:func:`view_of_eye` says which view).
     eyes: tuple[str, ...] = ()
+    #: Every camera the shot names: one, or a stereo rig's two, each carrying its eye (RaysEyeAPI).
+    cameras: tuple[str, ...] = ()
 
 
 #: The view of a stereo EXR each eye sees, by its rays:eye:side (Nuke's and OpenEXR's usual view names).
@@ -505,6 +507,7 @@ def shot_settings(prim: Usd.Prim) -> ShotSettings:
         input_colorspace=str(_get(prim, "rays:shot:inputColorspace", time, where)),
         output_colorspace=str(_get(prim, "rays:shot:outputColorspace", time, where)),
         eyes=targets("rays:shot:eye"),
+        cameras=targets("rays:shot:camera"),
         depth_kind=params.check(
             "depth_kind",
             str(_get(prim, "rays:shot:depthKind", time, where)),

@@ -34,8 +34,8 @@ from rays_vfx.optics.wavefront import PowerVector, Wavefront
 
 _NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)"
 _RX = re.compile(
-    rf"^\s*(?P<sphere>{_NUMBER}|plano|pl)\s*(?:DS)?"
-    rf"(?:(?:\s+|\s*/\s*)(?P<cylinder>{_NUMBER})\s*(?:DC)?\s*[x×@]\s*(?P<axis>{_NUMBER}))?"
+    rf"^\s*(?P<sphere>{_NUMBER}|plano|pl)\s*(?:DS|D)?"
+    rf"(?:(?:\s+|\s*/\s*)(?P<cylinder>{_NUMBER})\s*(?:DC|D)?\s*[x×@]\s*(?P<axis>{_NUMBER}))?"
     rf"(?:\s*,?\s*add\s*(?P<add>{_NUMBER}))?\s*$",
     re.IGNORECASE,
 )

@@ -59,6 +59,8 @@ class ShotDefaults:
     time_code_offset: float
     #: A stereo pair's eyes, view → eye prim (the shot names one eye per view; empty: one eye or none).
     view_eyes: dict[str, str] = dataclasses.field(default_factory=dict)
+    #: A stereo rig's cameras, view → camera prim (each carrying its eye; empty: one camera for every view).
+    view_cameras: dict[str, str] = dataclasses.field(default_factory=dict)
     #: How the input is read, where the shot says (None: it does not).
     input_colorspace: str | None = None
     depth_kind: str | None = None
@@ -85,20 +87,23 @@ def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str |
     if not frames:
         frames = f"{int(stage.GetStartTimeCode() - offset)}-{int(stage.GetEndTimeCode() - offset)}"
     view_eyes: dict[str, str] = {}
-    if eye is None and settings and len(settings.eyes) > 1:  # a stereo pair: an eye per view
-        for path in settings.eyes:
+    rig = camera is None and eye is None and settings is not None and len(settings.cameras) > 1
+    if rig or (eye is None and settings and len(settings.eyes) > 1):  # a stereo pair: an eye per view
+        for path in settings.cameras if rig else settings.eyes:
             prim = stage.GetPrimAtPath(path)
             if not prim or not has_api(prim, "RaysEyeAPI"):
-                raise InputError(f"{usd_path}: rays:shot:eye names {path}, which is no prim with RaysEyeAPI")
+                raise InputError(f"{usd_path}: the shot names {path} as an eye, but it has no RaysEyeAPI")
             view = view_of_eye(prim)
             if view in view_eyes:
                 raise InputError(f"{usd_path}: rays:shot:eye names two eyes for the {view} view ({view_eyes[view]}, "
                                  f"{path}): give each its rays:eye:side, OD or OS")  # fmt: skip
             view_eyes[view] = path
+    view_cameras = dict(view_eyes) if rig else {}  # each camera of a rig sees through its own eye
     reading = {"input_colorspace": settings.input_colorspace or None, "depth_kind": settings.depth_kind,
                "depth_unit_m": settings.depth_unit_m} if settings else {}  # fmt: skip
     return ShotDefaults(settings.input if settings else "", settings.output if settings else "", frames,
-                        str(camera_prim.GetPath()), eye_path or "", offset, view_eyes, **reading)  # fmt: skip
+                        str(camera_prim.GetPath()), eye_path or "", offset, view_eyes, view_cameras,
+                        **reading)  # fmt: skip
 
 
 def usd_optics(

@@ -27,6 +27,8 @@ from tests.dpsf.eye_fixtures import rms_diameter
         ("pl -1.00 x 45 add +2.25", (0.0, -1.0, 45.0, 2.25)),
         ("+0.50 / -1.50 x 010, add 1.50", (0.5, -1.5, 10.0, 1.5)),
         ("-.75 -.25 @ 5", (-0.75, -0.25, 5.0, 0.0)),
+        ("+2.00", (2.0, 0.0, 0.0, 0.0)),
+        ("-1.00 D -0.50 DC x 90", (-1.0, -0.5, 90.0, 0.0)),
     ],
 )
 def test_the_written_forms_are_read(text, expected):

@@ -103,3 +103,34 @@ def test_a_usd_shot_naming_two_eyes_gives_each_view_the_eye_of_its_side(tmp_path
                                       _channels(alone, None, "RGBA", prefix))  # fmt: skip
     spec = oiio.ImageInput.open(str(tmp_path / "pair.exr")).spec()
     assert "add +1.50" in spec.getattribute("rays:view:left") and "add" not in spec.getattribute("rays:view:right")
+
+
+def test_a_stereo_rig_of_two_cameras_each_carrying_its_eye_and_prescription(tmp_path):
+    from pxr import Sdf, Usd
+
+    from rays_vfx.io.usd import author_camera
+
+    stage = Usd.Stage.CreateNew(str(tmp_path / "rig.usda"))
+    for name, side, rx in (("Left", "OS", "+1.50 DS"), ("Right", "OD", "-0.50 -0.75 x 90")):
+        camera = author_camera(stage, f"/Rig/{name}", focal_length_mm=35, horizontal_aperture_mm=36,
+                               vertical_aperture_mm=27.4, f_number=0, focus_distance_m=2)  # fmt: skip
+        camera.ApplyAPI("RaysEyeAPI")
+        camera.GetAttribute("rays:eye:preset").Set("aberration_free")
+        camera.GetAttribute("rays:eye:pupilDiameterMm").Set(4.0)
+        camera.GetAttribute("rays:eye:side").Set(side)
+        camera.GetAttribute("rays:eye:rx").Set(rx)
+        camera.GetAttribute("rays:eye:accommodationDiopters").Set(0.5)
+    shot = stage.DefinePrim("/Shot", "Scope")
+    shot.ApplyAPI("RaysShotAPI")
+    shot.GetRelationship("rays:shot:camera").SetTargets([Sdf.Path("/Rig/Left"), Sdf.Path("/Rig/Right")])
+    shot.GetAttribute("rays:shot:depthUnitM").Set(0.1)
+    stage.GetRootLayer().Save()
+    usd = ["--usd", str(tmp_path / "rig.usda"), "--frames", "1", "-q"]
+    assert main(["render", str(STEREO), "-o", str(tmp_path / "pair.exr"), *usd]) == 0
+    for view, prefix, prim in (("left", "left.", "/Rig/Left"), ("right", "", "/Rig/Right")):
+        alone = ["--camera", prim, "--eye-prim", prim, "--views", view]
+        assert main(["render", str(STEREO), "-o", str(tmp_path / f"{view}.exr"), *usd, *alone]) == 0
+        np.testing.assert_array_equal(_channels(tmp_path / "pair.exr", None, "RGBA", prefix),
+                                      _channels(tmp_path / f"{view}.exr", None, "RGBA", prefix))  # fmt: skip
+    spec = oiio.ImageInput.open(str(tmp_path / "pair.exr")).spec()
+    assert "+1.50 DS" in spec.getattribute("rays:view:left") and "-0.75 x 90" in spec.getattribute("rays:view:right")
