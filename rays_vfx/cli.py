@@ -6,18 +6,16 @@ interrupt at any moment, start-up included, exits 130 cleanly.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import logging
 import os
-import signal
 import sys
-import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from rays_vfx import __version__, params, precompile
 from rays_vfx.errors import RaysError
+from rays_vfx.pipeline import stop
 
 EXIT_USAGE = 2
 EXIT_INTERNAL = 70
@@ -251,50 +249,13 @@ def _configure_logging(quiet: bool, verbose: bool) -> None:
     warnings.setLevel(logging.WARNING if verbose else logging.CRITICAL + 1)
 
 
-#: The signal that stopped the run, if any: checked after imports (a library's import may swallow the interrupt).
-_STOPPED: list[int] = []
-
-
-def _stop(signum: int, _frame) -> None:
-    """SIGINT or SIGTERM (a farm stopping the job) unwinds like Ctrl-C: temporary files are removed on the way
-    out. While numba compiles on this thread it unwinds as the compiler is left (rays_vfx.compiled.defer_stop)."""
-    _STOPPED.append(signum)
-    compiled = sys.modules.get("rays_vfx.compiled")  # (not imported: nothing compiles)
-    if compiled is not None and compiled.defer_stop(signum):
-        return
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
-def check_stopped() -> None:
-    """Raise KeyboardInterrupt if a stop signal arrived and something swallowed it."""
-    if _STOPPED:
-        raise KeyboardInterrupt(f"signal {_STOPPED[0]}")
-
-
-@contextlib.contextmanager
-def _signals_held():
-    """Hold SIGINT and SIGTERM (pending, not lost) while the block runs; they are delivered when it ends."""
-    held = {signal.SIGINT, signal.SIGTERM}
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
-
-
 def _one_line(message: str) -> str:
     """A message as one line: a library's multi-line text joined with '; '."""
     return "; ".join(line.strip() for line in message.strip().splitlines() if line.strip())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    if threading.current_thread() is threading.main_thread():
-        _STOPPED.clear()
-        signal.signal(signal.SIGTERM, _stop)
-        signal.signal(signal.SIGINT, _stop)
+    stop.install()
     try:
         return _main(argv)
     except KeyboardInterrupt:
@@ -314,16 +275,16 @@ def _main(argv: Sequence[str] | None) -> int:
     if args.command in _RENDERING:  # on a fresh cache, a second process compiles a frame's passes from now on
         precompile.start_early()
     try:
-        with _signals_held():  # a stop during the imports waits here for them (pxr's cannot be interrupted cleanly)
+        with stop.held():  # a stop during the imports waits here for them (pxr's cannot be interrupted cleanly)
             from rays_vfx import commands
             from rays_vfx.io.limits import apply_process_limits, check_environment
 
             commands.preload(args.command)
-        check_stopped()
+        stop.check()
         check_environment()
         apply_process_limits()
         commands.run(args.command, args)
-        check_stopped()
+        stop.check()
     except RaysError as error:
         print(f"rays-vfx: error: {_one_line(str(error))}", file=sys.stderr)
         return error.exit_code

@@ -356,7 +356,7 @@ def execute(
 ) -> RenderReport:
     """Hand the graph to an executor: Dask when asked, else the local sequence executor; one line per frame
     (and ``progress`` called; without it, a bar on a terminal)."""
-    from rays_vfx.cli import check_stopped
+    from rays_vfx.pipeline import stop
     from rays_vfx.pipeline.executors import writers
     from rays_vfx.pipeline.frame import shared_banks
     from rays_vfx.pipeline.stopwatch import Stopwatch, timing
@@ -368,7 +368,7 @@ def execute(
     stopwatch = Stopwatch()
     with timing(stopwatch):
         for frame, status, frame_report in _frames_run(graph, frames, overwrite, scheduler, workers, progress):
-            check_stopped()
+            stop.check()
             _frame_done(report, graph.nodes[names[0]].writes(frame)[0] if names else Path(f"frame {frame}"), frame,
                         status, frame_report, len(frames), progress)  # fmt: skip
     report.banks_built = banks.builds - builds

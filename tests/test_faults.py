@@ -134,14 +134,15 @@ def test_a_stop_while_numba_compiles_is_raised_as_the_compiler_is_left(monkeypat
     pass without code: exit 70 instead of 130. It waits for the compiler, and is raised as that is left."""
     from numba.core.compiler_lock import global_compiler_lock
 
-    from rays_vfx import cli, compiled
+    from rays_vfx import compiled
+    from rays_vfx.pipeline import stop
 
-    monkeypatch.setattr(cli, "_STOPPED", [])
+    monkeypatch.setattr(stop, "_STOPPED", [])
     with pytest.raises(KeyboardInterrupt, match="signal 15"):
         with global_compiler_lock:
             with global_compiler_lock:  # nested, as a pass compiling another is
-                cli._stop(signal.SIGTERM, None)  # held back: no exception here
+                stop._stop(signal.SIGTERM, None)  # held back: no exception here
             assert compiled._DEFERRED_STOPS == [signal.SIGTERM]  # still inside the outer compile
-    assert compiled._DEFERRED_STOPS == [] and cli._STOPPED == [signal.SIGTERM]
+    assert compiled._DEFERRED_STOPS == [] and stop._STOPPED == [signal.SIGTERM]
     with pytest.raises(KeyboardInterrupt):
-        cli._stop(signal.SIGTERM, None)  # outside the compiler: at once
+        stop._stop(signal.SIGTERM, None)  # outside the compiler: at once

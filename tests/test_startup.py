@@ -65,3 +65,22 @@ def test_what_is_used_is_loaded(plate):
     loaded = _imported("render", str(plate / "plate.exr"), "-o", str(plate / "usd.exr"), "--usd",
                        str(plate / "cam.usda"), "--frames", "1")  # fmt: skip
     assert "pxr" in loaded and loaded.isdisjoint({"dask", "matplotlib"})
+
+
+def test_the_command_line_and_its_commands_import_one_way():
+    """No circle: commands never import the command line (the stop state is its own module)."""
+    import ast
+    from pathlib import Path
+
+    import rays_vfx
+
+    package = Path(rays_vfx.__file__).parent
+    for module in ("commands.py", "pipeline/stop.py"):
+        tree = ast.parse((package / module).read_text())
+        imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {
+            a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}  # fmt: skip
+        assert "rays_vfx.cli" not in imported, module
+    stop_tree = ast.parse((package / "pipeline" / "stop.py").read_text())
+    assert not [
+        n for n in ast.walk(stop_tree) if isinstance(n, ast.ImportFrom) and (n.module or "").startswith("rays_vfx")
+    ]

@@ -1,0 +1,53 @@
+"""Stopping a run: SIGINT and SIGTERM (a farm stopping the job) unwind like Ctrl-C, so temporary files are
+removed on the way out. The command line installs the handler (:func:`install`); commands and executors call
+:func:`check` where a library may have swallowed the interrupt; :func:`held` keeps both signals pending while a
+block runs (imports that cannot be interrupted cleanly). While numba compiles on the main thread a stop waits
+for the compiler to be left (:func:`rays_vfx.compiled.defer_stop`). This module imports nothing of rays_vfx.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+
+#: The signals that stopped the run, if any (checked after blocks that may swallow the interrupt).
+_STOPPED: list[int] = []
+
+
+def install() -> None:
+    """Handle SIGINT and SIGTERM as a stop from now on (on the main thread only; elsewhere nothing)."""
+    if threading.current_thread() is threading.main_thread():
+        _STOPPED.clear()
+        signal.signal(signal.SIGTERM, _stop)
+        signal.signal(signal.SIGINT, _stop)
+
+
+def _stop(signum: int, _frame) -> None:
+    _STOPPED.append(signum)
+    compiled = sys.modules.get("rays_vfx.compiled")  # (not imported: nothing compiles)
+    if compiled is not None and compiled.defer_stop(signum):
+        return
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def check() -> None:
+    """Raise KeyboardInterrupt if a stop signal arrived and something swallowed it."""
+    if _STOPPED:
+        raise KeyboardInterrupt(f"signal {_STOPPED[0]}")
+
+
+@contextlib.contextmanager
+def held() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM (pending, not lost) while the block runs; they are delivered when it ends."""
+    signals = {signal.SIGINT, signal.SIGTERM}
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
