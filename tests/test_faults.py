@@ -44,23 +44,42 @@ def test_sigkill_at_any_moment_leaves_no_frame_or_a_complete_one(big_frame, tmp_
     assert [p.name for p in tmp_path.iterdir() if p.name != "out.exr" and not p.name.startswith(".out")] == []
 
 
-def test_sigterm_stops_within_ten_seconds_and_removes_partial_files(big_frame, tmp_path):
+def test_a_kill_inside_the_write_leaves_no_frame_and_the_next_run_removes_the_temporary(big_frame, tmp_path):
+    """SIGKILL the moment the frame's temporary appears (certainly inside the write): no frame under the output's
+    name, and the temporary is removed by the next run, which writes the whole frame."""
     out = tmp_path / "out.exr"
     process = start(big_frame, out)
-    time.sleep(1.5)
+    deadline = time.time() + 120
+    while not list(tmp_path.glob(".out*")) and process.poll() is None and time.time() < deadline:
+        time.sleep(0.0005)
+    assert list(tmp_path.glob(".out*")), "the write was never seen under way"
+    process.kill()
+    process.wait(timeout=10)
+    assert not out.exists(), "a partial frame under the output's name"
+    assert subprocess.run([sys.executable, "-m", "rays_vfx", "render", str(big_frame), "-o", str(out), *LENS],
+                          capture_output=True).returncode == 0  # fmt: skip
+    assert [p.name for p in tmp_path.iterdir()] == ["out.exr"]  # the killed run's temporary removed
+    (part,) = read_parts(out)
+    assert part.pixels.shape == (1080, 1920, 5) and np.all(np.isfinite(part.pixels))
+
+
+def test_sigterm_mid_job_exits_130_within_ten_seconds_and_removes_partial_files(big_frame, tmp_path):
+    out = tmp_path / "out.####.exr"
+    command = [sys.executable, "-m", "rays_vfx", "render", str(big_frame), "-o", str(out), "--frames", "1-40", *LENS]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while not list(tmp_path.glob("out.*.exr")) and time.time() < deadline:  # mid-job: a frame is done
+        time.sleep(0.01)
     sent = time.perf_counter()
     process.send_signal(signal.SIGTERM)
     code = process.wait(timeout=10)
     assert time.perf_counter() - sent < 10
-    if code == 0:  # it had finished
-        assert out.exists()
-    else:
-        assert code == 130
-        assert b"interrupted" in process.stderr.read()
-        if out.exists():  # the stop came during the (background) write, which is completed rather than lost
-            (part,) = read_parts(out)
-            assert part.pixels.shape == (1080, 1920, 5) and np.all(np.isfinite(part.pixels))
-    assert not list(tmp_path.glob(".out*")), "temporary file left behind"
+    assert code == 130 and process.stderr.read().decode().strip() == "rays-vfx: interrupted"
+    written = sorted(tmp_path.glob("out.*.exr"))
+    assert 1 <= len(written) < 40 and not list(tmp_path.glob(".out*")), "temporary file left behind"
+    for frame in written:  # every frame there is whole (a write under way when the stop came is finished)
+        (part,) = read_parts(frame)
+        assert part.pixels.shape == (1080, 1920, 5) and np.all(np.isfinite(part.pixels))
 
 
 def _limit_file_size():  # a full disk, as the writer sees it: writes past 64 KiB fail with EFBIG

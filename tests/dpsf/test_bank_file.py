@@ -36,9 +36,13 @@ def test_eye_bank_round_trips_through_a_multi_part_exr(tmp_path, wavelengths):
 
 
 def test_lens_bank_round_trips_and_unknown_files_are_refused(tmp_path, write_exr):
-    bank = thin_lens_bank(ThinLens(50, 2.0, 3.0, 36), 640, np.array([0.1, 0.2, 0.3, 0.4]))
+    bank = thin_lens_bank(ThinLens(50, 2.0, 3.0, 36, blades=5), 640, np.array([0.1, 0.2, 0.3, 0.4]))
     write_bank(bank, tmp_path / "lens.exr")
-    assert read_bank(tmp_path / "lens.exr").method == "thin_lens"
+    back = read_bank(tmp_path / "lens.exr")
+    assert back.method == "thin_lens" and back.focus_diopters == pytest.approx(bank.focus_diopters, abs=1e-6)
+    np.testing.assert_allclose(back.diopters, bank.diopters, rtol=1e-6)
+    for ours, theirs in zip(bank.kernels, back.kernels, strict=True):  # every kernel, as float32, to the bit
+        np.testing.assert_array_equal(theirs, ours.astype(np.float32))
     plain = write_exr("plain.exr", {"R": np.zeros((4, 4)), "G": np.zeros((4, 4)), "B": np.zeros((4, 4))})
     with pytest.raises(InputError, match="not a DPSF bank"):
         read_bank(plain)

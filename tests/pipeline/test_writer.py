@@ -42,3 +42,15 @@ def test_the_last_write_is_waited_for_and_its_error_raised_on_exit():
     with pytest.raises(OSError, match="last"):
         with BackgroundWriter() as writer:
             writer.submit(lambda: (_ for _ in ()).throw(OSError("last")))
+
+
+def test_a_write_that_fails_part_way_leaves_neither_the_file_nor_its_temporary(tmp_path):
+    from rays_vfx.errors import OutputError
+    from rays_vfx.io.paths import atomic_output
+
+    target = tmp_path / "out.0001.exr"
+    with pytest.raises(OutputError, match="out.0001.exr: write failed: disk full"):
+        with atomic_output(target) as tmp:
+            tmp.write_bytes(b"half a frame")
+            raise OSError(28, "disk full")
+    assert list(tmp_path.iterdir()) == []
