@@ -11,8 +11,8 @@ among them where rows alone leave a core idle. Serial code compiles three to fou
 ``parallel=True`` (whose parfor passes cost 0.3-1 s a kernel). Compiled code is cached in the user's cache
 folder (:func:`cache_folder`), so only the first run on a machine pays for compiling, and it pays about half:
 each pass declares the argument types it is compiled for, and :func:`compiling_ahead` has a second process
-compile them from a frame's last pass backwards while the render compiles from its first (960×540: 5.2 → 3.0 s
-more than a warm run; 1080p at 85 mm: 5.8 → 2.7 s). Importing this module starts no thread or process.
+compile them from a frame's last pass backwards while the render compiles from its first, so a frame waits for
+about half (docs/performance.md says how long). Importing this module starts no thread or process.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 glibc serves allocations above its mmap threshold (at most 32 MiB) with fresh ``mmap`` pages and returns them to
 the kernel on free, so every 1080p RGBA float32 temporary (33 MB) is page-faulted in again. On the virtual
 machines measured here that costs 5-15 ms per buffer and, when transparent huge pages are compacted, 0.3-0.5 s
-at random (benchmarks/bench_defocus.py: median 1080p frame 0.33 → 0.28 s, and its 0.6-0.8 s outliers gone).
+at random (benchmarks/bench_defocus.py: the median 1080p frame takes 0.28 s with it, 0.33 s without, and the
+0.6-0.8 s outliers are gone).
 :func:`retain_freed_memory` keeps freed memory in the process heap for reuse instead.
 """
 

@@ -2,11 +2,11 @@
 
 On a fresh cache a render's first frame waits for numba to compile the passes it calls, and a second process
 shares that work (:func:`rays_vfx.compiled.compiling_ahead`). Started as the command starts instead of at the
-first frame, that process is about 0.9 s further on when the frame begins (960×540: the first frame's extra
-wait 3.24 → 3.04 s, medians of four interleaved pairs). Whether to start it is decided without importing numba:
-a marker in the cache folder, named for the numba installation, the Python version and the bytes of the
-renderer's source, says that the cache held every pass a frame calls when that was last checked (9 ms to
-find). This module imports nothing heavy.
+first frame, that process is about 0.9 s further on when the frame begins (960×540: the first frame waits
+3.04 s more than a warm one, 3.24 s when the process starts with the frame; medians of four interleaved
+pairs). Whether to start it is decided without importing numba: a marker in the cache folder, named for the
+numba installation, the Python version and the bytes of the renderer's source, says that the cache held every
+pass a frame calls when that was last checked (9 ms to find). This module imports nothing heavy.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """USD stages → optics and shot settings, per time code (``pxr`` from usd-core).
 
-Units (UsdGeom.Camera; ``../shared/reference/optics_conventions.md``): focalLength and horizontal/verticalAperture
+Units (UsdGeom.Camera, as the USD documentation states them): focalLength and horizontal/verticalAperture
 are in *tenths of a scene unit*, focusDistance and clippingRange in scene units, and the stage's metersPerUnit
 converts scene units to metres. So millimetres = value × metersPerUnit × 100: a centimetre stage stores a 50 mm
 lens as 50, a metre stage (Blender's export) as 0.5. fStop = 0 means no depth of field.

@@ -1,6 +1,6 @@
 """Aberrometer data → Wavefront: Zernike tables (JSON, CSV), Shack-Hartmann spot data (JSON), and presets.
 
-JSON Zernike table (the entry format of ``shared/reference/eye_wavefronts.json``, one entry per file)::
+JSON Zernike table (the entry format of ``rays_vfx/data/eyes.json``, one entry per file)::
 
     {"ordering": "OSA/ANSI", "pupil_diameter_mm": 6.0, "wavelength_nm": 555, "units": "um",
      "coefficients": {"2,0": 0.12, "2,-2": -0.03, ...}}        # keys "n,m" or OSA/ANSI j ("4")

@@ -1,7 +1,7 @@
 """The eye as an optical system: a measured wavefront, a pupil, accommodation, chromatic aberration and the
 Stiles–Crawford effect, and the viewing geometry that maps angles to image pixels.
 
-Conventions (see ``../shared/reference/optics_conventions.md``):
+Conventions:
 
 * Longitudinal chromatic aberration, Thibos et al. 1992 ("the chromatic eye", Appl. Opt. 31:3594):
   Rx(λ) = p − q/(λ − c) diopters, λ in µm, p = 1.68524, q = 0.63346, c = 0.21410. Rx < 0 is myopic, so the eye

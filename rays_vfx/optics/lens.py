@@ -1,6 +1,6 @@
 """Thin-lens camera: aperture, circle of confusion, and the camera geometry a depth pass needs.
 
-Circle of confusion (Potmesil & Chakravarty 1981, eq. 8; `../shared/reference/optics_conventions.md`):
+Circle of confusion (Potmesil & Chakravarty 1981, eq. 8):
 a point at distance z seen through a lens of focal length f and aperture diameter A = f/N, focused at z_f,
 spreads on the sensor into a disc of diameter
 

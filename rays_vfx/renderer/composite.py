@@ -25,7 +25,7 @@ Processing"):
 The cores share a frame's intervals (:func:`rays_vfx.compiled.side_by_side`): each interval is taken from the
 frame and what draws on the frame's budgets is decided in interval order, its fill, split and blur run on
 whichever core is free, and the results are composited in order, so the frame is the same to the bit however
-the work falls (1080p at 50 mm: 0.97 → 0.77 s a frame against one interval at a time, its rows shared).
+the work falls (1080p at 50 mm: 0.77 s a frame; one interval at a time, its rows shared, takes 0.97 s).
 """
 
 from __future__ import annotations
@@ -158,7 +158,7 @@ Blurred = tuple[np.ndarray, Moments | None]
 #: frame, 6 0.72-0.77 s, 12 0.74 s), while a frame's worth of windows in flight keeps a 4K frame's working set
 #: within io.limits.WORKING_SET_FACTOR (two: 2.0 GiB, one: 1.7 GiB, one interval at a time 1.5 GiB, at the same
 #: speed); a small frame's background interval alone may hold most of a frame's worth, leaving the other core
-#: idle until it is done (960×540: a 1080p frame's worth ahead, 0.21 → 0.19 s a frame).
+#: idle until it is done (960×540: 0.19 s a frame with a 1080p frame's worth ahead, 0.21 s with its own).
 INTERVALS_AHEAD = 12
 FRAMES_AHEAD = 1
 AHEAD_LEAST_PX = 1920 * 1080

@@ -1,7 +1,7 @@
 """Score rays_vfx's deep path against Cycles: pack blender_deep.py's per-object passes into a deep EXR and defocus
 it with ``rays-vfx render``; the flat pinhole + depth frame is scored beside it. An explicit check, not a test:
 
-    /work/venv-bpy/bin/python tests/truth/blender_deep.py /tmp/deep --width 640 --height 360 --samples 2048
+    BPY_PYTHON tests/truth/blender_deep.py /tmp/deep --width 640 --height 360 --samples 2048
     .venv/bin/python tests/truth/deep_check.py /tmp/deep
 
 Prints PSNR (sRGB-encoded, overall / within 12 px of occlusion edges) of the deep and flat renders against the
