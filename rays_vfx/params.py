@@ -276,6 +276,11 @@ def param(name: str) -> Param:
     return BY_NAME[name]
 
 
+def default(name: str) -> Any:
+    """The declared default of parameter ``name`` (what a dataclass field or keyword of the same name takes)."""
+    return BY_NAME[name].default
+
+
 def check(name: str, value: Any, where: str | None = None) -> Any:
     """Check ``value`` against the declaration of ``name``."""
     return BY_NAME[name].check(value, where)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from rays_vfx import params
 from rays_vfx.dpsf import eye_bank
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.dpsf.ray import ray_kernels
@@ -140,7 +141,9 @@ def ray_versus_wave(
     return results
 
 
-def frames_contact_sheet(images: Sequence[tuple[str, np.ndarray]], path: Path, columns: int = 8) -> None:
+def frames_contact_sheet(
+    images: Sequence[tuple[str, np.ndarray]], path: Path, columns: int = params.default("columns")
+) -> None:
     """Thumbnails of (label, scene-linear RGBA) frames, sRGB-encoded for viewing (a preview, not colour
     management: OCIO display transforms are the output stage's job)."""
     rows = math.ceil(len(images) / columns)

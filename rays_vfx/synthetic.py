@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rays_vfx import params
+
 
 @dataclass(frozen=True)
 class Card:
@@ -51,8 +53,8 @@ def card_scene(
     cards: tuple[Card, ...] = DEFAULT_CARDS,
     wall_depth_m: float = 12.0,
     camera_height_m: float = 1.0,
-    focal_length_mm: float = 50.0,
-    sensor_width_mm: float = 36.0,
+    focal_length_mm: float = params.default("focal_length_mm"),
+    sensor_width_mm: float = params.default("sensor_width_mm"),
     highlights: int = 24,
     seed: int = 7,
     eye_offset_m: float = 0.0,

@@ -7,6 +7,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from rays_vfx import params
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.dpsf.ray import ray_kernels
 from rays_vfx.dpsf.wave import wave_kernels
@@ -26,7 +27,7 @@ def eye_bank(
     pixel_pitch_rad: float,
     wavelengths_nm: Sequence[float],
     *,
-    method: str = "ray",
+    method: str = params.default("method"),
 ) -> DpsfBank:
     """A DPSF bank for ``eye`` over ``plane_diopters`` (object inverse depths) at ``pixel_pitch_rad``."""
     if method not in METHODS:

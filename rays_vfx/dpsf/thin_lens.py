@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from rays_vfx import params
 from rays_vfx.dpsf.bank import DpsfBank, check_kernel_diameter
 from rays_vfx.optics.lens import ThinLens, blade_normals_rad
 
@@ -19,7 +20,11 @@ SUPERSAMPLING = 4
 
 
 def aperture_kernel(
-    diameter_px: float, *, blades: int = 0, rotation_deg: float = 0.0, squeeze: float = 1.0
+    diameter_px: float,
+    *,
+    blades: int = params.default("blades"),
+    rotation_deg: float = params.default("blade_rotation_deg"),
+    squeeze: float = params.default("anamorphic_squeeze"),
 ) -> np.ndarray:
     """Unit-energy image of an aperture of ``diameter_px`` (circle, or a polygon inscribed in that circle),
     ``squeeze`` times narrower than tall (anamorphic bokeh).

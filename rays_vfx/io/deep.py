@@ -20,6 +20,7 @@ import numpy as np
 import OpenEXR
 import OpenImageIO as oiio
 
+from rays_vfx import params
 from rays_vfx.compiled import _jit_serial
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.deep_decode import NotDecoded, read_deep_samples
@@ -167,7 +168,7 @@ def read_deep_views(path: Path | str, *, views: Sequence[str] = (), **options: A
 def read_deep(
     path: Path | str,
     *,
-    depth_unit_m: float = 1.0,
+    depth_unit_m: float = params.default("depth_unit_m"),
     rgba_layer: str | None = None,
     depth_channel: str | None = None,
     part: int = 0,

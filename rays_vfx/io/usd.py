@@ -90,16 +90,16 @@ class CameraSample:
     vertical_aperture_mm: float
     f_number: float
     focus_distance_m: float
-    blades: int = 0
-    blade_rotation_deg: float = 0.0
-    anamorphic_squeeze: float = 1.0
+    blades: int = params.default("blades")
+    blade_rotation_deg: float = params.default("blade_rotation_deg")
+    anamorphic_squeeze: float = params.default("anamorphic_squeeze")
     #: What a real lens adds (rays_vfx.optics.real_lens): cat-eye amount, aperture image and wavefront files.
-    cat_eye: float = 0.0
+    cat_eye: float = params.default("cat_eye")
     aperture_image: str | None = None
     lens_wavefront: str | None = None
 
-    lens_lca_d: float = 0.0
-    lateral_ca: float = 0.0
+    lens_lca_d: float = params.default("lens_lca_d")
+    lateral_ca: float = params.default("lateral_ca")
     lens_design: str | None = None
 
     @property
@@ -146,8 +146,8 @@ class ShotSettings:
     input_colorspace: str
     output_colorspace: str
     #: How the input's depth is written (rays:shot:depthKind, rays:shot:depthUnitM).
-    depth_kind: str = "planar"
-    depth_unit_m: float = 1.0
+    depth_kind: str = params.default("depth_kind")
+    depth_unit_m: float = params.default("depth_unit_m")
     #: Every eye the shot names: one, or one per eye of a stereo pair (:func:`view_of_eye` says which view).
     eyes: tuple[str, ...] = ()
     #: Every camera the shot names: one, or a stereo rig's two, each carrying its eye (RaysEyeAPI).

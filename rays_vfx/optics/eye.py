@@ -122,7 +122,7 @@ class EyeView:
 
     eye: Eye
     fov_deg: float
-    method: str = "ray"
+    method: str = params.default("method")
     wavelengths_nm: tuple[float, ...] = (450.0, 550.0, 610.0)
     plane_step_diopters: float = 0.25
     description: str = ""

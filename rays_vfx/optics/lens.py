@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rays_vfx.errors import InputError
-from rays_vfx.params import LENS
+from rays_vfx.params import LENS, default
 
 
 @dataclass(frozen=True)
@@ -40,9 +40,9 @@ class ThinLens:
     f_number: float
     focus_distance_m: float
     sensor_width_mm: float
-    blades: int = 0
-    blade_rotation_deg: float = 0.0
-    anamorphic_squeeze: float = 1.0
+    blades: int = default("blades")
+    blade_rotation_deg: float = default("blade_rotation_deg")
+    anamorphic_squeeze: float = default("anamorphic_squeeze")
 
     def __post_init__(self) -> None:
         for declared in LENS:  # rays_vfx.params: each field's range, declared once

@@ -55,9 +55,9 @@ class RealLens:
     wavefront: Wavefront | None = None
     aperture: np.ndarray | None = field(default=None, compare=False, repr=False)
     aperture_name: str = ""
-    cat_eye: float = 0.0
+    cat_eye: float = params.default("cat_eye")
     lca_diopters: float = 0.0
-    lateral_ca: float = 0.0
+    lateral_ca: float = params.default("lateral_ca")
     #: A traced lens design (rays_vfx.optics.lens_design): its own aberrations, colour and vignetting across the
     #: field, scaled to this lens; compared and hashed by ``design_name``.
     design: LensDesign | None = field(default=None, compare=False, repr=False)

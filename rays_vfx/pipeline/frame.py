@@ -13,7 +13,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from rays_vfx import __version__, cache
+from rays_vfx import __version__, cache, params
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.cache import BankCache, DiskBanks
 from rays_vfx.dpsf.sources import source_for
@@ -65,8 +65,8 @@ class PlaneOptions:
     against 43.1/39.9 overall/edges, near_focus 46.3/43.4 against 46.2/43.4) with a third fewer planes; 2 px
     loses 0.5-2 dB. Between planes a pixel's blur is interpolated linearly (see rays_vfx.renderer.planes)."""
 
-    coc_step_px: float = 1.5
-    max_planes: int = 256
+    coc_step_px: float = params.default("coc_step_px")
+    max_planes: int = params.default("max_planes")
 
 
 @dataclass

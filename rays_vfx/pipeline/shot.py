@@ -217,9 +217,9 @@ def real_lens(
     *,
     lens_wavefront: str | None = None,
     aperture_image: str | None = None,
-    cat_eye: float = 0.0,
-    lens_lca_d: float = 0.0,
-    lateral_ca: float = 0.0,
+    cat_eye: float = params.default("cat_eye"),
+    lens_lca_d: float = params.default("lens_lca_d"),
+    lateral_ca: float = params.default("lateral_ca"),
     lens_design: str | None = None,
 ) -> ThinLens | RealLens | None:
     """``lens`` as a :class:`RealLens` when it has a wavefront file, a lens design, an aperture image, cat-eye
@@ -239,11 +239,11 @@ def eye_view(
     fov_deg: float,
     focus_distance_m: float,
     pupil_mm: float | None = None,
-    method: str = "ray",
-    wavelengths_nm: str = "450,550,610",
+    method: str = params.default("method"),
+    wavelengths_nm: str = params.default("wavelengths_nm"),
     plane_step_d: float | None = None,
-    no_lca: bool = False,
-    no_sce: bool = False,
+    no_lca: bool = params.default("no_lca"),
+    no_sce: bool = params.default("no_sce"),
     rx: str | None = None,
     vertex_mm: float = params.param("vertex_mm").default,
 ) -> EyeView:

@@ -235,3 +235,40 @@ def test_parameters_are_declared_once():
     for declared in params.LENS:
         plug = camera.plugs[declared.name]
         assert (plug.type, plug.default, plug.doc) == (declared.kind, declared.default, declared.help_text())
+
+
+def test_no_declared_default_is_restated_in_code():
+    """A dataclass field or keyword named as a declared parameter takes its default from the declaration
+    (``params.default``), never a literal of its own (None, "not given", excepted); the USD schema's defaults
+    for the declared USD attributes agree with the declarations."""
+    import ast
+    from pathlib import Path
+
+    from rays_vfx.io.usd import _schema_defaults
+
+    package = Path(params.__file__).parent
+    restated = []
+    for path in sorted(package.rglob("*.py")):
+        if path.name == "params.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            pairs = []
+            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+                pairs = [(node.target.id, node.value)]
+            elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                args = node.args
+                named = [a.arg for a in args.args[len(args.args) - len(args.defaults) :]]
+                pairs = list(zip(named, args.defaults, strict=True))
+                pairs += [(a.arg, d) for a, d in zip(args.kwonlyargs, args.kw_defaults, strict=True) if d is not None]
+            for name, value in pairs:
+                if name in params.BY_NAME and isinstance(value, ast.Constant) and value.value is not None:
+                    restated.append(f"{path.relative_to(package)}:{value.lineno} {name} = {value.value!r}")
+    assert restated == []
+    schema = _schema_defaults()
+    for declared in params.ALL:
+        if declared.usd and declared.usd in schema and declared.default is not None:
+            authored = schema[declared.usd]
+            expected = declared.default if declared.kind is not str or "," not in str(declared.default) else None
+            if expected is not None:
+                assert authored == pytest.approx(expected) if declared.kind is float else authored == expected, (
+                    declared.usd, authored, expected)  # fmt: skip
