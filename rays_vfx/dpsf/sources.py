@@ -58,20 +58,25 @@ def _lens_header(lens: ThinLens) -> Header:
     return {p.header: getattr(lens, p.name) for p in params.LENS if p.header}  # type: ignore[misc]
 
 
+def _key(name: str) -> str:
+    """The header key declared for parameter ``name``."""
+    return params.param(name).header  # type: ignore[return-value]
+
+
 def _eye_header(view: EyeView) -> Header:
     eye = view.eye
     header: Header = {
         "rays:eye": view.description or eye.wavefront.source,
-        "rays:pupilDiameterMm": float(eye.pupil_diameter_mm),
-        "rays:focusDistanceM": float(eye.focus_distance_m),
-        "rays:fovDeg": float(view.fov_deg),
-        "rays:wavelengthsNm": ",".join(f"{w:g}" for w in view.wavelengths_nm),
+        _key("pupil_mm"): float(eye.pupil_diameter_mm),
+        _key("focus_distance_m"): float(eye.focus_distance_m),
+        _key("fov_deg"): float(view.fov_deg),
+        _key("wavelengths_nm"): ",".join(f"{w:g}" for w in view.wavelengths_nm),
     }
     if view.prescription is not None:
         worn = view.prescription
         header |= {
-            params.param("rx").header: str(worn),
-            params.param("vertex_mm").header: float(worn.vertex_mm),
+            _key("rx"): str(worn),
+            _key("vertex_mm"): float(worn.vertex_mm),
             "rays:refraction": f"eye + lens {refraction_text(eye.wavefront)}",
         }  # type: ignore[dict-item]
     return header
@@ -98,10 +103,10 @@ SOURCES: dict[str, OpticsSource] = {
         pinhole_camera_mm=lambda real: (real.lens.focal_length_mm, real.lens.sensor_width_mm),
         build_bank=real_lens_bank,
         header=lambda real: _lens_header(real.lens) | {
-            "rays:lensWavefront": real.wavefront.source if real.wavefront else "",
-            "rays:apertureImage": real.aperture_name, "rays:catEye": float(real.cat_eye),
-            "rays:lensLcaDiopters": float(real.lca_diopters), "rays:lateralCa": float(real.lateral_ca),
-            "rays:lensDesign": real.design_name},
+            _key("lens_wavefront"): real.wavefront.source if real.wavefront else "",
+            _key("aperture_image"): real.aperture_name, _key("cat_eye"): float(real.cat_eye),
+            _key("lens_lca_d"): float(real.lca_diopters), _key("lateral_ca"): float(real.lateral_ca),
+            _key("lens_design"): real.design_name},
         field_grid=lambda real: FIELD_GRID if real.field_dependent else 1,
     ),
     "eye": OpticsSource(
