@@ -164,7 +164,8 @@ class Defocus(Node):
                              "frame (no --cat-eye or traced lens field)")  # fmt: skip
         if plate.deep is not None:
             if bank is None:
-                raise InputError(f"{plate.path}: a deep plate needs optics to be flattened (no fStop = 0)")
+                raise InputError(f"{plate.path}: a deep plate needs optics to be flattened, not a pinhole "
+                                 f"({params.PINHOLE_NOTE})")  # fmt: skip
             if isinstance(bank, FieldBank):
                 raise InputError(f"{plate.path}: kernels that vary across the frame (cat-eye) need flat input")
             rgba = defocus_deep(grid, bank, settings, shared_spectra(), holdout)

@@ -395,7 +395,7 @@ def _frame_done(report: RenderReport, target: Path, frame: int, status: str, tim
     if progress is not None:
         progress(len(report.frames), total, frame, status)
     if timing is None:
-        reason = "fStop = 0, no depth of field: passed through" if status == "passed through" else status
+        reason = f"{params.PINHOLE_NOTE}: passed through" if status == "passed through" else status
         LOG.info(f"{target}: {reason}")
         return
     seconds = ", ".join(f"{k} {v:.2f}s" for k, v in timing.seconds.items())

@@ -16,6 +16,11 @@ from typing import Any
 
 from rays_vfx.errors import InputError
 
+#: USD's fStop that means a pinhole camera: no depth of field, the frame passes through (UsdGeom.Camera), and
+#: how the output's header and log say so.
+PINHOLE_F_STOP = 0.0
+PINHOLE_NOTE = "fStop = 0: no depth of field"
+
 #: DPSF methods of eyes (the registry itself is rays_vfx.dpsf.METHODS; a test keeps the two equal).
 DPSF_METHODS = ("ray", "wave")
 

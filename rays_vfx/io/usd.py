@@ -119,8 +119,8 @@ class CameraSample:
         return math.degrees(2 * math.atan(self.horizontal_aperture_mm / (2 * self.focal_length_mm)))
 
     def lens(self) -> ThinLens | None:
-        """The thin lens, or None when fStop = 0 (no depth of field)."""
-        if self.f_number == 0:
+        """The thin lens, or None for a pinhole camera (:data:`rays_vfx.params.PINHOLE_F_STOP`)."""
+        if self.f_number == params.PINHOLE_F_STOP:
             return None
         return ThinLens(
             focal_length_mm=self.focal_length_mm,
@@ -365,8 +365,9 @@ def camera_sample(prim: Usd.Prim, time_code: float) -> CameraSample:
     focal = _checked(prim, "focal_length_mm", time, where, tenths_to_mm)
     h_aperture = _checked(prim, "sensor_width_mm", time, where, tenths_to_mm)
     v_aperture = _checked(prim, "sensor_width_mm", time, where, tenths_to_mm, attribute="verticalAperture")
-    if float(_get(prim, "fStop", time, where)) == 0:  # no depth of field: the lens's aperture is not used
-        return CameraSample(str(prim.GetPath()), time_code, focal, h_aperture, v_aperture, 0.0, math.inf)
+    if float(_get(prim, "fStop", time, where)) == params.PINHOLE_F_STOP:  # the lens's aperture is not used
+        return CameraSample(str(prim.GetPath()), time_code, focal, h_aperture, v_aperture, params.PINHOLE_F_STOP,
+                            math.inf)  # fmt: skip
     f_stop = _checked(prim, "f_number", time, where)
     focus = _checked(prim, "focus_distance_m", time, where, mpu)
     extras: dict[str, float] = {}

@@ -266,7 +266,7 @@ def optics_header(optics: Any, bank: DpsfBank | None) -> Header:
     """EXR header attributes recording the software and the optics of a render (no optics: none)."""
     common: Header = {"rays:software": f"rays_vfx {__version__}"}
     if optics is None or bank is None:
-        return common | {"rays:method": "none (fStop = 0: no depth of field)"}
+        return common | {"rays:method": f"none ({params.PINHOLE_NOTE})"}
     return (
         common
         | {
