@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from rays_vfx import params
+from rays_vfx.errors import InputError
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.frame import FrameOptics
 from rays_vfx.pipeline.node import Node, Plug
@@ -75,9 +76,9 @@ class Eye(_Optics):
             "aberration_free",
             "preset name or wavefront file (empty: none, for a chain whose views each have their own)",
         ),  # fmt: skip
-        "pupil_mm": Plug(float, None, "simulation pupil (mm); None: the measured one"),
-        "focus_distance_m": Plug.declared("focus_distance_m", default=2.0, doc="accommodation distance (m)"),
-        "fov_deg": Plug.declared("fov_deg", default=46.0),
+        "pupil_mm": Plug.declared("pupil_mm"),
+        "focus_distance_m": Plug.declared("focus_distance_m"),
+        "fov_deg": Plug.declared("fov_deg"),
         "method": Plug.declared("method"),
         "wavelengths_nm": Plug.declared("wavelengths_nm"),
         "plane_step_d": Plug.declared("plane_step_d"),
@@ -111,6 +112,8 @@ class Eye(_Optics):
             return FrameOptics(None)
         if p["usd"]:
             return self._from_usd(frame, p["eye_prim"])
+        if p["fov_deg"] is None:
+            raise InputError("Eye.fov_deg: give the frame's horizontal field of view (degrees); it has no default")
         focus = math.inf if p["focus_distance_m"] <= 0 else p["focus_distance_m"]
         return FrameOptics(
             eye_view(

@@ -272,3 +272,17 @@ def test_no_declared_default_is_restated_in_code():
             if expected is not None:
                 assert authored == pytest.approx(expected) if declared.kind is float else authored == expected, (
                     declared.usd, authored, expected)  # fmt: skip
+
+
+def test_every_node_plug_of_a_declared_parameter_is_the_declaration():
+    """No node gives a declared parameter a default or documentation of its own (the Eye node's focus and field
+    of view included)."""
+    from rays_vfx.pipeline.node import discover_nodes
+
+    own = []
+    for name, node_type in discover_nodes().items():
+        for plug_name, plug in node_type.plugs.items():
+            declared = params.BY_NAME.get(plug_name)
+            if declared is not None and (plug.default, plug.doc) != (declared.default, declared.help_text()):
+                own.append(f"{name}.{plug_name}: {plug.default!r}")
+    assert own == []
