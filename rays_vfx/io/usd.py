@@ -424,9 +424,12 @@ def eye_at(prim: Usd.Prim, time_code: float) -> tuple[Eye, tuple[float, ...], st
         description = f"{where}:{prim.GetPath()}"
     rho = _checked(prim, "stiles_crawford_rho", time, where)
     accommodation = _checked(prim, "accommodation_d", time, where)
+    authored = prim.GetAttribute(params.param("pupil_mm").usd)
     eye = Eye(
         wavefront,
-        _checked(prim, "pupil_mm", time, where),
+        _checked(prim, "pupil_mm", time, where)
+        if authored and authored.HasAuthoredValue()
+        else wavefront.pupil_diameter_mm,  # (the parameter's default: the measured pupil)
         math.inf if accommodation == 0 else 1.0 / accommodation,
         reference_wavelength_nm=wavefront.wavelength_nm or _checked(prim, "measurement_wavelength_nm", time, where),
         stiles_crawford=rho > 0,
