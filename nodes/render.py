@@ -205,6 +205,12 @@ class Defocus(Node):
         return result
 
 
+def _result(view: Plate, done: Rendered) -> tuple:
+    """A flat view's result to write: its frame, RGBA, and the channels it replaces (a NaN the input had in a
+    passed-through channel made finite)."""
+    return view.frame, done.rgba, done.aovs | finite_pass_through(view.frame, done.aovs)  # type: ignore[arg-type]
+
+
 def _blur_reach_px(bank: DpsfBank | FieldBank) -> int:
     """How far the widest kernel spreads a pixel, in pixels."""
     return max(k.shape[-1] for k in bank.kernels) // 2 + 1
@@ -283,30 +289,23 @@ class Write(Node):
         status = "rendered" if image.report else "passed through"
         if plate.deep is not None:
             header["rays:deepSamples"] = sum(len(view.deep.z) for view in plate.views)  # type: ignore[union-attr]
-            if has_view_placeholder(self.params["path"]):  # a file per view
-                by_view = {view.view: done for view, done in zip(plate.views, image.views, strict=True)}
-                for name, path in zip(parse_views(self.params["views"]), targets, strict=True):
-                    done = by_view[name]
-                    write_exr = partial(write_rgba_z, path, done.rgba, done.z, film=done.film)
-                    deliver(partial(color.write, path, done.rgba, header | {"rays:view": name}, write_exr))
-                return Written(target, status, image.report)
-            flat = {
-                view.view: (done.rgba, done.z, done.film) for view, done in zip(plate.views, image.views, strict=True)
-            }
-            deliver(partial(color.write, target, image.rgba, header, partial(write_rgba_z_views, target, flat)))
+        pairs = list(zip(plate.views, image.views, strict=True))
+        if not has_view_placeholder(self.params["path"]):  # one file: every view in the input's layout
+            if plate.deep is not None:
+                flat = {view.view: (done.rgba, done.z, done.film) for view, done in pairs}
+                write_exr = partial(write_rgba_z_views, target, flat)
+            else:
+                write_exr = partial(write_like, [_result(view, done) for view, done in pairs], target)
+            deliver(partial(color.write, target, image.rgba, header, write_exr))
             return Written(target, status, image.report)
-        results = [
-            (view.frame, done.rgba, done.aovs | finite_pass_through(view.frame, done.aovs))
-            for view, done in zip(plate.views, image.views, strict=True)
-        ]  # a NaN the input had: finite
-        if not has_view_placeholder(self.params["path"]):
-            deliver(partial(color.write, target, image.rgba, header, partial(write_like, results, target)))
-            return Written(target, status, image.report)
-        by_view = {result[0].view: result for result in results}
-        for view, path in zip(parse_views(self.params["views"]), targets, strict=True):
-            if view not in by_view:
-                raise InputError(f"{plate.path}: has no view {view!r} for {path} (its views: {', '.join(by_view)})")
-            result = by_view[view]
-            write_exr = partial(write_like, [result], path, own_parts=True)
-            deliver(partial(color.write, path, result[1], header | {"rays:view": view}, write_exr))
+        by_view = {view.view: (view, done) for view, done in pairs}
+        for name, path in zip(parse_views(self.params["views"]), targets, strict=True):  # a file per view
+            if name not in by_view:
+                raise InputError(f"{plate.path}: has no view {name!r} for {path} (its views: {', '.join(by_view)})")
+            view, done = by_view[name]
+            if view.deep is not None:
+                write_exr = partial(write_rgba_z, path, done.rgba, done.z, film=done.film)
+            else:
+                write_exr = partial(write_like, [_result(view, done)], path, own_parts=True)
+            deliver(partial(color.write, path, done.rgba, header | {"rays:view": name}, write_exr))
         return Written(target, status, image.report)

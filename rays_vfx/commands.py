@@ -297,10 +297,9 @@ def _output_views(target: str, source: str, frames: list[int], args: argparse.Na
         return None
     first = frame_path(source, frames[0])
     if is_deep(first):
-        from rays_vfx.io.deep import deep_headers
+        from rays_vfx.io.deep import deep_file_views
 
-        names = [str(spec.getattribute("view") or "") for spec in deep_headers(first)]
-        found = names if len(names) > 1 and all(names) else []
+        found = deep_file_views(first)
     else:
         found = file_views(read_parts(first, pixels=False))
     views = parse_views(args.views) or found

@@ -153,16 +153,29 @@ def read_deep_views(path: Path | str, *, views: Sequence[str] = (), **options: A
     attribute; ``views``: only those, in that order) as a frame of its own; a file without views is one frame
     under ''. ``options`` as for :func:`read_deep`."""
     path = Path(path)
-    names = [str(spec.getattribute("view") or "") for spec in deep_headers(path)]
-    if len(names) < 2 or not all(names) or len(set(names)) < len(names):
+    specs = deep_headers(path)
+    names = _views_of(specs)
+    if not names:
         if views:
             raise InputError(f"{path}: has no views (parts with a view attribute each); --views {','.join(views)}")
         return {"": read_deep(path, **options)}
     unknown = [v for v in views if v not in names]
     if unknown:
         raise InputError(f"{path}: no view {', '.join(map(repr, unknown))}; the file's views: {', '.join(names)}")
-    return {view: dataclasses.replace(read_deep(path, part=names.index(view), **options), view=view)
-            for view in views or names}  # fmt: skip
+    data = path.read_bytes()  # (read once for every part)
+    return {view: dataclasses.replace(_read_part(path, names.index(view), specs[names.index(view)], data, **options),
+                                      view=view) for view in views or names}  # fmt: skip
+
+
+def deep_file_views(path: Path | str) -> list[str]:
+    """The views of a deep EXR: its parts' ``view`` attributes where there are several parts, each with its own
+    view (else none)."""
+    return _views_of(deep_headers(path))
+
+
+def _views_of(specs: Sequence[oiio.ImageSpec]) -> list[str]:
+    names = [str(spec.getattribute("view") or "") for spec in specs]
+    return names if len(names) > 1 and all(names) and len(set(names)) == len(names) else []
 
 
 def read_deep(
@@ -177,12 +190,26 @@ def read_deep(
     depth in metres, far samples dropped. Other channels are ignored (the output is flat RGBA + Z). A frame may
     hold no samples (a holdout's element out of frame); a plate needs some (the Defocus node says so)."""
     path = Path(path)
-    spec = deep_header(path, part)
+    return _read_part(path, part, deep_header(path, part), None, depth_unit_m=depth_unit_m, rgba_layer=rgba_layer,
+                      depth_channel=depth_channel)  # fmt: skip
+
+
+def _read_part(
+    path: Path,
+    part: int,
+    spec: oiio.ImageSpec,
+    data: bytes | None,
+    *,
+    depth_unit_m: float = params.default("depth_unit_m"),
+    rgba_layer: str | None = None,
+    depth_channel: str | None = None,
+) -> DeepFrame:
+    """:func:`read_deep` of part ``part`` with its header ``spec`` (and the file's bytes, where already read)."""
     names = list(spec.channelnames)
     channels = detect_deep_channels(names, path, rgba_layer=rgba_layer, depth_channel=depth_channel)
     wanted = [*channels.rgba, channels.z] + ([channels.zback] if channels.zback else [])
     try:
-        counts, columns = read_deep_samples(path, wanted, max_deep_samples(), part)
+        counts, columns = read_deep_samples(path, wanted, max_deep_samples(), part, data)
     except NotDecoded as why:
         LOG.warning(f"{path}: {why}: read through the OpenEXR binding, one Python object per pixel (about 20× "
                     "slower than the bulk decoder)")  # fmt: skip

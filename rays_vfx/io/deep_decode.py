@@ -62,12 +62,13 @@ class DeepLayout:
 
 
 def read_deep_samples(
-    path: Path, names: Sequence[str], max_samples: int, part: int = 0
+    path: Path, names: Sequence[str], max_samples: int, part: int = 0, data: bytes | None = None
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """(samples per pixel (H, W) int64, one float32 array per channel of ``names`` with every sample in
     row-major pixel order) of a deep EXR. A chunk that says it holds more than ``max_samples`` samples is refused
-    before it is inflated. :class:`NotDecoded` says the file is a layout this module does not decode."""
-    data = path.read_bytes()
+    before it is inflated. :class:`NotDecoded` says the file is a layout this module does not decode. ``data``:
+    the file's bytes, where the caller has them (the parts of one file)."""
+    data = path.read_bytes() if data is None else data
     layout = deep_layout(data, path, part)
     known = dict(layout.channels)
     missing = [name for name in names if name not in known]
