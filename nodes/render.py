@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from rays_vfx import params
+from rays_vfx.dpsf.aperture_rays import optics_rays
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.errors import InputError
 from rays_vfx.io import hashing
@@ -133,6 +134,7 @@ class Defocus(Node):
     plugs = {
         "fill_occluded": Plug(bool, True, "extend layers under nearer ones (occlusion compensation)"),
         "aovs": Plug.declared("aovs"),
+        **{p.name: Plug.declared(p.name) for p in params.VISIBILITY},
     }
 
     def compute(self, inputs: dict[str, Any], frame: int) -> Rendered:
@@ -153,12 +155,17 @@ class Defocus(Node):
         plate: Plate = inputs["plate"]
         bank: DpsfBank | None = inputs["bank"]
         optics: FrameOptics = inputs["optics"]
-        settings = RenderSettings(fill_occluded=self.params["fill_occluded"])
+        settings = RenderSettings(fill_occluded=self.params["fill_occluded"], visibility=self.params["visibility"],
+                                  trace_rays=self.params["trace_rays"])  # fmt: skip
+        traced = settings.visibility == "traced" and bank is not None
         start = time.perf_counter()
         held_by: Plate | None = inputs.get("holdout")
         # a deep plate's data window grows into the display window as far as its blur reaches
         grid = plate.deep.grown(_blur_reach_px(bank)) if plate.deep is not None and bank is not None else None
         holdout = None if held_by is None or bank is None else frame_holdout(held_by, plate, optics.optics, grid)
+        if traced and (plate.deep is None or holdout is not None):
+            what = "a flat plate (it records no hidden surface)" if plate.deep is None else "a holdout (--holdout)"
+            raise InputError(f"{plate.path}: --visibility traced traces deep samples; it cannot take {what}")
         if holdout is not None and isinstance(bank, FieldBank):
             raise InputError(f"{held_by.path}: a holdout (--holdout) needs kernels that do not vary across the "
                              "frame (no --cat-eye or traced lens field)")  # fmt: skip
@@ -168,8 +175,11 @@ class Defocus(Node):
                                  f"({params.PINHOLE_NOTE})")  # fmt: skip
             if isinstance(bank, FieldBank):
                 raise InputError(f"{plate.path}: kernels that vary across the frame (cat-eye) need flat input")
-            rgba = defocus_deep(grid, bank, settings, shared_spectra(), holdout)
+            rays = optics_rays(optics.optics, bank, settings.trace_rays, grid.film_window.width_px) if traced else None
+            rgba = defocus_deep(grid, bank, settings, shared_spectra(), holdout, rays)
             result = Rendered(rgba, z=nearest_depth(grid), film=grid.film_window)
+            if traced:
+                result.header = {p.header: str(self.params[p.name]) for p in params.VISIBILITY}
         elif bank is None:
             return Rendered(plate.frame.rgba)
         else:
@@ -198,7 +208,7 @@ class Defocus(Node):
             result = Rendered(rgba, aovs)
         if held_by is not None:
             key = params.param("holdout").header
-            result.header = {key: str(held_by.path), f"{key}Hash": held_by.input_hash}
+            result.header = result.header | {key: str(held_by.path), f"{key}Hash": held_by.input_hash}
         largest = float(max(k.shape[-1] for k in bank.kernels))  # (a FieldBank's are its centre's)
         result.report = FrameReport(len(bank.diopters), bank.step_diopters, largest,
                                     {"defocus": time.perf_counter() - start})  # fmt: skip

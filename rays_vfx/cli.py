@@ -149,6 +149,7 @@ def _parser() -> argparse.ArgumentParser:
     _declared(planes, params.PLANES, default=None)
     planes.add_argument("--no-fill", action="store_true", help="no occlusion fill (plain layered blur)")
     _declared(render, params.DEFOCUS)
+    _declared(render.add_argument_group("visibility (deep input)"), params.VISIBILITY, default=None)  # (or the shot)
     render.add_argument("--overwrite", action="store_true", help="render every frame (default: skip up-to-date ones)")
     _channel_flags(render)
     color = render.add_argument_group("colour (OpenColorIO)")

@@ -236,7 +236,7 @@ def render_graph_of(args: argparse.Namespace):
         optics = {"usd": str(Path(usd).absolute()), "camera": shot.camera,
                   "time_code_offset": shot.time_code_offset, "usd_allowed_roots": args.usd_allowed_roots,
                   "overrides": json.dumps(overrides) if overrides else None, "eye_prim": shot.eye or None}  # fmt: skip
-        for name in ("input_colorspace", "depth_kind", "depth_unit_m"):  # a flag given wins over the shot
+        for name in ("input_colorspace", "depth_kind", "depth_unit_m", "visibility", "trace_rays"):  # a flag wins
             if getattr(args, name) is None:
                 setattr(args, name, getattr(shot, name))
         if shot.view_eyes:  # a stereo pair: each view through its own eye prim, no eye for any other view
@@ -256,7 +256,7 @@ def render_graph_of(args: argparse.Namespace):
               "depth_part": args.depth_part, "depth_kind": args.depth_kind, "depth_unit_m": args.depth_unit_m,
               "views": args.views},
         bank={k: planes.get(k) for k in ("coc_step_px", "max_planes")},
-        defocus={"fill_occluded": not args.no_fill, "aovs": args.aovs},
+        defocus={"fill_occluded": not args.no_fill, "aovs": args.aovs} | _given(args, params.VISIBILITY),
         color={"config": args.ocio, "input_colorspace": args.input_colorspace},
         display=display, holdout=args.holdout,
     )  # fmt: skip

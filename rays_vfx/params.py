@@ -255,6 +255,16 @@ DEFOCUS = (
        choices=("defocus", "passthrough")),
 )  # fmt: skip
 
+#: Visibility through the aperture for deep input.
+VISIBILITY = (
+    _p("visibility", "--visibility", str, "fast", "",
+       "deep input: visibility through the aperture by per-depth-interval blur (fast), or each pixel's aperture "
+       "rays traced through the deep samples where an edge makes it uncertain (traced)", choices=("fast", "traced"),
+       usd="rays:shot:visibility", header="rays:visibility"),
+    _p("trace_rays", "--trace-rays", int, 256, "", "aperture rays per traced pixel (--visibility traced)", 16, 4096,
+       usd="rays:shot:traceRays", header="rays:traceRays"),
+)  # fmt: skip
+
 #: Depth planes.
 PLANES = (
     _p("coc_step_px", "--coc-step-px", float, 1.5, "px",
@@ -273,7 +283,7 @@ BANK = (
 #: The contact-sheet command.
 SHEET = (_p("columns", "--columns", int, 8, "", "thumbnails per row", 1, 64),)
 
-ALL = LENS + REAL_LENS + EYE + (WAVEFRONT_PUPIL_MM,) + EYE_USD + DEPTH + DEFOCUS + PLANES + BANK + SHEET
+ALL = LENS + REAL_LENS + EYE + (WAVEFRONT_PUPIL_MM,) + EYE_USD + DEPTH + DEFOCUS + VISIBILITY + PLANES + BANK + SHEET
 BY_NAME: dict[str, Param] = {p.name: p for p in ALL}
 
 

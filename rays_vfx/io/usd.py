@@ -148,6 +148,9 @@ class ShotSettings:
     #: How the input's depth is written (rays:shot:depthKind, rays:shot:depthUnitM).
     depth_kind: str = params.default("depth_kind")
     depth_unit_m: float = params.default("depth_unit_m")
+    #: Visibility through the aperture for deep input (rays:shot:visibility, rays:shot:traceRays).
+    visibility: str = params.default("visibility")
+    trace_rays: int = params.default("trace_rays")
     #: Every eye the shot names: one, or one per eye of a stereo pair (:func:`view_of_eye` says which view).
     eyes: tuple[str, ...] = ()
     #: Every camera the shot names: one, or a stereo rig's two, each carrying its eye (RaysEyeAPI).
@@ -518,6 +521,12 @@ def shot_settings(prim: Usd.Prim) -> ShotSettings:
             f"{where}: {prim.GetPath()}.rays:shot:depthKind",
         ),
         depth_unit_m=_checked(prim, "depth_unit_m", time, where, attribute="rays:shot:depthUnitM"),
+        visibility=params.check(
+            "visibility",
+            str(_get(prim, "rays:shot:visibility", time, where)),
+            f"{where}: {prim.GetPath()}.rays:shot:visibility",
+        ),  # fmt: skip
+        trace_rays=_checked(prim, "trace_rays", time, where, attribute="rays:shot:traceRays"),
     )
 
 

@@ -65,6 +65,8 @@ class ShotDefaults:
     input_colorspace: str | None = None
     depth_kind: str | None = None
     depth_unit_m: float | None = None
+    visibility: str | None = None
+    trace_rays: int | None = None
 
 
 def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str | None = None,
@@ -100,7 +102,8 @@ def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str |
             view_eyes[view] = path
     view_cameras = dict(view_eyes) if rig else {}  # each camera of a rig sees through its own eye
     reading = {"input_colorspace": settings.input_colorspace or None, "depth_kind": settings.depth_kind,
-               "depth_unit_m": settings.depth_unit_m} if settings else {}  # fmt: skip
+               "depth_unit_m": settings.depth_unit_m, "visibility": settings.visibility,
+               "trace_rays": settings.trace_rays} if settings else {}  # fmt: skip
     return ShotDefaults(settings.input if settings else "", settings.output if settings else "", frames,
                         str(camera_prim.GetPath()), eye_path or "", offset, view_eyes, view_cameras,
                         **reading)  # fmt: skip

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rays_vfx import params
 from rays_vfx.compiled import EPS, side_by_side
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.fft import next_smooth_size
@@ -109,6 +110,10 @@ class RenderSettings:
     #: Trace HDR highlights' rays through the nearer layers (:class:`~rays_vfx.renderer.visibility.HighlightRays`;
     #: not with a holdout, whose highlights blur with their layers).
     highlight_rays: bool = True
+    #: Visibility through the aperture for deep input: per-interval blur ("fast") or each pixel's rays traced
+    #: through the samples near depth edges ("traced", :mod:`rays_vfx.renderer.traced`), with ``trace_rays`` rays.
+    visibility: str = params.default("visibility")
+    trace_rays: int = params.default("trace_rays")
 
     @classmethod
     def naive(cls, *, fill_occluded: bool = True) -> RenderSettings:
@@ -351,7 +356,8 @@ def blur_interval(
     factor = settings.reduction(min(bank.narrow_radius_px(lo), bank.narrow_radius_px(hi)))
     # HDR highlights are never filled under nearer layers, and never blurred at reduced resolution
     fills = factor == 1 and known is not None and bool((known < 1).any())  # (at reduced resolution: below)
-    traced = defer is not None and radius > MOMENT_MIN_RADIUS_PX
+    # (traced visibility takes every highlight it can: its rays would sample a light's few pixels noisily)
+    traced = defer is not None and (radius > MOMENT_MIN_RADIUS_PX or settings.visibility == "traced")
     highlights = None
     if share is not None and (factor > 1 or fills or traced):
         highlights = take_highlights(layer, near_share, share)

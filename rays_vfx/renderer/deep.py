@@ -12,12 +12,15 @@ renders like the equivalent flat image.
 from __future__ import annotations
 
 import functools
+import logging
+import time
 from collections.abc import Callable, Iterator
 from typing import NamedTuple
 
 import numpy as np
 
-from rays_vfx.compiled import _jit_serial, by_rows, side_by_side
+from rays_vfx.compiled import EPS, _jit_serial, by_rows, side_by_side
+from rays_vfx.dpsf.aperture_rays import ApertureRays, aperture_rays
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.io.deep import DeepFrame
 from rays_vfx.renderer.composite import (
@@ -27,6 +30,7 @@ from rays_vfx.renderer.composite import (
     RenderSettings,
     ahead_pixels,
     blur_interval,
+    edge_gap_diopters,
     frame_edges,
     interval_margins,
     interval_planes,
@@ -38,6 +42,7 @@ from rays_vfx.renderer.highlights import highlight_share
 from rays_vfx.renderer.holdout import Holdout, interval_depth_m, normalise_held, transmittance
 from rays_vfx.renderer.layers import normalise_coverage
 from rays_vfx.renderer.planes import assign_intervals, interval_count
+from rays_vfx.renderer.traced import Surfaces, colourless_groups, trace, traced_region
 from rays_vfx.renderer.visibility import HighlightRays, Occluders, attenuate_moments, frame_moments, under_moments
 
 #: A pixel's samples right behind a surface at most this many intervals nearer are taken as hidden by it (that
@@ -52,6 +57,8 @@ CONTINUING_EMPTY_PX = 3.0
 #: Most slices a volumetric sample is cut into.
 MAX_SLICES = 64
 _ALPHA_MAX = 1 - 1e-7
+
+log = logging.getLogger(__name__)
 
 
 def slice_volumes(deep: DeepFrame, step_diopters: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -133,9 +140,11 @@ def defocus_deep(
     settings: RenderSettings = RenderSettings(),  # noqa: B008 (frozen dataclass)
     cache: SpectrumCache | None = None,
     holdout: Holdout | None = None,
+    rays: ApertureRays | None = None,
 ) -> np.ndarray:
     """Defocus a deep frame through ``bank``: premultiplied RGBA (H, W, 4); ``holdout`` holds out what lies
-    behind it (:mod:`rays_vfx.renderer.holdout`)."""
+    behind it (:mod:`rays_vfx.renderer.holdout`). Traced visibility (``settings.visibility``) follows ``rays``
+    (None: those of the thin lens whose kernels the bank holds)."""
     cache = cache if cache is not None else SpectrumCache()
     height, width = deep.height, deep.width
     pixel, rgba, depth = slice_volumes(deep, bank.step_diopters)
@@ -153,9 +162,9 @@ def defocus_deep(
     passing = np.ones((height, width), dtype=np.float32)  # blurred transmittance, for front-to-back compositing
     uncovered = np.ones((height, width), np.float32) if holdout is not None else None
     passing_moments = frame_moments(height, width, 1) if settings.aperture_moments else None
-    rays = None
+    lights = None
     if settings.highlight_rays and settings.highlights and holdout is None:
-        rays = HighlightRays(lambda: samples.occluders)
+        lights = HighlightRays(lambda: samples.occluders)
     texture = TextureBudget()
 
     def gather(i: int) -> Gathered:
@@ -184,7 +193,7 @@ def defocus_deep(
             if settings.fill_occluded:
                 known = _known(present, nearer_transmittance, seen, farthest, i, empty_reach, layer, near_share,
                                rows.start, cols.start)  # fmt: skip
-            defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start,
+            defer = None if lights is None else functools.partial(lights.defer, top=rows.start, left=cols.start,
                                                                  interval=i, planes=planes[i], bank=bank)  # fmt: skip
             blur = IntervalBlur(bank, *planes[i], settings, cache, frame_edges((rows, cols), height, width))
             rest = blur_interval(layer, near_share, known, blur, share, passing_moments is not None, defer, texture,
@@ -202,14 +211,47 @@ def defocus_deep(
         if passing_moments is not None:  # a layer the same for every ray: the transmittance's moments dimmed
             attenuate_moments(passing_moments, blurred[..., 3], region)
         _under(blurred, out, passing, region[0].start, region[1].start, held, uncovered)
-    if rays is not None:
-        rays.scatter(out, bank)
+    if settings.visibility == "traced":
+        traced_rays = rays if rays is not None else aperture_rays(bank, settings.trace_rays)
+        traced_near_edges(out, samples, bank, traced_rays, lights.lit if lights is not None else set())
+    if lights is not None:
+        lights.scatter(out, bank)
     if samples.passed.max() <= 1e-5:  # the in-focus composite is opaque everywhere
         if uncovered is None:
             normalise_coverage(out)
         else:
             normalise_held(out, uncovered)
     return out
+
+
+def traced_near_edges(out: np.ndarray, samples: SortedSamples, bank: DpsfBank, rays: ApertureRays | None,
+                      lit: set[int]) -> None:  # fmt: skip
+    """Replace the per-interval result ``out`` (H, W, 4, highlights traced apart not yet in) by the one traced with
+    ``rays`` (:mod:`rays_vfx.renderer.traced`; None: nothing is blurred) where an edge makes visibility uncertain,
+    in place; the ``lit`` intervals' highlights are traced apart. Logs the rays a pixel and the share traced."""
+    start = time.perf_counter()
+    occluders = samples.occluders
+    surfaces = Surfaces(occluders.shape, occluders.starts, occluders.interval, occluders.alpha, samples.group_rgba,
+                        samples.group_diopters)  # fmt: skip
+    planes = np.array(interval_planes(bank))
+    middles = 0.5 * (bank.diopters[planes[:, 0]] + bank.diopters[planes[:, 1]])
+    gap = max(2, round(edge_gap_diopters(bank) / max(bank.step_diopters, 1e-12)))
+    weight = traced_region(surfaces, bank, middles, gap) if rays is not None else None
+    pixels = np.flatnonzero(weight) if weight is not None else np.zeros(0, np.int64)
+    region_s = time.perf_counter() - start
+    if pixels.size:
+        traced = trace(surfaces, rays, pixels, colourless_groups(surfaces, lit))
+        flat = out.reshape(-1, 4)
+        fast = flat[pixels]
+        # what the rays found nothing for where the per-interval blur filled an unrecorded surface
+        missing = np.maximum(fast[:, 3] - traced[:, 3], 0) / np.maximum(fast[:, 3], EPS)
+        traced += fast * missing[:, None]
+        w = weight.ravel()[pixels][:, None]
+        flat[pixels] = w * traced + (1 - w) * fast
+    share = pixels.size / max(out.shape[0] * out.shape[1], 1)
+    log.info("traced visibility: %d rays a pixel over %.1f %% of the frame in %.2f s (region %.2f s, tracing %.2f s)",
+             rays.count if rays else 0, 100 * share, time.perf_counter() - start, region_s,
+             time.perf_counter() - start - region_s)  # fmt: skip
 
 
 @_jit_serial(
@@ -268,7 +310,7 @@ def continuing_empty_intervals(bank: DpsfBank) -> int:
     steps = np.abs(bank.diopters - bank.focus_diopters) / max(bank.step_diopters, 1e-12)
     widest = int(np.argmax(steps))
     step_px = bank.radius_px(widest) / steps[widest] if steps[widest] > 0 else 0.0
-    return max(1, round(CONTINUING_EMPTY_PX / step_px)) if step_px > 0 else 1
+    return min(max(1, round(CONTINUING_EMPTY_PX / step_px)), len(bank.diopters)) if step_px > 0 else 1
 
 
 @_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8, f4[:, ::1], f4[:, ::1], i8, i8)")
@@ -302,8 +344,9 @@ class SortedSamples(NamedTuple):
     [bounds[i], bounds[i + 1]), with their ``pixel`` and ``fraction`` toward the interval's near plane, and their
     ``contribution``, the sample's premultiplied RGBA times the transmittance of the samples in front of it in its
     own (interval, pixel) group; each pixel's transmittance through all its samples (``passed``, float64) and the
-    interval of its farthest sample (``farthest``, (H, W), int32 max where it has none); and the ``occluders``
-    that traced highlights' rays meet."""
+    interval of its farthest sample (``farthest``, (H, W), int32 max where it has none); the ``occluders``
+    that traced rays meet, and each of their (interval, pixel) groups' premultiplied ``group_rgba`` and
+    coverage-weighted mean inverse depth ``group_diopters``."""
 
     bounds: np.ndarray
     pixel: np.ndarray
@@ -312,6 +355,8 @@ class SortedSamples(NamedTuple):
     passed: np.ndarray
     farthest: np.ndarray
     occluders: Occluders
+    group_rgba: np.ndarray
+    group_diopters: np.ndarray
 
 
 def sort_samples(pixel, depth, index, fraction, rgba, count: int, height: int, width: int) -> SortedSamples:
@@ -325,24 +370,27 @@ def sort_samples(pixel, depth, index, fraction, rgba, count: int, height: int, w
     groups_before = np.zeros(pixels + 1, np.int64)
     group_interval, group_alpha = np.empty(n, np.int32), np.empty(n, np.float32)
     boxes = np.zeros((count, 4), np.int64)
+    group_rgba, group_diopters = np.zeros((n, 4), np.float32), np.zeros(n, np.float32)
     arrays = (pixel.astype(np.int64, copy=False), depth.astype(np.float32, copy=False),
               index.astype(np.int32, copy=False), fraction.astype(np.float32, copy=False),
               np.ascontiguousarray(rgba, dtype=np.float32))  # fmt: skip
     groups = _sort_kernel(*arrays, width, bounds, pixel_out, fraction_out, contribution, passed, farthest,
-                          groups_before, group_interval, group_alpha, boxes)  # fmt: skip
+                          groups_before, group_interval, group_alpha, group_rgba, group_diopters, boxes)  # fmt: skip
     occluders = Occluders((height, width), groups_before, group_interval[:groups], group_alpha[:groups], boxes)
     return SortedSamples(bounds, pixel_out, fraction_out, contribution, passed, farthest.reshape(height, width),
-                         occluders)  # fmt: skip
+                         occluders, group_rgba[:groups], group_diopters[:groups])  # fmt: skip
 
 
 @_jit_serial(
     "(i8[::1], f4[::1], i4[::1], f4[::1], f4[:, ::1], i8, i8[::1], i8[::1], f4[::1], f4[:, ::1], f8[::1], i4[::1], "
-    "i8[::1], i4[::1], f4[::1], i8[:, ::1])"
+    "i8[::1], i4[::1], f4[::1], f4[:, ::1], f4[::1], i8[:, ::1])"
 )
 def _sort_kernel(pixel, depth, index, fraction, rgba, width, bounds, pixel_out, fraction_out, contribution, passed,
-                 farthest, groups_before, group_interval, group_alpha, boxes):  # fmt: skip  # pragma: no cover
+                 farthest, groups_before, group_interval, group_alpha, group_rgba, group_diopters,
+                 boxes):  # fmt: skip  # pragma: no cover
     n = pixel.size
     by_pixel = np.arange(n)
+    group_weight = np.zeros(n, np.float32)
     in_order = True  # a frame as read: its samples in row-major pixel order already
     for j in range(1, n):
         if pixel[j] < pixel[j - 1]:
@@ -401,9 +449,15 @@ def _sort_kernel(pixel, depth, index, fraction, rgba, width, bounds, pixel_out, 
         for c in range(4):
             contribution[to, c] = rgba[j, c] * transmit
         group_alpha[groups - 1] += contribution[to, 3]
+        for c in range(4):
+            group_rgba[groups - 1, c] += contribution[to, c]
+        weight = max(contribution[to, 3], np.float32(1e-6))  # (a sample of no coverage still has a depth)
+        group_weight[groups - 1] += weight
+        group_diopters[groups - 1] += weight / depth[j]
         transmit *= np.float32(1.0) - alpha
         passed[p] *= np.float64(1.0) - np.float64(alpha)
     for g in range(groups):
+        group_diopters[g] /= group_weight[g]  # (the coverage-weighted mean)
         group_alpha[g] = min(group_alpha[g], np.float32(1.0))
     for p in range(passed.size):
         groups_before[p + 1] += groups_before[p]

@@ -360,6 +360,8 @@ class HighlightRays:
     find_occluders: Callable[[], Occluders]
     steps: int = HIGHLIGHT_RAY_STEPS
     items: list = field(default_factory=list)
+    #: The intervals whose highlights were taken.
+    lit: set[int] = field(default_factory=set)
 
     @functools.cached_property
     def occluders(self) -> Occluders:
@@ -375,6 +377,7 @@ class HighlightRays:
             return False
         self.steps -= work
         self.items.append((highlights, top, left, nearer, planes))
+        self.lit.add(interval)
         return True
 
     def scatter(self, out: np.ndarray, bank: DpsfBank) -> None:

@@ -138,6 +138,39 @@ SCENES: dict[str, dict] = {
         "highlights": [(x, 9.0, 1.45 + 0.08 * math.sin(2 * x), 0.02, 60.0) for x in (-1.2, -0.8, -0.4, 0.0, 0.4, 0.8)]
         + [(0.245, 3.0, 1.1, 0.01, 80.0)],
     },
+    # a foreground card's edge at 30 px blur over a finely textured card at 9 px blur, itself in front of a
+    # detailed wall at another depth; a sharp subject beside them, an HDR light behind the foreground's edge
+    "textured_edge": {
+        "focal_length_mm": 85.0,
+        "f_number": 1.4,
+        "focus_distance_m": 4.0,
+        "cards": [
+            ("wall", 15.0, 0.0, 1.0, 40.0, 25.0, "noise"),
+            ("subject", 4.0, 0.55, 0.95, 0.3, 0.5, "checker"),
+            ("texture", 2.0, -0.05, 1.02, 0.6, 0.34, "fine"),
+            ("foreground", 0.9, -0.525, 1.0, 0.95, 2.0, "stripes"),
+        ],
+        "floor": (0.6, 3.5, 15.0, "noise2"),
+        "highlights": [(-0.2, 12.0, 1.1, 0.04, 60.0), (1.6, 12.0, 1.35, 0.04, 40.0)],
+    },
+    # an opaque card near focus with HDR lights far behind it: one wholly hidden (it must not show through),
+    # two partly hidden by its edges, one in the open
+    "hidden_light": {
+        "focal_length_mm": 85.0,
+        "f_number": 1.4,
+        "focus_distance_m": 2.0,
+        "cards": [
+            ("wall", 20.0, 0.0, 1.0, 40.0, 25.0, "noise"),
+            ("card", 1.9, 0.025, 1.0, 0.25, 0.4, "noise2"),
+        ],
+        "floor": (0.6, 1.0, 20.0, "checker"),
+        "highlights": [
+            (0.16, 12.0, 1.0, 0.04, 80.0),
+            (0.94, 12.0, 1.05, 0.04, 80.0),
+            (0.3, 12.0, 2.26, 0.04, 60.0),
+            (-1.27, 12.0, 0.9, 0.04, 60.0),
+        ],
+    },
 }
 
 
@@ -154,14 +187,16 @@ def _emission_material(name: str, texture: str, strength: float = 1.0) -> bpy.ty
         emission.inputs["Color"].default_value = (1.0, 0.92, 0.75, 1.0) if texture == "flat" else (0.15, 0.6, 0.25, 1)
         return mat
     coords = nodes.new("ShaderNodeTexCoord")
-    if texture.startswith("noise"):
+    if texture.startswith("noise") or texture == "fine":
         tex = nodes.new("ShaderNodeTexNoise")
-        tex.inputs["Scale"].default_value = 6.0 if texture == "noise" else 14.0
-        tex.inputs["Detail"].default_value = 4.0
+        tex.inputs["Scale"].default_value = {"noise": 6.0, "noise2": 14.0, "fine": 45.0}[texture]
+        tex.inputs["Detail"].default_value = 8.0 if texture == "fine" else 4.0
         links.new(coords.outputs["Generated"], tex.inputs["Vector"])
         ramp = nodes.new("ShaderNodeValToRGB")
-        ramp.color_ramp.elements[0].color = (0.05, 0.07, 0.12, 1) if texture == "noise" else (0.4, 0.1, 0.05, 1)
-        ramp.color_ramp.elements[1].color = (0.8, 0.7, 0.55, 1) if texture == "noise" else (1.0, 0.7, 0.2, 1)
+        low, high = {"noise": ((0.05, 0.07, 0.12, 1), (0.8, 0.7, 0.55, 1)),
+                     "noise2": ((0.4, 0.1, 0.05, 1), (1.0, 0.7, 0.2, 1)),
+                     "fine": ((0.02, 0.1, 0.05, 1), (0.95, 0.95, 0.85, 1))}[texture]  # fmt: skip
+        ramp.color_ramp.elements[0].color, ramp.color_ramp.elements[1].color = low, high
         links.new(tex.outputs["Fac"], ramp.inputs["Fac"])
         links.new(ramp.outputs["Color"], emission.inputs["Color"])
     elif texture == "checker":

@@ -92,7 +92,7 @@ def pack_rack(raw: Path, out: Path, meta: dict) -> dict:
 
 #: The hard scenes (thin lattice at large blur, HDR lights beside silhouettes, polygonal apertures, a floor at
 #: every depth), rendered at 480×270 and also packed as deep input; the classic two are packed deep too.
-HARD_SCENES = ("lattice", "silhouette", "fence")
+HARD_SCENES = ("lattice", "silhouette", "fence", "textured_edge", "hidden_light")
 HARD_SIZE = (480, 270)
 DEEP_SCENES = ("occluder", "near_focus", *HARD_SCENES)
 
