@@ -1,6 +1,7 @@
 """Aberrometer data → Wavefront: Zernike tables (JSON, CSV), Shack-Hartmann spot data (JSON), and presets.
 
-JSON Zernike table (the entry format of ``rays_vfx/data/eyes.json``, one entry per file)::
+JSON Zernike table (the entry format of ``rays_vfx/data/eyes.json``, one entry per file; a ``terms`` field, the
+data's conditions of use, is logged whenever the file is read)::
 
     {"ordering": "OSA/ANSI", "pupil_diameter_mm": 6.0, "wavelength_nm": 555, "units": "um",
      "coefficients": {"2,0": 0.12, "2,-2": -0.03, ...}}        # keys "n,m" or OSA/ANSI j ("4")
@@ -20,6 +21,7 @@ The spot displacement d (µm) behind a lenslet of focal length f (mm) is a wavef
 from __future__ import annotations
 
 import csv
+import logging
 import math
 from pathlib import Path
 from typing import Any
@@ -34,6 +36,8 @@ from rays_vfx.optics.wavefront import MAX_ZERNIKE_ORDER, Wavefront, fit_slopes
 from rays_vfx.optics.zernike import nm_from_ansi, nm_from_noll
 
 _UNITS_UM = {"um", "µm", "micrometres", "micrometers", "microns"}
+
+log = logging.getLogger(__name__)
 
 
 def load_wavefront(spec: str | Path) -> tuple[Wavefront, str]:
@@ -50,6 +54,8 @@ def load_wavefront(spec: str | Path) -> tuple[Wavefront, str]:
     entry = read_json(path, "JSON wavefront file")
     if not isinstance(entry, dict):
         raise InputError(f"{path}: expected a JSON object")
+    if isinstance(entry.get("terms"), str):  # data with conditions of use (an optional data set's eyes)
+        log.warning("%s: %s", path, entry["terms"])
     if entry.get("kind") == "shack_hartmann":
         wavefront, residual = _from_shack_hartmann(entry, str(path))
         return wavefront, f"{path} (Shack-Hartmann fit, RMS slope residual {residual:.3g} mrad)"

@@ -1,5 +1,6 @@
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -97,3 +98,43 @@ def test_missing_file_and_unknown_preset(tmp_path):
     with pytest.raises(MissingFileError, match="not a preset"):
         load_wavefront(tmp_path / "nope.json")
     assert math.isfinite(load_wavefront("keratoconus")[0].rms_um())
+
+
+#: What a shipped preset's licence may be: any use allowed.
+FREE_LICENCES = ("synthetic (rays_vfx, Apache-2.0)", "facts from a published table", "BSD-2-Clause")
+
+
+def test_every_shipped_preset_may_be_used_for_anything():
+    """The package ships only presets whose source allows any use; the Indiana Aberration Study's eyes (research
+    use) are an optional data set in the repository, not in the package."""
+    from rays_vfx.io.presets import presets
+
+    for name, entry in presets().items():
+        assert entry.get("licence", "").startswith(FREE_LICENCES), name
+        assert "IASstats" not in entry["source"] and "VirtualEyes" not in entry["source"], name
+
+
+def test_the_synthetic_astigmat_has_its_refraction_and_the_high_hoa_eye_twice_the_higher_orders():
+    from rays_vfx.optics.prescription import sphero_cylinder
+
+    astigmatic, _ = load_wavefront("astigmatic")
+    sphere, cylinder, axis = sphero_cylinder(astigmatic.power_vector())
+    assert (sphere, cylinder) == pytest.approx((0.0, -1.5), abs=1e-5) and axis % 180 == pytest.approx(0, abs=1e-6)
+    normal, _ = load_wavefront("normal_mean")
+    high, _ = load_wavefront("high_hoa")
+
+    def higher_rms(wavefront) -> float:
+        return math.sqrt(sum(c**2 for (n, _), c in wavefront.coefficients_um.items() if n >= 3))
+
+    assert higher_rms(high) == pytest.approx(2 * higher_rms(normal), rel=1e-6)
+    assert high.power_vector() == normal.power_vector()
+    assert higher_rms(astigmatic) == pytest.approx(higher_rms(normal), rel=1e-6)
+
+
+@pytest.mark.parametrize("name", ["normal_mean", "astigmatic", "high_hoa"])
+def test_the_optional_indiana_eyes_say_their_terms_whenever_they_are_read(name, caplog):
+    path = Path(__file__).parents[2] / "eye_data" / "indiana_aberration_study" / f"{name}.json"
+    with caplog.at_level("WARNING"):
+        wavefront, _ = load_wavefront(path)
+    assert "scientific research purposes" in caplog.text and str(path) in caplog.text
+    assert wavefront.pupil_diameter_mm == 6.0 and len(wavefront.coefficients_um) > 20
