@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_deep.py
 
-Samples per pixel: the visible surface of rays_vfx.synthetic.card_scene, the 12 m wall behind it, and a thin
+Samples per pixel: the visible surface of rays_vfx.io.synthetic.card_scene, the 12 m wall behind it, and a thin
 volumetric haze sample (alpha 0.05 from 2 to 2.5 m) in front. Lens 50 mm f/1.4 focused at 3 m, 16 planes.
 Reported: building the samples, reading them back from a real deep EXR, and the defocus itself; against the flat
 renderer on the visible surface alone.
@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from rays_vfx.io.deep import DeepFrame, read_deep
+from rays_vfx.io.synthetic import card_scene
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.frame import PlaneOptions, frame_bank
 from rays_vfx.renderer.composite import defocus
 from rays_vfx.renderer.deep import defocus_deep
-from rays_vfx.synthetic import card_scene
 
 
 def deep_samples(rgba: np.ndarray, depth: np.ndarray) -> DeepFrame:
@@ -39,8 +39,8 @@ def deep_samples(rgba: np.ndarray, depth: np.ndarray) -> DeepFrame:
 
 
 def main() -> None:
+    from rays_vfx.compute.memory import retain_freed_memory
     from rays_vfx.io.deep import write_deep
-    from rays_vfx.memory import retain_freed_memory
 
     retain_freed_memory()  # as the CLI does
     rgba, depth = card_scene(1920, 1080)

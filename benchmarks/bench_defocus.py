@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_defocus.py            # the full matrix (a few minutes)
     .venv/bin/python benchmarks/bench_defocus.py --quick    # 1080p, 16 planes, large blur only
 
-Frames are rays_vfx.synthetic.card_scene (depths 1.2-12 m and a ground plane) at 1920×1080 and 4096×2160, lens
+Frames are rays_vfx.io.synthetic.card_scene (depths 1.2-12 m and a ground plane) at 1920×1080 and 4096×2160, lens
 50 mm on a 36 mm back focused at 3 m: f/8 ("small" blur, up to ~9 px at 1080p) or f/1.4 ("large", up to ~51 px
 at 1080p and ~108 px at 4K), with the planes capped at 8, 16 or 32. "naive" convolves every depth interval
 full-frame at full resolution with one padded FFT size and precomputed kernel spectra; "fast" crops each
@@ -29,9 +29,9 @@ import numpy as np
 
 
 def _frame(width: int, height: int, f_number: float, planes: int):
+    from rays_vfx.io.synthetic import card_scene
     from rays_vfx.optics.lens import ThinLens
     from rays_vfx.pipeline.frame import PlaneOptions, frame_bank
-    from rays_vfx.synthetic import card_scene
 
     lens = ThinLens(50.0, f_number, 3.0, 36.0)
     rgba, depth = card_scene(width, height)
@@ -41,7 +41,7 @@ def _frame(width: int, height: int, f_number: float, planes: int):
 
 def measure_memory(width: int, height: int, f_number: float, planes: int, naive: bool, out: str) -> dict:
     """Run in a child process: two frames (cold, warm), save the result, report peak RSS."""
-    from rays_vfx.memory import retain_freed_memory
+    from rays_vfx.compute.memory import retain_freed_memory
     from rays_vfx.renderer.composite import RenderSettings, defocus
     from rays_vfx.renderer.convolve import SpectrumCache
 
@@ -58,7 +58,7 @@ def measure_memory(width: int, height: int, f_number: float, planes: int, naive:
 def measure_times(width: int, height: int, f_number: float, planes: int, rounds: int) -> dict:
     """Run in a child process: fast and naive frames alternately, in a shuffled order each round, so that the
     shared machine's slow spells hit both; seconds per frame (median, min) of each after one warm frame."""
-    from rays_vfx.memory import retain_freed_memory
+    from rays_vfx.compute.memory import retain_freed_memory
     from rays_vfx.renderer.composite import RenderSettings, defocus
     from rays_vfx.renderer.convolve import SpectrumCache
 

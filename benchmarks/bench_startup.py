@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from rays_vfx.io.exr import write_rgba_z
-from rays_vfx.synthetic import card_scene
+from rays_vfx.io.synthetic import card_scene
 
 LENS = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3", "--sensor-width-mm", "36"]
 RAYS = [sys.executable, "-m", "rays_vfx"]

@@ -27,11 +27,11 @@ from bench_deep import deep_samples  # noqa: E402
 
 from rays_vfx.io.deep import read_deep  # noqa: E402
 from rays_vfx.io.flat import read_flat  # noqa: E402
+from rays_vfx.io.synthetic import card_scene  # noqa: E402
 from rays_vfx.optics.lens import ThinLens  # noqa: E402
 from rays_vfx.pipeline.frame import DepthOptions, PlaneOptions, deep_bank, frame_bank, frame_depth_m  # noqa: E402
 from rays_vfx.renderer.composite import RenderSettings, defocus  # noqa: E402
 from rays_vfx.renderer.deep import defocus_deep  # noqa: E402
-from rays_vfx.synthetic import card_scene  # noqa: E402
 
 TRUTH = Path(__file__).parents[1] / "tests" / "truth" / "data"
 
@@ -68,7 +68,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rays", type=int, default=256)
     args = parser.parse_args()
-    from rays_vfx.memory import retain_freed_memory
+    from rays_vfx.compute.memory import retain_freed_memory
 
     retain_freed_memory()  # as the CLI does
     breakdown = _Breakdown()

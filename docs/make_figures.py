@@ -1,7 +1,7 @@
 """Make the README's figures (committed PNGs in docs/): the example scene seen by several eyes, and one DPSF bank's
 contact sheet.   .venv/bin/python docs/make_figures.py
 
-The scene is the example shot (rays_vfx.synthetic.card_scene, 960×540, 39.6° field of view: a 50 mm lens on 36 mm
+The scene is the example shot (rays_vfx.io.synthetic.card_scene, 960×540, 39.6° field of view: a 50 mm lens on 36 mm
 film). Each eye looks through a 5 mm pupil, accommodated to the figure at 3 m (the −3 D myope cannot relax beyond
 its far point and is shown relaxed, focused at infinity); ray-optics DPSFs at 450/550/610 nm, ¼ D planes.
 """
@@ -20,12 +20,12 @@ import numpy as np  # noqa: E402
 import rays_vfx  # noqa: E402
 from rays_vfx.dpsf import eye_bank  # noqa: E402
 from rays_vfx.dpsf.bank import uniform_planes  # noqa: E402
+from rays_vfx.dpsf.pictures import contact_sheet, ray_versus_wave  # noqa: E402
+from rays_vfx.io.quality import srgb_encode  # noqa: E402
+from rays_vfx.io.synthetic import card_scene  # noqa: E402
 from rays_vfx.io.wavefront_files import load_wavefront  # noqa: E402
 from rays_vfx.optics.eye import Eye, pixel_pitch_rad  # noqa: E402
-from rays_vfx.quality import srgb_encode  # noqa: E402
 from rays_vfx.renderer.composite import defocus  # noqa: E402
-from rays_vfx.reports import contact_sheet, ray_versus_wave  # noqa: E402
-from rays_vfx.synthetic import card_scene  # noqa: E402
 
 HERE = Path(__file__).parent
 WIDTH, HEIGHT = 960, 540

@@ -31,8 +31,8 @@ import OpenImageIO as oiio
 from pxr import Sdf, Usd, UsdGeom
 
 from rays_vfx.io.exr import write_parts
+from rays_vfx.io.synthetic import Card, card_scene
 from rays_vfx.io.usd import author_camera
-from rays_vfx.synthetic import Card, card_scene
 
 HERE = Path(__file__).resolve().parent
 RENDERS = HERE.parent / "renders"

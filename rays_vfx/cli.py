@@ -13,7 +13,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rays_vfx import __version__, params, precompile
+from rays_vfx import __version__, params
+from rays_vfx.compute import precompile
 from rays_vfx.errors import RaysError
 from rays_vfx.pipeline import stop
 

@@ -36,9 +36,9 @@ _PRELOAD = {
     ),
     "run": ("rays_vfx.pipeline.executors", "rays_vfx.pipeline.shot", "rays_vfx.renderer.composite"),
     "info": ("rays_vfx.io.color", "rays_vfx.io.flat"),
-    "dpsf": ("rays_vfx.dpsf", "rays_vfx.reports"),
-    "contact-sheet": ("rays_vfx.reports", "rays_vfx.io.flat"),
-    "compare-methods": ("rays_vfx.reports",),
+    "dpsf": ("rays_vfx.dpsf", "rays_vfx.dpsf.pictures"),
+    "contact-sheet": ("rays_vfx.dpsf.pictures", "rays_vfx.io.flat"),
+    "compare-methods": ("rays_vfx.dpsf.pictures",),
 }
 
 
@@ -381,7 +381,7 @@ def execute(
 
 def _breakdown(stopwatch) -> str:
     """Imports, the compiled passes (loaded from the cache or compiled), then each stage's seconds."""
-    compiled = sys.modules.get("rays_vfx.compiled")
+    compiled = sys.modules.get("rays_vfx.compute.passes")
     passes = f"compiled passes {compiled.COMPILER_TIME.seconds:.2f} s, " if compiled is not None else ""
     imports = f"imports {sum(_IMPORTED_S):.2f} s, " if _IMPORTED_S else ""
     return f"{imports}{passes}{stopwatch.line()}"
@@ -421,10 +421,10 @@ def _dpsf(args: argparse.Namespace) -> None:
     from rays_vfx.dpsf import eye_bank
     from rays_vfx.dpsf.bank import uniform_planes
     from rays_vfx.dpsf.bank_file import write_bank
+    from rays_vfx.dpsf.pictures import contact_sheet, wavefront_and_mtf
     from rays_vfx.dpsf.sources import source_for
     from rays_vfx.optics.eye import pixel_pitch_rad, refraction_text
     from rays_vfx.pipeline.shot import eye_view
-    from rays_vfx.reports import contact_sheet, wavefront_and_mtf
 
     rx, by_view = per_view(args.rx, "--rx")
     if by_view:
@@ -463,10 +463,10 @@ def _run(args: argparse.Namespace) -> None:
 
 
 def _contact_sheet(args: argparse.Namespace) -> None:
+    from rays_vfx.dpsf.pictures import frames_contact_sheet
     from rays_vfx.io.flat import read_flat
     from rays_vfx.io.paths import refuse_overwriting_inputs
     from rays_vfx.io.sequence import frame_path, parse_frames
-    from rays_vfx.reports import frames_contact_sheet
 
     frames = parse_frames(args.frames)
     refuse_overwriting_inputs([frame_path(args.pattern, f) for f in frames], [args.output])
@@ -483,9 +483,9 @@ def _floats(text: str, flag: str, declared: params.Param) -> list[float]:
 
 
 def _compare(args: argparse.Namespace) -> None:
+    from rays_vfx.dpsf.pictures import ray_versus_wave
     from rays_vfx.io.wavefront_files import load_wavefront
     from rays_vfx.optics.eye import Eye, pixel_pitch_rad
-    from rays_vfx.reports import ray_versus_wave
 
     wavefront, _ = load_wavefront(args.eye)
     eye = Eye(wavefront, wavefront.pupil_diameter_mm, math.inf, wavefront.wavelength_nm or 555.0, False, True)

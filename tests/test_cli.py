@@ -3,7 +3,7 @@ import pytest
 
 from rays_vfx.cli import main
 from rays_vfx.io.exr import read_parts
-from rays_vfx.synthetic import card_scene
+from rays_vfx.io.synthetic import card_scene
 from tests.conftest import rgbaz
 
 LENS_FLAGS = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3", "--sensor-width-mm", "36"]

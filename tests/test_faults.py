@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rays_vfx.io.exr import read_parts
-from rays_vfx.synthetic import card_scene
+from rays_vfx.io.synthetic import card_scene
 from tests.conftest import rgbaz
 
 LENS = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3"]
@@ -153,7 +153,7 @@ def test_a_stop_while_numba_compiles_is_raised_as_the_compiler_is_left(monkeypat
     pass without code: exit 70 instead of 130. It waits for the compiler, and is raised as that is left."""
     from numba.core.compiler_lock import global_compiler_lock
 
-    from rays_vfx import compiled
+    from rays_vfx.compute import passes as compiled
     from rays_vfx.pipeline import stop
 
     monkeypatch.setattr(stop, "_STOPPED", [])

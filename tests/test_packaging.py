@@ -19,7 +19,7 @@ camera = UsdGeom.Camera.Define(stage, "/Cam").GetPrim()
 camera.SetMetadata("apiSchemas", __import__("pxr").Sdf.TokenListOp.Create(prependedItems=["RaysLensAPI"]))
 camera.CreateAttribute("rays:lens:apertureBlades", __import__("pxr").Sdf.ValueTypeNames.Int).Set(6)
 import rays_vfx, rays_vfx.cli, rays_vfx.commands, rays_vfx.pipeline.executors, rays_vfx.renderer.composite
-import rays_vfx.reports
+import rays_vfx.dpsf.pictures
 import rays_vfx.io.usd as usd
 from rays_vfx.pipeline.node import discover_nodes
 after = ({k: oiio.get_int_attribute(k) for k in ("try_all_readers", "limits:imagesize_MB", "limits:channels")},

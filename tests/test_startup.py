@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from rays_vfx.io.exr import write_rgba_z
-from rays_vfx.synthetic import card_scene
+from rays_vfx.io.synthetic import card_scene
 
 #: Libraries that cost a tenth of a second or more to import, and what uses them.
 HEAVY = ("numpy", "numba", "scipy", "cv2", "OpenImageIO", "PyOpenColorIO", "pxr", "dask", "distributed",

@@ -1,10 +1,10 @@
 """DPSF banks already built, kept by value: in memory for the frames of a job (bounded by bytes, see
-:mod:`rays_vfx.cache`), and on disk for the next job, so the tasks of a shot on a farm share their banks.
+:mod:`rays_vfx.compute.cache`), and on disk for the next job, so the tasks of a shot on a farm share their banks.
 
 Both are keyed by the same value: the optics' identity (every field, by value), the film width and the plane
 diopters. On disk the key also holds the code's identity (:func:`rays_vfx.io.hashing.code_identity`), so a
 bank built by other code is not found. Each bank is one ``.npz`` file in ``<user cache>/banks``
-(:func:`rays_vfx.precompile.user_cache_folder`), written under a temporary name and renamed (several tasks on
+(:func:`rays_vfx.compute.precompile.user_cache_folder`), written under a temporary name and renamed (several tasks on
 one machine may write at once; the last rename wins, and every one holds the same bank), carrying a SHA-1 of its
 arrays: a file that fails the check, or cannot be read, is rebuilt and written again. The folder is held to
 ``$RAYS_BANK_CACHE_MB`` (default 1024; 0 turns the disk cache off), the least recently used files going first.
@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from rays_vfx.cache import ByteCache
+from rays_vfx.compute.cache import ByteCache
+from rays_vfx.compute.precompile import user_cache_folder
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.errors import OutputError
 from rays_vfx.io.hashing import code_identity
 from rays_vfx.io.limits import bank_cache_mb
 from rays_vfx.io.paths import atomic_output
-from rays_vfx.precompile import user_cache_folder
 
 LOG = logging.getLogger("rays_vfx")
 #: The layout of a bank file; a change to it names new files.

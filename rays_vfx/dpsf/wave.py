@@ -20,11 +20,11 @@ from dataclasses import replace
 
 import numpy as np
 
+from rays_vfx.compute.fft import FFT_WORKERS, next_smooth_size
 from rays_vfx.dpsf.bank import check_kernel_diameter
 from rays_vfx.dpsf.ray import pupil_samples
 from rays_vfx.dpsf.spectral import channel_weights, combine_channels
 from rays_vfx.errors import InputError
-from rays_vfx.fft import FFT_WORKERS, next_smooth_size
 from rays_vfx.io.limits import memory_budget_mb
 from rays_vfx.optics.eye import Eye
 

@@ -21,7 +21,7 @@ import OpenEXR
 import OpenImageIO as oiio
 
 from rays_vfx import params
-from rays_vfx.compiled import _jit_serial
+from rays_vfx.compute.passes import _jit_serial
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.deep_decode import NotDecoded, read_deep_samples
 from rays_vfx.io.exr import FilmWindow, film_window, library_error

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rays_vfx.compiled import _jit_serial
+from rays_vfx.compute.passes import _jit_serial
 from rays_vfx.errors import InputError
 
 _MAGIC = 20000630

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import os
 
+from rays_vfx.compute.memory import retain_freed_memory
 from rays_vfx.errors import InputError
-from rays_vfx.memory import retain_freed_memory
 
 WORKING_SET_FACTOR = 14
 _BUDGET = ("RAYS_MEMORY_BUDGET_MB", 8192, 256, 1 << 24)
@@ -66,7 +66,7 @@ def apply_process_limits() -> None:
     * OpenImageIO's limits, in code so the environment cannot loosen them (reliability_anchors.md §0.2): image
       size half the memory budget, 32768 px per side, 512 channels, and no fallback readers (a file is read by
       the reader its name and magic choose, or not at all);
-    * freed memory stays in the heap (:func:`rays_vfx.memory.retain_freed_memory`);
+    * freed memory stays in the heap (:func:`rays_vfx.compute.memory.retain_freed_memory`);
     * the OpenEXR library compresses a frame's chunks on every core (its binding starts with none: a 1080p
       frame's write, 135 → 75 ms here).
     """

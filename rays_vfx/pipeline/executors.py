@@ -18,8 +18,8 @@ from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
-from rays_vfx.cache import ByteCache, share_bytes
-from rays_vfx.compiled import compiling_ahead
+from rays_vfx.compute.cache import ByteCache, share_bytes
+from rays_vfx.compute.passes import compiling_ahead
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.color import check_output_format
 from rays_vfx.io.exr import is_complete, recorded_attribute

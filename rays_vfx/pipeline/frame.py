@@ -13,7 +13,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from rays_vfx import __version__, cache, params
+from rays_vfx import __version__, params
+from rays_vfx.compute import cache
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.cache import BankCache, DiskBanks
 from rays_vfx.dpsf.sources import source_for

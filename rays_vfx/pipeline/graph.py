@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rays_vfx.cache import ByteCache
+from rays_vfx.compute.cache import ByteCache
 from rays_vfx.errors import InputError
 from rays_vfx.io.documents import read_json
 from rays_vfx.io.paths import refuse_overwriting_inputs, write_text_atomically

@@ -22,7 +22,7 @@ Processing"):
 4. Where the input is opaque everywhere the result is divided by its accumulated coverage: the fill's small
    coverage deficits (where it had little to go on) do not darken the frame.
 
-The cores share a frame's intervals (:func:`rays_vfx.compiled.side_by_side`): each interval is taken from the
+The cores share a frame's intervals (:func:`rays_vfx.compute.threads.side_by_side`): each interval is taken from the
 frame and what draws on the frame's budgets is decided in interval order, its fill, split and blur run on
 whichever core is free, and the results are composited in order, so the frame is the same to the bit however
 the work falls (1080p at 50 mm: 0.77 s a frame; one interval at a time, its rows shared, takes 0.97 s).
@@ -37,9 +37,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from rays_vfx import params
-from rays_vfx.compiled import EPS, side_by_side
+from rays_vfx.compute.fft import next_smooth_size
+from rays_vfx.compute.passes import EPS
+from rays_vfx.compute.threads import side_by_side
 from rays_vfx.dpsf.bank import DpsfBank
-from rays_vfx.fft import next_smooth_size
 from rays_vfx.renderer.convolve import (
     DIRECT_MAX_RADIUS_PX,
     SpectrumCache,
@@ -147,7 +148,7 @@ def window(box: tuple[slice, slice], margin: int, height: int, width: int) -> tu
     )
 
 
-#: The compiled passes in the order a frame first calls them ("module:function"; rays_vfx.compiled.compiling_ahead
+#: The compiled passes in the order a frame first calls them ("module:function"; rays_vfx.compute.passes.compiling_ahead
 #: compiles them ahead from the last).
 FRAME_CALL_ORDER = tuple(f"rays_vfx.renderer.{name}" for name in (
     "highlights:_share", "planes:_assign", "layers:_row_extents", "layers:_extract", "edges:_add", "highlights:_count",

@@ -12,9 +12,10 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from rays_vfx.cache import ByteCache
-from rays_vfx.compiled import _ZERO, _jit_serial, by_rows, threads
-from rays_vfx.fft import next_smooth_size
+from rays_vfx.compute.cache import ByteCache
+from rays_vfx.compute.fft import next_smooth_size
+from rays_vfx.compute.passes import _ZERO, _jit_serial
+from rays_vfx.compute.threads import by_rows, threads
 from rays_vfx.renderer.opencv import cv2
 
 #: Kernels up to this radius are applied directly (cv2.filter2D), larger ones by FFT. Two-term windows measured
@@ -24,7 +25,7 @@ DIRECT_MAX_RADIUS_PX = 5
 
 
 class SpectrumCache(ByteCache):
-    """Kernel spectra keyed by (kernel identity, FFT shape), bounded by bytes (see :mod:`rays_vfx.cache`)."""
+    """Kernel spectra keyed by (kernel identity, FFT shape), bounded by bytes (see :mod:`rays_vfx.compute.cache`)."""
 
     def __init__(self, budget_bytes: int = 512 * 2**20) -> None:
         super().__init__(budget_bytes)

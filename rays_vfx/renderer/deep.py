@@ -19,7 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rays_vfx.compiled import EPS, _jit_serial, by_rows, side_by_side
+from rays_vfx.compute.passes import EPS, _jit_serial
+from rays_vfx.compute.threads import by_rows, side_by_side
 from rays_vfx.dpsf.aperture_rays import ApertureRays, aperture_rays
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.io.deep import DeepFrame

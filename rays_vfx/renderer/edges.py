@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rays_vfx.compiled import _jit_serial
+from rays_vfx.compute.passes import _jit_serial
 from rays_vfx.renderer.opencv import cv2
 from rays_vfx.renderer.planes import inverse_depth
 

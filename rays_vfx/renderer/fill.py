@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rays_vfx.compiled import _ONE, _QUARTER, _ZERO, EPS, _jit_serial, by_rows, threads
+from rays_vfx.compute.passes import _ONE, _QUARTER, _ZERO, EPS, _jit_serial
+from rays_vfx.compute.threads import by_rows, threads
 from rays_vfx.renderer.opencv import cv2
 
 

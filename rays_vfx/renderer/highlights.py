@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rays_vfx.compiled import EPS, _jit_serial
+from rays_vfx.compute.passes import EPS, _jit_serial
 from rays_vfx.renderer.convolve import Edges, SpectrumCache, convolve_fft
 
 #: A pixel is a highlight where its brightest premultiplied channel exceeds this (scene-linear) × (its coverage

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rays_vfx.compiled import _ONE, _ZERO, _jit_serial, by_rows
+from rays_vfx.compute.passes import _ONE, _ZERO, _jit_serial
+from rays_vfx.compute.threads import by_rows
 
 
 @dataclass(frozen=True)

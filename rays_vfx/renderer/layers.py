@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rays_vfx.compiled import _ONE, _ZERO, EPS, _jit_serial, by_rows
+from rays_vfx.compute.passes import _ONE, _ZERO, EPS, _jit_serial
+from rays_vfx.compute.threads import by_rows
 
 
 @_jit_serial("(i4[:, ::1], i8, i8[:, ::1], i8[:, ::1], i8, i8)")

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rays_vfx.compiled import _ZERO, _jit_serial, by_rows
+from rays_vfx.compute.passes import _ZERO, _jit_serial
+from rays_vfx.compute.threads import by_rows
 from rays_vfx.errors import InputError
 
 #: Snapping distance to a plane, in plane steps (1e-3 of a 1.5 px blur step is 0.0015 px of blur).

@@ -34,7 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from rays_vfx.compiled import _ONE, _ZERO, _jit_serial, by_rows
+from rays_vfx.compute.passes import _ONE, _ZERO, _jit_serial
+from rays_vfx.compute.threads import by_rows
 from rays_vfx.dpsf.aperture_rays import ApertureRays
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.renderer.highlights import HIGHLIGHT_LEVEL

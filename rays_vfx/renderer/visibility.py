@@ -33,7 +33,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rays_vfx.compiled import _ONE, _ZERO, _jit_serial, by_rows
+from rays_vfx.compute.passes import _ONE, _ZERO, _jit_serial
+from rays_vfx.compute.threads import by_rows
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.renderer.convolve import (
     DIRECT_MAX_RADIUS_PX,

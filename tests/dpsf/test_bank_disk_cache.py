@@ -15,8 +15,8 @@ import pytest
 from rays_vfx.dpsf.cache import BankCache, DiskBanks
 from rays_vfx.dpsf.thin_lens import thin_lens_bank
 from rays_vfx.io.exr import read_parts, write_rgba_z
+from rays_vfx.io.synthetic import card_scene
 from rays_vfx.optics.lens import ThinLens
-from rays_vfx.synthetic import card_scene
 
 LENS = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3", "--sensor-width-mm", "36"]
 

@@ -166,8 +166,8 @@ def test_overscan_blurs_per_display_width_and_keeps_both_windows(tmp_path):
 
     from rays_vfx.cli import main
     from rays_vfx.io.exr import write_parts
-    from rays_vfx.quality import psnr_srgb
-    from rays_vfx.synthetic import card_scene
+    from rays_vfx.io.quality import psnr_srgb
+    from rays_vfx.io.synthetic import card_scene
 
     rgba, depth = card_scene(960, 540)
     pixels = np.concatenate([rgba, depth[..., None]], axis=-1)

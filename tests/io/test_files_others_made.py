@@ -77,7 +77,7 @@ def test_a_deep_frame_with_an_offset_data_window_blurs_a_point_as_the_whole_fram
 
 
 def test_inverse_depth_renders_as_the_planar_depth_it_encodes(write_exr, tmp_path, capsys):
-    from rays_vfx.synthetic import card_scene
+    from rays_vfx.io.synthetic import card_scene
 
     rgba, depth = card_scene(96, 54)
     depth[:, :10] = np.inf
@@ -101,7 +101,7 @@ def test_inverse_depth_renders_as_the_planar_depth_it_encodes(write_exr, tmp_pat
 
 @pytest.mark.parametrize("kind", ["inverse", "planar"])
 def test_negative_or_nan_inverse_depth_where_something_is_seen_is_refused(write_exr, tmp_path, capsys, kind):
-    from rays_vfx.synthetic import card_scene
+    from rays_vfx.io.synthetic import card_scene
 
     rgba, depth = card_scene(64, 36)
     z = np.where(np.isinf(depth), 0.0, 1.0 / depth).astype(np.float32) if kind == "inverse" else depth
@@ -274,7 +274,7 @@ def _camera_frame(path: Path, **attributes) -> Path:
     """A frame written by the OpenEXR library with OpenEXR 3.2's camera attributes (as a camera or Nuke would)."""
     import OpenEXR
 
-    from rays_vfx.synthetic import card_scene
+    from rays_vfx.io.synthetic import card_scene
 
     rgba, depth = card_scene(240, 135)
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage} | attributes
@@ -376,8 +376,8 @@ def test_a_multi_part_deep_stereo_file_renders_each_part_as_that_view_alone(tmp_
 def test_a_usd_shot_says_how_its_input_depth_is_written_and_a_flag_still_wins(tmp_path, write_exr):
     from pxr import Sdf, Usd
 
+    from rays_vfx.io.synthetic import card_scene
     from rays_vfx.io.usd import author_camera
-    from rays_vfx.synthetic import card_scene
     from tests.conftest import rgbaz
 
     rgba, depth = card_scene(160, 90)

@@ -10,8 +10,8 @@ import pytest
 from rays_vfx.cli import main
 from rays_vfx.errors import RaysError
 from rays_vfx.io.exr import read_parts
+from rays_vfx.io.synthetic import card_scene
 from rays_vfx.pipeline.node import Node, discover_nodes
-from rays_vfx.synthetic import card_scene
 from tests.conftest import rgbaz
 
 BUILT_INS = ["Camera", "ColorTransform", "DPSFBank", "Defocus", "Eye", "Read", "Write"]

@@ -10,9 +10,9 @@ import pytest
 from dask.distributed import LocalCluster
 
 from rays_vfx.cli import main
+from rays_vfx.io.synthetic import card_scene
 from rays_vfx.pipeline.distributed import render_on_cluster
 from rays_vfx.pipeline.executors import run_frames
-from rays_vfx.synthetic import card_scene
 from tests.conftest import lens_graph, rgbaz
 
 FRAMES = list(range(1001, 1013))

@@ -195,7 +195,7 @@ def test_pull_push_keeps_known_pixels_and_extends_the_nearest_values():
 
 
 def test_fast_path_matches_the_naive_full_frame_path():
-    from rays_vfx.synthetic import card_scene
+    from rays_vfx.io.synthetic import card_scene
 
     rgba, depth = card_scene(240, 135)
     bank = bank_for(depth, ThinLens(50.0, 1.4, 3.0, 36.0), width=240)
@@ -206,7 +206,7 @@ def test_fast_path_matches_the_naive_full_frame_path():
 
 
 def test_reduced_resolution_stays_within_its_bound_of_full_resolution():
-    from rays_vfx.synthetic import card_scene
+    from rays_vfx.io.synthetic import card_scene
 
     rgba, depth = card_scene(480, 270)
     lens = ThinLens(50.0, 1.0, 3.0, 36.0)  # blur up to ~32 px: several intervals go to 1/2 and 1/4 resolution
@@ -223,8 +223,8 @@ def test_intervals_blurred_side_by_side_give_the_frame_one_after_another_gives(m
     runs in interval order on the calling thread: any lookahead, and any run, gives the same frame to the bit."""
     import threading
 
+    from rays_vfx.io.synthetic import card_scene
     from rays_vfx.renderer import composite, fill, visibility
-    from rays_vfx.synthetic import card_scene
 
     rgba, depth = card_scene(320, 180, highlights=40)
     rgba[..., :3] *= 6.0  # HDR lights: traced at large blur, while the frame's ray steps last

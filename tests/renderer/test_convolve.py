@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from rays_vfx.compute.fft import next_smooth_size
 from rays_vfx.dpsf.thin_lens import aperture_kernel
-from rays_vfx.fft import next_smooth_size
 from rays_vfx.renderer.convolve import SpectrumCache, convolve_direct, convolve_fft, pad_edges
 
 ALL_EDGES = (True, True, True, True)

@@ -7,10 +7,10 @@ from rays_vfx.cli import main
 from rays_vfx.errors import InputError
 from rays_vfx.io.deep import read_deep, write_deep
 from rays_vfx.io.exr import read_parts
+from rays_vfx.io.synthetic import card_scene
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.renderer.composite import RenderSettings, defocus
 from rays_vfx.renderer.deep import defocus_deep
-from rays_vfx.synthetic import card_scene
 from tests.renderer.test_composite import bank_for, scatter_reference
 
 LENS = ThinLens(50.0, 1.4, 3.0, 36.0)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from rays_vfx import compiled
+from rays_vfx.compute import passes as compiled
+from rays_vfx.compute import threads
 from rays_vfx.renderer import convolve, fill, layers
 from rays_vfx.renderer import planes as plane_passes
 
@@ -193,17 +194,17 @@ COMPILE_AHEAD_CHECK = """
 from pathlib import Path
 
 import numpy as np
-from rays_vfx import compiled
+from rays_vfx.compute import passes as compiled
 from rays_vfx.io.deep import DeepFrame
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.executors import FRAME_CALL_ORDER
 from rays_vfx.renderer.composite import defocus
 from rays_vfx.renderer.deep import defocus_deep
 from rays_vfx.renderer.holdout import holdout_from_samples
-from rays_vfx.synthetic import card_scene
+from rays_vfx.io.synthetic import card_scene
 from tests.renderer.test_composite import bank_for
 
-from rays_vfx import precompile
+from rays_vfx.compute import precompile
 
 assert set(FRAME_CALL_ORDER) <= {p.name for p in compiled.PASSES}, "a name in FRAME_CALL_ORDER is not a pass"
 assert not precompile.frame_passes_marker().exists()
@@ -248,7 +249,7 @@ def test_compiling_ahead_fills_a_fresh_cache_with_what_frames_then_call(tmp_path
 def test_a_compiling_process_started_early_is_the_one_compiling_ahead_adopts_and_stops(monkeypatch, tmp_path):
     """The command line starts compiling at its first moment on a cache without the marker; the sequence's
     compiling_ahead then runs that process (no second one) and stops it when the sequence ends."""
-    from rays_vfx import precompile
+    from rays_vfx.compute import precompile
     from rays_vfx.renderer.composite import FRAME_CALL_ORDER
 
     monkeypatch.setenv("RAYS_CACHE_DIR", str(tmp_path))
@@ -273,7 +274,7 @@ def test_side_by_side_keeps_order_bounds_what_is_pending_and_raises_a_works_erro
             time.sleep(0.01 * (n % 3))  # finishing out of order
             if n == 6:
                 raise ValueError("work 6")
-            return n * n, compiled.threads() == 1, threading.current_thread().name
+            return n * n, threads.threads() == 1, threading.current_thread().name
 
         return run
 
@@ -284,12 +285,12 @@ def test_side_by_side_keeps_order_bounds_what_is_pending_and_raises_a_works_erro
 
     results = []
     with pytest.raises(ValueError, match="work 6"):
-        for tag, (square, serial, thread) in compiled.side_by_side(items(range(10), 1), 3, 100):
+        for tag, (square, serial, thread) in threads.side_by_side(items(range(10), 1), 3, 100):
             assert len(taken) == min(tag + 1 + 3, 10)  # 3 pending beyond the one due
-            assert compiled.threads() == 1  # the caller's passes (and FFTs) run serially meanwhile
+            assert threads.threads() == 1  # the caller's passes (and FFTs) run serially meanwhile
             results.append((tag, square, serial, thread.startswith("rays-side")))
     assert results == [(n, n * n, True, True) for n in range(6)]  # in order, each on a side thread, serially
-    assert compiled.threads() == compiled._cores()  # restored once the caller is done with it
+    assert threads.threads() == threads._cores()  # restored once the caller is done with it
     taken.clear()
-    seen = [(tag, len(taken)) for tag, _ in compiled.side_by_side(items((1, 2, 4), 60), 12, 100)]
+    seen = [(tag, len(taken)) for tag, _ in threads.side_by_side(items((1, 2, 4), 60), 12, 100)]
     assert seen == [(1, 2), (2, 3), (4, 3)]  # 60 + 60 > 100: each is due once the next is taken

@@ -21,7 +21,7 @@ from scipy import ndimage
 
 from rays_vfx.cli import main as rays_vfx
 from rays_vfx.io.exr import read_parts, write_rgba_z
-from rays_vfx.quality import occlusion_edge_mask, psnr_srgb
+from rays_vfx.io.quality import occlusion_edge_mask, psnr_srgb
 
 #: Coverage below which an object contributes no sample to a pixel.
 MIN_ALPHA = 1e-4

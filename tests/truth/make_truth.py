@@ -24,7 +24,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from rays_vfx.io.exr import write_parts
-from rays_vfx.quality import occlusion_edge_mask, psnr_srgb
+from rays_vfx.io.quality import occlusion_edge_mask, psnr_srgb
 
 DATA = Path(__file__).parent / "data"
 EDGE_PX = 12

@@ -14,9 +14,9 @@ from scipy import ndimage
 from rays_vfx.io.deep import read_deep
 from rays_vfx.io.exr import read_parts, write_parts
 from rays_vfx.io.flat import read_flat
+from rays_vfx.io.quality import occlusion_edge_mask, psnr_srgb, srgb_encode
 from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.frame import DepthOptions, PlaneOptions, deep_bank, frame_bank, frame_depth_m
-from rays_vfx.quality import occlusion_edge_mask, psnr_srgb, srgb_encode
 from rays_vfx.renderer.composite import RenderSettings, defocus
 from rays_vfx.renderer.deep import defocus_deep
 

@@ -18,9 +18,9 @@ from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.dpsf.ray import ray_kernels
 from rays_vfx.dpsf.wave import wave_kernels
 from rays_vfx.io.paths import atomic_output
+from rays_vfx.io.quality import srgb_encode
 from rays_vfx.optics.eye import Eye
 from rays_vfx.optics.wavefront import Wavefront
-from rays_vfx.quality import srgb_encode
 
 _ARCMIN_PER_RAD = 180 * 60 / math.pi
 

@@ -1,5 +1,5 @@
 """FFT sizes shared by the wave-optics PSFs and the renderer's convolutions, and the PSFs' FFT threads (the renderer's:
-rays_vfx.compiled.threads)."""
+rays_vfx.compute.threads.threads)."""
 
 from __future__ import annotations
 

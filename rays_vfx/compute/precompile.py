@@ -1,7 +1,7 @@
 """Compiling a frame's passes from a command's first moment, before numba and the renderer are imported.
 
 On a fresh cache a render's first frame waits for numba to compile the passes it calls, and a second process
-shares that work (:func:`rays_vfx.compiled.compiling_ahead`). Started as the command starts instead of at the
+shares that work (:func:`rays_vfx.compute.passes.compiling_ahead`). Started as the command starts instead of at the
 first frame, that process is about 0.9 s further on when the frame begins (960×540: the first frame waits
 3.04 s more than a warm one, 3.24 s when the process starts with the frame; medians of four interleaved
 pairs). Whether to start it is decided without importing numba: a marker in the cache folder, named for the
@@ -18,10 +18,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-_PACKAGE = Path(__file__).resolve().parent
+_PACKAGE = Path(__file__).resolve().parents[1]
 #: The sources whose compiled passes a frame calls (a change to any of them names a new marker).
-_SOURCES = ("compiled.py", "renderer")
-#: The process started by :func:`start_early` until :func:`rays_vfx.compiled.compiling_ahead` adopts it.
+_SOURCES = ("compute", "renderer")
+#: The process started by :func:`start_early` until :func:`rays_vfx.compute.passes.compiling_ahead` adopts it.
 _EARLY: list[subprocess.Popen] = []
 
 
@@ -57,7 +57,7 @@ def enabled() -> bool:
 def start_early() -> subprocess.Popen | None:
     """Start compiling the passes a frame calls in a second process, unless the marker says the cache holds
     them (or compiling ahead is off, or there is no cache folder to fill). The process is adopted by the
-    sequence's :func:`~rays_vfx.compiled.compiling_ahead`, or stopped by :func:`stop_early`."""
+    sequence's :func:`~rays_vfx.compute.passes.compiling_ahead`, or stopped by :func:`stop_early`."""
     if not enabled() or _EARLY:
         return None
     try:
@@ -66,8 +66,10 @@ def start_early() -> subprocess.Popen | None:
         cache_folder().mkdir(parents=True, exist_ok=True)
     except OSError:  # nowhere writable: numba then compiles in each process
         return None
-    command = ("from rays_vfx.renderer.composite import FRAME_CALL_ORDER; from rays_vfx.compiled import compile_cold; "
-               "compile_cold(FRAME_CALL_ORDER)")  # fmt: skip
+    command = (
+        "from rays_vfx.renderer.composite import FRAME_CALL_ORDER; from rays_vfx.compute.passes import compile_cold; "
+        "compile_cold(FRAME_CALL_ORDER)"
+    )
     _EARLY.append(spawn_compiler(command))
     return _EARLY[-1]
 

@@ -5,26 +5,24 @@ Each pass replaces a chain of whole-array numpy/OpenCV operations (one trip thro
 pass over the window. Arithmetic is float32 and in the same order as the array expressions documented with each
 function, so results agree with them to the last bit or to rounding.
 
-Passes are compiled serial, over a range of rows, and without the GIL; :func:`by_rows` shares a window's rows
-among the cores on threads, and :func:`side_by_side` shares whole pieces of work (a frame's depth intervals)
-among them where rows alone leave a core idle. Serial code compiles three to four times faster than numba's
-``parallel=True`` (whose parfor passes cost 0.3-1 s a kernel). Compiled code is cached in the user's cache
-folder (:func:`cache_folder`), so only the first run on a machine pays for compiling, and it pays about half:
-each pass declares the argument types it is compiled for, and :func:`compiling_ahead` has a second process
-compile them from a frame's last pass backwards while the render compiles from its first, so a frame waits for
-about half (docs/performance.md says how long). Importing this module starts no thread or process.
+Passes are compiled serial, over a range of rows, and without the GIL; :func:`~rays_vfx.compute.threads.by_rows`
+shares a window's rows among the cores on threads, and :func:`~rays_vfx.compute.threads.side_by_side` shares whole
+pieces of work (a frame's depth intervals) among them where rows alone leave a core idle. Serial code compiles three
+to four times faster than numba's ``parallel=True`` (whose parfor passes cost 0.3-1 s a kernel). Compiled code is
+cached in the user's cache folder (:func:`~rays_vfx.compute.precompile.cache_folder`), so only the first run on a
+machine pays for compiling, and it pays about half: each pass declares the argument types it is compiled for, and
+:func:`compiling_ahead` has a second process compile them from a frame's last pass backwards while the render
+compiles from its first, so a frame waits for about half (docs/performance.md says how long). Importing this module
+starts no thread or process.
 """
 
 from __future__ import annotations
 
 import importlib
-import os
 import subprocess
 import threading
 import time
-from collections import deque
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -34,7 +32,7 @@ from numba.core import caching, event, sigutils
 from numba.core.compiler_lock import global_compiler_lock
 from numba.core.registry import CPUDispatcher
 
-from rays_vfx.precompile import cache_folder, enabled, mark_warm, spawn_compiler, take_early
+from rays_vfx.compute.precompile import cache_folder, enabled, mark_warm, spawn_compiler, take_early
 
 #: Smallest coverage divided by (premultiplied colour over a vanishing alpha is left at zero weight).
 EPS = np.float32(1e-6)
@@ -197,7 +195,7 @@ def compile_passes(names: Sequence[str]) -> None:
 def compile_cold(call_order: Sequence[str]) -> None:
     """Compile into the cache those of the passes named in ``call_order`` that it lacks, last called first (the
     render compiles from its first), then leave the marker that the cache holds them all
-    (:func:`rays_vfx.precompile.mark_warm`)."""
+    (:func:`rays_vfx.compute.precompile.mark_warm`)."""
     by_name = _declared(call_order)
     compile_passes([name for name in reversed(call_order) if not by_name[name].is_cached()])
     mark_warm()
@@ -214,7 +212,7 @@ def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | No
     ``call_order`` ("module:function", the order a frame first calls them) that it lacks, last called first,
     while this one compiles them as a frame first calls them: on a fresh cache the two meet about half way,
     and the first frame waits for half the compilation. The process the command line started at its first
-    moment (:func:`rays_vfx.precompile.start_early`) is this one, where there is one. Passes only some inputs
+    moment (:func:`rays_vfx.compute.precompile.start_early`) is this one, where there is one. Passes only some inputs
     call (deep, holdouts) are compiled where they are first called. The process is stopped when the block ends
     (what it finished stays cached). Yields it, or None where the cache holds every such pass (or
     ``$RAYS_COMPILE_AHEAD`` is 0)."""
@@ -229,7 +227,7 @@ def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | No
         if not cold or not enabled() or not _AHEAD.acquire(blocking=False):
             yield None  # (another sequence of this process, a Dask worker's thread, has one running)
             return
-        command = "import sys; from rays_vfx.compiled import compile_passes; compile_passes(sys.argv[1:])"
+        command = "import sys; from rays_vfx.compute.passes import compile_passes; compile_passes(sys.argv[1:])"
         process = spawn_compiler(command, *cold)
     else:
         _AHEAD.acquire()
@@ -240,74 +238,3 @@ def compiling_ahead(call_order: Sequence[str]) -> Iterator[subprocess.Popen | No
             process.terminate()
         process.wait()
         _AHEAD.release()
-
-
-#: Row ranges of fewer pixels than this run on the calling thread: handing them to another costs more.
-PARALLEL_MIN_PIXELS = 1 << 16
-_POOLS: dict[str, ThreadPoolExecutor] = {}
-#: Set in threads whose passes run serially (:func:`side_by_side`'s): by_rows keeps them on the calling thread.
-_SERIAL = threading.local()
-
-
-def _cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
-def threads() -> int:
-    """Threads a pass called on this thread may use (scipy.fft's ``workers``, :func:`by_rows`' bands): one where
-    passes run serially (:func:`side_by_side`'s threads, whose cores are already shared out: FFTs there on every
-    core cost 5-15 % a frame in threads competing for two cores), else every core."""
-    return 1 if getattr(_SERIAL, "on", False) else _cores()
-
-
-def by_rows(kernel: Callable, rows: int, pixels: int, *args) -> list:
-    """Run a compiled row-range pass ``kernel(*args, first, stop)`` over rows [0, ``rows``): on the calling
-    thread for fewer than :data:`PARALLEL_MIN_PIXELS` ``pixels``, else one band of rows per core, the calling
-    thread taking the first. Returns each band's result (counts to be summed, say)."""
-    bands = min(threads(), rows) if pixels >= PARALLEL_MIN_PIXELS else 1
-    if bands <= 1:
-        return [kernel(*args, 0, rows)]
-    bounds = [rows * k // bands for k in range(bands + 1)]
-    others = [_pool("rays-rows", _cores() - 1).submit(kernel, *args, bounds[k], bounds[k + 1]) for k in range(1, bands)]
-    return [kernel(*args, bounds[0], bounds[1])] + [band.result() for band in others]
-
-
-def _serial_thread() -> None:
-    _SERIAL.on = True
-
-
-def _pool(name: str, threads: int, initializer: Callable[[], None] | None = None) -> ThreadPoolExecutor:
-    """The process's pool of threads called ``name``, made on first use (importing starts no thread)."""
-    if name not in _POOLS:
-        _POOLS[name] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix=name, initializer=initializer)
-    return _POOLS[name]
-
-
-def side_by_side(
-    items: Iterable[tuple[object, Callable[[], object], int]], ahead: int, most_weight: int
-) -> Iterator[tuple[object, object]]:
-    """(tag, work()) for each (tag, work, weight) of ``items``, in order, the works run one per core at a time
-    while the caller takes the next item (its preparation) and uses the results before: at most ``ahead`` works,
-    and while more than one, at most ``most_weight`` of their weights (the memory they hold, say), are pending.
-    Inside a work, and in the caller while it iterates, passes run serially (:func:`by_rows`), so the cores
-    share whole works instead of rows. A work's exception is raised when its result is due."""
-    pool = _pool("rays-side", _cores(), _serial_thread)
-    pending: deque[tuple[object, Future, int]] = deque()
-    held = 0
-    was_serial = getattr(_SERIAL, "on", False)
-    _SERIAL.on = True
-    try:
-        for tag, work, weight in items:
-            pending.append((tag, pool.submit(work), weight))
-            held += weight
-            while len(pending) > ahead or (len(pending) > 1 and held > most_weight):
-                tag_done, done, weight_done = pending.popleft()
-                held -= weight_done
-                yield tag_done, done.result()
-        while pending:
-            tag_done, done, _ = pending.popleft()
-            yield tag_done, done.result()
-    finally:
-        _SERIAL.on = was_serial
-        for _, future, _ in pending:
-            future.cancel()

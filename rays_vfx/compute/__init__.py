@@ -1,0 +1,3 @@
+"""How the work runs on this machine: compiled passes (:mod:`.passes`, started early by :mod:`.precompile`), the
+cores shared among them (:mod:`.threads`), the heap (:mod:`.memory`), caches bounded by bytes (:mod:`.cache`) and
+FFT sizes (:mod:`.fft`). Importing this package imports none of them."""
