@@ -12,7 +12,7 @@ Processing"):
    (see :mod:`rays_vfx.renderer.planes`).
 2. The part of each pixel claimed by *nearer* planes is unknown for plane i. Where a thin occluder (a fence
    bar, a wire) hides it, it is filled with the plane's own repeating texture, or interpolated across the
-   occluder where the plane's surface lies on both sides (:func:`~rays_vfx.renderer.fill.fill_thin_holes`); the
+   occluder where the plane's surface lies on both sides (:func:`~rays_vfx.renderer.holes.fill_thin_holes`); the
    rest is filled by a pull-push pyramid (normalised convolution at every scale) from the pixels where plane i
    is known to be present or absent, so the plane's colour *and coverage* continue under the occluder as far as
    its neighbourhood suggests.
@@ -51,32 +51,25 @@ from rays_vfx.renderer.convolve import (
     rgba_kernel,
 )
 from rays_vfx.renderer.edges import EdgeSplit, add_far_fragments, split_edges
-from rays_vfx.renderer.fill import (
-    BRIDGE_REACH_PX,
-    TextureBudget,
-    TextureFill,
-    enlarge,
-    fill_thin_holes,
-    plan_texture,
-    pull_push_fill,
-    reduce_area,
-)
+from rays_vfx.renderer.fill import pull_push_fill
 from rays_vfx.renderer.highlights import (
+    HighlightRays,
     Highlights,
+    Occluders,
     add_highlights,
     highlight_share,
     restore_highlights,
     take_highlights,
 )
 from rays_vfx.renderer.holdout import Holdout, interval_depth_m, normalise_held, over_held, transmittance
+from rays_vfx.renderer.holes import BRIDGE_REACH_PX, TextureBudget, TextureFill, fill_thin_holes, plan_texture
 from rays_vfx.renderer.layers import extract_interval, interval_boxes, normalise_coverage, over_in_place, split_layer
 from rays_vfx.renderer.planes import assign_intervals, interval_count, inverse_depth
+from rays_vfx.renderer.resample import enlarge, reduce_area
 from rays_vfx.renderer.visibility import (
     MOMENT_GRID_PX,
     MOMENT_MIN_RADIUS_PX,
-    HighlightRays,
     Moments,
-    Occluders,
     attenuate_moments,
     frame_moments,
     layer_moments,
@@ -108,7 +101,7 @@ class RenderSettings:
     max_reduction: int = 8
     #: Composite to first order in the aperture (:mod:`rays_vfx.renderer.visibility`).
     aperture_moments: bool = True
-    #: Trace HDR highlights' rays through the nearer layers (:class:`~rays_vfx.renderer.visibility.HighlightRays`;
+    #: Trace HDR highlights' rays through the nearer layers (:class:`~rays_vfx.renderer.highlights.HighlightRays`;
     #: not with a holdout, whose highlights blur with their layers).
     highlight_rays: bool = True
     #: Visibility through the aperture for deep input: per-interval blur ("fast") or each pixel's rays traced
@@ -153,8 +146,8 @@ def window(box: tuple[slice, slice], margin: int, height: int, width: int) -> tu
 FRAME_CALL_ORDER = tuple(f"rays_vfx.renderer.{name}" for name in (
     "highlights:_share", "planes:_assign", "layers:_row_extents", "layers:_extract", "edges:_add", "highlights:_count",
     "highlights:_take", "fill:_pull_known_rows", "fill:_pull_values_rows", "fill:_push_rows", "layers:_split",
-    "convolve:_pad_planar", "convolve:_multiply_add", "highlights:_scatter", "visibility:_over", "fill:_bridge_rows",
-    "fill:_surround_rows", "layers:_over", "visibility:_trace", "visibility:_scatter_passed", "layers:_normalise",
+    "convolve:_pad_planar", "convolve:_multiply_add", "highlights:_scatter", "visibility:_over", "holes:_bridge_rows",
+    "holes:_surround_rows", "layers:_over", "highlights:_trace", "highlights:_scatter_passed", "layers:_normalise",
 ))  # fmt: skip
 #: A blurred interval: the layer and its aperture moments (None: a layer the same for every ray).
 Blurred = tuple[np.ndarray, Moments | None]

@@ -38,13 +38,13 @@ from rays_vfx.renderer.composite import (
     window,
 )
 from rays_vfx.renderer.convolve import SpectrumCache
-from rays_vfx.renderer.fill import TextureBudget
-from rays_vfx.renderer.highlights import highlight_share
+from rays_vfx.renderer.highlights import HighlightRays, Occluders, highlight_share
 from rays_vfx.renderer.holdout import Holdout, interval_depth_m, normalise_held, transmittance
+from rays_vfx.renderer.holes import TextureBudget
 from rays_vfx.renderer.layers import normalise_coverage
 from rays_vfx.renderer.planes import assign_intervals, interval_count
 from rays_vfx.renderer.traced import Surfaces, colourless_groups, trace, traced_region
-from rays_vfx.renderer.visibility import HighlightRays, Occluders, attenuate_moments, frame_moments, under_moments
+from rays_vfx.renderer.visibility import attenuate_moments, frame_moments, under_moments
 
 #: A pixel's samples right behind a surface at most this many intervals nearer are taken as hidden by it (that
 #: surface goes on into their interval beside the pixel); 0: every recorded sample is shown as it is. One interval

@@ -17,7 +17,7 @@ differ. Pixel x then sees, through ray j, the surface at x − o_j(D) that lies 
 nearest interval of the bank to the farthest, reading at each the samples of the pixel it crosses there, front to
 back, their alpha honoured (a volumetric sample is already cut into slices no thicker than an interval).
 
-Highlights whose light is traced apart (:class:`~rays_vfx.renderer.visibility.HighlightRays`, which trace the
+Highlights whose light is traced apart (:class:`~rays_vfx.renderer.highlights.HighlightRays`, which trace the
 same rays from the light's side) give the rays their coverage only, so a point light is neither sampled by a
 few rays (noise) nor counted twice. A ray that meets nothing where the fast path filled an unrecorded surface
 (a deep image that holds only front surfaces) takes the fast path's colour for that missing coverage.

@@ -21,15 +21,12 @@ Means stay per pixel; moments live on a grid of :data:`MOMENT_GRID_PX` (they var
 makes them, which is at least :data:`MOMENT_MIN_RADIUS_PX`), each pixel reading its cell's.
 
 HDR highlights, where first order is least enough (a thin bar across a light's bokeh blocks the middle of the
-lens, not one side), are traced ray by ray instead (:class:`HighlightRays`).
+lens, not one side), are traced ray by ray instead (:class:`rays_vfx.renderer.highlights.HighlightRays`).
 """
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable, Hashable
-from dataclasses import dataclass, field
-from typing import NamedTuple
+from collections.abc import Hashable
 
 import numpy as np
 
@@ -44,8 +41,8 @@ from rays_vfx.renderer.convolve import (
     reduced_kernel,
     rgba_kernel,
 )
-from rays_vfx.renderer.fill import enlarge, reduce_area
-from rays_vfx.renderer.highlights import Highlights, add_highlights, scatter_weighted
+from rays_vfx.renderer.highlights import Highlights, add_highlights
+from rays_vfx.renderer.resample import enlarge, reduce_area
 
 #: Layers blurred by kernels up to this radius get no moments (the direct filters' kernels): on the moment grid
 #: they are too coarse to help (down to 2 px they cost up to 1.3 dB on the truth suite).
@@ -308,136 +305,3 @@ def attenuate_moments(moments: Moments, alpha: np.ndarray, region: tuple[slice, 
 
 
 _NONE_2D = np.zeros((0, 0), np.float32)
-
-
-#: Most ray steps (highlight pixels × kernel taps × nearer intervals) a frame spends tracing its highlights (at
-#: about 1.5 ns a step here); the rest are blurred with their layers.
-HIGHLIGHT_RAY_STEPS = 80_000_000
-
-
-class Occluders(NamedTuple):
-    """What a traced ray can meet: for each pixel p of an (H, W) frame (row-major), its surfaces' intervals
-    ``interval[starts[p]:starts[p + 1]]`` with their coverage ``alpha`` (one per pixel for a flat frame), and each
-    interval's bounding box ``boxes[i]`` = (top, bottom, left, right), bottom exclusive (empty: top = bottom)."""
-
-    shape: tuple[int, int]
-    starts: np.ndarray
-    interval: np.ndarray
-    alpha: np.ndarray
-    boxes: np.ndarray
-
-    @classmethod
-    def flat(cls, index: np.ndarray, alpha: np.ndarray, boxes: list[tuple[slice, slice] | None]) -> Occluders:
-        """A flat frame's: each pixel's own interval and coverage, and the intervals' ``boxes`` (None: empty)."""
-        table = np.zeros((len(boxes), 4), np.int64)
-        for k, box in enumerate(boxes):
-            if box is not None:
-                table[k] = box[0].start, box[0].stop, box[1].start, box[1].stop
-        starts = np.arange(index.size + 1, dtype=np.int64)
-        flat_alpha = np.ascontiguousarray(alpha.ravel(), dtype=np.float32)
-        return cls(index.shape, starts, np.ascontiguousarray(index.ravel(), dtype=np.int32), flat_alpha, table)
-
-    def nonempty(self, first: int) -> np.ndarray:
-        """The intervals from ``first`` on (nearer) that hold any surface."""
-        candidates = np.arange(first, len(self.boxes))
-        return candidates[self.boxes[first:, 1] > self.boxes[first:, 0]]
-
-
-#: Traced highlight pixels are handled in chunks of at most this many kernel taps (their transmittances held).
-_TRACE_CHUNK_TAPS = 1 << 22
-
-
-@dataclass
-class HighlightRays:
-    """HDR highlights traced exactly through the nearer layers: each of a highlight's kernel taps is the ray
-    from the light through one point of the aperture, and it reaches its pixel through whatever nearer surfaces
-    (``occluders``) that ray meets, unblurred, so an occluder cuts a crisp shadow into the bokeh (a fence bar's
-    across a string light's) where blurring and compositing would dim the whole bokeh a little. A thin-lens ray
-    from a light at pixel q and inverse depth D_h reaching pixel q + o meets inverse depth D at
-    q + o·(1 − (D − D_f)/(D_h − D_f)); the surface there blocks it if it lies at that depth (in that interval).
-    ``steps`` is what is left of :data:`HIGHLIGHT_RAY_STEPS`; ``find_occluders`` is called once, when the first
-    highlight is deferred (a frame without highlights never builds them)."""
-
-    find_occluders: Callable[[], Occluders]
-    steps: int = HIGHLIGHT_RAY_STEPS
-    items: list = field(default_factory=list)
-    #: The intervals whose highlights were taken.
-    lit: set[int] = field(default_factory=set)
-
-    @functools.cached_property
-    def occluders(self) -> Occluders:
-        return self.find_occluders()
-
-    def defer(self, highlights: Highlights, top: int, left: int, interval: int, planes: tuple[int, int],
-              bank: DpsfBank) -> bool:  # fmt: skip
-        """Take an interval's ``highlights`` (window at (top, left)) to trace, if the budget allows."""
-        taps = sum(bank.kernels[p].shape[-1] ** 2 for p in planes)
-        nearer = self.occluders.nonempty(interval + 1)
-        work = highlights.pixels.size * taps * max(nearer.size, 1)
-        if work > self.steps:
-            return False
-        self.steps -= work
-        self.items.append((highlights, top, left, nearer, planes))
-        self.lit.add(interval)
-        return True
-
-    def scatter(self, out: np.ndarray, bank: DpsfBank) -> None:
-        """Add the deferred highlights into ``out`` (H, W, 4), each tap times the transmittance of the nearer
-        surfaces its ray meets."""
-        count = len(self.occluders.boxes)
-        lo_planes, hi_planes = np.arange(count), np.minimum(np.arange(count) + 1, len(bank.diopters) - 1)
-        middles = 0.5 * (bank.diopters[lo_planes] + bank.diopters[hi_planes])
-        for highlights, top, left, nearer, planes in self.items:
-            width = highlights.shape[1]
-            rows = (highlights.pixels // width + top).astype(np.int64)
-            cols = (highlights.pixels % width + left).astype(np.int64)
-            for plane, values in zip(planes, (highlights.far, highlights.near), strict=True):
-                defocus = float(bank.diopters[plane] - bank.focus_diopters)
-                taps = rgba_kernel(bank.kernels[plane])
-                kernel = np.ascontiguousarray(np.broadcast_to(taps, (4, *taps.shape[-2:])), np.float32)
-                ahead = middles[nearer] - bank.focus_diopters
-                ratios = (ahead / defocus if defocus else np.zeros_like(ahead)).astype(np.float32)
-                chunk = max(_TRACE_CHUNK_TAPS // kernel[0].size, 1)
-                for start in range(0, rows.size, chunk):
-                    part = slice(start, start + chunk)
-                    passed = np.empty((rows[part].size, *kernel.shape[-2:]), np.float32)
-                    by_rows(_trace, passed.shape[0], passed.size, rows[part], cols[part], kernel, ratios,
-                            nearer.astype(np.int32), *self.occluders, passed)  # fmt: skip
-                    _scatter_passed(out, rows[part], cols[part], np.ascontiguousarray(values[part]), kernel, passed)
-
-
-@_jit_serial(
-    "(i8[::1], i8[::1], f4[:, :, ::1], f4[::1], i4[::1], UniTuple(i8, 2), i8[::1], i4[::1], f4[::1], "
-    "i8[:, ::1], f4[:, :, ::1], i8, i8)",
-)
-def _trace(rows, cols, kernel, ratios, nearer, shape, starts, interval, alpha, boxes, passed, row0, row1):  # noqa: E501  # pragma: no cover - compiled
-    height, width = shape
-    size = kernel.shape[-1]
-    half = size // 2
-    for n in range(row0, row1):
-        for ky in range(size):
-            for kx in range(size):
-                passed[n, ky, kx] = _ZERO
-                if kernel[3, ky, kx] <= _ZERO:
-                    continue
-                oy, ox = np.float32(ky - half), np.float32(kx - half)
-                through = _ONE
-                for j in range(ratios.size):
-                    f = _ONE - ratios[j]
-                    y = int(np.floor(np.float32(rows[n]) + oy * f + np.float32(0.5)))
-                    x = int(np.floor(np.float32(cols[n]) + ox * f + np.float32(0.5)))
-                    k = nearer[j]
-                    if boxes[k, 0] <= y < boxes[k, 1] and boxes[k, 2] <= x < boxes[k, 3]:
-                        p = y * width + x
-                        for g in range(starts[p], starts[p + 1]):
-                            if interval[g] == k:
-                                through *= _ONE - alpha[g]
-                        if through < np.float32(1e-4):
-                            break
-                passed[n, ky, kx] = through if through >= np.float32(1e-4) else _ZERO
-
-
-@_jit_serial("(f4[:, :, ::1], i8[::1], i8[::1], f4[:, ::1], f4[:, :, ::1], f4[:, :, ::1])")
-def _scatter_passed(out, rows, cols, values, kernel, passed):  # pragma: no cover - compiled
-    for n in range(rows.size):
-        scatter_weighted(out, rows[n], cols[n], values[n], kernel, passed[n])

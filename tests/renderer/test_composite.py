@@ -224,13 +224,13 @@ def test_intervals_blurred_side_by_side_give_the_frame_one_after_another_gives(m
     import threading
 
     from rays_vfx.io.synthetic import card_scene
-    from rays_vfx.renderer import composite, fill, visibility
+    from rays_vfx.renderer import composite, highlights, holes
 
     rgba, depth = card_scene(320, 180, highlights=40)
     rgba[..., :3] *= 6.0  # HDR lights: traced at large blur, while the frame's ray steps last
     bank = bank_for(depth, ThinLens(85.0, 1.4, 2.0, 36.0, 6, 0.0), step_px=1.5, width=320)
     spent = []  # (budget, granted, on the calling thread)
-    take, defer = fill.TextureBudget.take, visibility.HighlightRays.defer
+    take, defer = holes.TextureBudget.take, highlights.HighlightRays.defer
 
     def spending(name, spend):
         def spend_and_note(*args, **kwargs):
@@ -240,12 +240,12 @@ def test_intervals_blurred_side_by_side_give_the_frame_one_after_another_gives(m
 
         return spend_and_note
 
-    monkeypatch.setattr(fill.TextureBudget, "take", spending("texture", take))
-    monkeypatch.setattr(visibility.HighlightRays, "defer", spending("rays", defer))
+    monkeypatch.setattr(holes.TextureBudget, "take", spending("texture", take))
+    monkeypatch.setattr(highlights.HighlightRays, "defer", spending("rays", defer))
     # budgets that run out part way through the frame: which interval spends them first decides the frame
-    monkeypatch.setattr(fill.TextureBudget.__init__, "__defaults__", (50_000,))
-    rays_defaults = visibility.HighlightRays.__init__.__defaults__
-    monkeypatch.setattr(visibility.HighlightRays.__init__, "__defaults__", (4_000_000, *rays_defaults[1:]))
+    monkeypatch.setattr(holes.TextureBudget.__init__, "__defaults__", (50_000,))
+    rays_defaults = highlights.HighlightRays.__init__.__defaults__
+    monkeypatch.setattr(highlights.HighlightRays.__init__, "__defaults__", (4_000_000, *rays_defaults[1:]))
     frames = []
     for ahead in (1, 12, 12):
         monkeypatch.setattr(composite, "INTERVALS_AHEAD", ahead)

@@ -3,7 +3,9 @@ pull-push pyramid."""
 
 import numpy as np
 
-from rays_vfx.renderer.fill import TextureBudget, fill_thin_holes, plan_texture, pull_push_fill, self_difference
+from rays_vfx.renderer.fill import pull_push_fill
+from rays_vfx.renderer.holes import TextureBudget, fill_thin_holes, plan_texture
+from rays_vfx.renderer.texture import self_difference
 
 
 def fill_with_budget(layer, near_share, known, budget: TextureBudget | None):

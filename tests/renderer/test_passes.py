@@ -12,7 +12,7 @@ from scipy import ndimage
 
 from rays_vfx.compute import passes as compiled
 from rays_vfx.compute import threads
-from rays_vfx.renderer import convolve, fill, layers
+from rays_vfx.renderer import convolve, fill, layers, resample
 from rays_vfx.renderer import planes as plane_passes
 
 RNG = np.random.default_rng(7)
@@ -130,7 +130,7 @@ def test_push_level_blends_the_enlarged_coarser_level_by_the_unknown_share(shape
     known = RNG.random(shape, dtype=np.float32)
     known[::2, ::3] = 1  # known pixels (whole rows of them too) are left as they are
     known[-1] = 1
-    expected = fill.enlarge(coarse, 2, (*shape, 4)) * (1 - known[..., None]) + values  # OpenCV's bilinear warp
+    expected = resample.enlarge(coarse, 2, (*shape, 4)) * (1 - known[..., None]) + values  # OpenCV's bilinear warp
     given = values.copy()
     (out,) = fill.push_level([coarse], [values], known)
     assert out is values  # in place

@@ -88,18 +88,18 @@ def test_a_light_behind_an_opaque_card_does_not_show_through_it():
     card = _card(slice(8, 56), slice(20, 76), [0.3, 0.2, 0.1, 1.0])
     layers = [(card, 1.8), (light, 8.0), (wall, 30.0)]
     inside = ndimage.binary_erosion(card[..., 3] > 0, iterations=10)
-    import rays_vfx.renderer.visibility as visibility
+    import rays_vfx.renderer.highlights as highlights
 
-    for budget in (visibility.HIGHLIGHT_RAY_STEPS, 0):
-        for visibility_mode in ("fast", "traced"):
-            settings = RenderSettings(visibility=visibility_mode)
-            original = visibility.HighlightRays.steps
-            visibility.HighlightRays.steps = budget
+    for budget in (highlights.HIGHLIGHT_RAY_STEPS, 0):
+        for mode in ("fast", "traced"):
+            settings = RenderSettings(visibility=mode)
+            original = highlights.HighlightRays.steps
+            highlights.HighlightRays.steps = budget
             try:
                 out = _render(layers, settings)
             finally:
-                visibility.HighlightRays.steps = original
-            assert np.abs(out[inside][:, :3] - [0.3, 0.2, 0.1]).max() < 1e-3, (budget, visibility_mode)
+                highlights.HighlightRays.steps = original
+            assert np.abs(out[inside][:, :3] - [0.3, 0.2, 0.1]).max() < 1e-3, (budget, mode)
     assert _render(layers, TRACED)[31, 87, 0] > 1  # the light in the open shows
 
 
