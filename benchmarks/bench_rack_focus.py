@@ -28,7 +28,7 @@ import numpy as np
 from pxr import Usd, UsdGeom
 
 from rays_vfx.io.exr import read_parts, write_rgba_z
-from rays_vfx.io.usd import author_camera
+from rays_vfx.io.usd.author import author_camera
 
 HERE = Path(__file__).resolve().parent
 

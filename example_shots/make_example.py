@@ -32,7 +32,7 @@ from pxr import Sdf, Usd, UsdGeom
 
 from rays_vfx.io.exr import write_parts
 from rays_vfx.io.synthetic import Card, card_scene
-from rays_vfx.io.usd import author_camera
+from rays_vfx.io.usd.author import author_camera
 
 HERE = Path(__file__).resolve().parent
 RENDERS = HERE.parent / "renders"

@@ -120,7 +120,7 @@ def test_a_deep_frame_and_a_holdout_are_the_command_line_to_the_bit(tmp_path):
 def test_a_usd_shot_renders_and_reports(tmp_path):
     from pxr import Usd
 
-    from rays_vfx.io.usd import author_camera
+    from rays_vfx.io.usd.author import author_camera
 
     rgba, depth = _frame()
     source = _write(tmp_path / "plate.exr", rgba[..., :4], depth, ("R", "G", "B", "A", "Z"))

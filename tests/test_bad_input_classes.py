@@ -23,7 +23,7 @@ from rays_vfx.io.exr import read_parts
 from rays_vfx.io.paths import temporary_path
 from rays_vfx.io.sequence import frames_on_disk
 from rays_vfx.io.synthetic import card_scene
-from rays_vfx.io.usd import author_camera
+from rays_vfx.io.usd.author import author_camera
 from tests.conftest import rgbaz
 from tests.test_red_team import LENS, TIME_LIMIT_S, lens_stage, refused, snapshot
 

@@ -10,7 +10,7 @@ from pxr import Usd
 
 from rays_vfx.cli import main
 from rays_vfx.io.synthetic import card_scene
-from rays_vfx.io.usd import author_camera
+from rays_vfx.io.usd.author import author_camera
 from tests.conftest import rgbaz
 
 LENS = ["--focal-length-mm", "50", "--fstop", "2", "--focus-distance-m", "3"]

@@ -5,7 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from rays_vfx.io.usd import camera_sample, eye_at, find_camera, find_shot, open_stage, shot_settings
+from rays_vfx.io.usd.folders import open_stage
+from rays_vfx.io.usd.read import camera_sample, eye_at, find_camera, find_shot, shot_settings
 
 GENERATOR = Path(__file__).parents[1] / "example_shots" / "make_example.py"
 

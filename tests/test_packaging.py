@@ -20,7 +20,7 @@ camera.SetMetadata("apiSchemas", __import__("pxr").Sdf.TokenListOp.Create(prepen
 camera.CreateAttribute("rays:lens:apertureBlades", __import__("pxr").Sdf.ValueTypeNames.Int).Set(6)
 import rays_vfx, rays_vfx.cli, rays_vfx.commands, rays_vfx.pipeline.executors, rays_vfx.renderer.composite
 import rays_vfx.dpsf.pictures
-import rays_vfx.io.usd as usd
+import rays_vfx.io.usd.read as usd
 from rays_vfx.pipeline.node import discover_nodes
 after = ({k: oiio.get_int_attribute(k) for k in ("try_all_readers", "limits:imagesize_MB", "limits:channels")},
          dict(os.environ))

@@ -56,7 +56,7 @@ def test_what_is_used_is_loaded(plate):
     """The check above can fail: a USD camera loads pxr."""
     from pxr import Usd
 
-    from rays_vfx.io.usd import author_camera
+    from rays_vfx.io.usd.author import author_camera
 
     stage = Usd.Stage.CreateNew(str(plate / "cam.usda"))
     author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=24, f_number=2,

@@ -42,7 +42,7 @@ def stage_at(path: Path | str, allowed_roots: str | None = None):
 
 @functools.lru_cache(maxsize=8)
 def _open(path: str, allowed_roots: str, _stamp):
-    from rays_vfx.io.usd import open_stage  # pxr: imported by USD shots only
+    from rays_vfx.io.usd.folders import open_stage  # pxr: imported by USD shots only
 
     return open_stage(path, allowed_roots or None)
 
@@ -73,7 +73,8 @@ def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str |
                   allowed_roots: str | None = None) -> ShotDefaults:  # fmt: skip
     """The shot's settings (``camera`` and ``eye`` override the shot prim's), with the camera and eye prims
     resolved and checked."""
-    from rays_vfx.io.usd import find_camera, find_shot, has_api, shot_settings, view_of_eye
+    from rays_vfx.io.usd.read import find_camera, find_shot, shot_settings, view_of_eye
+    from rays_vfx.io.usd.schemas import has_api
 
     stage = stage_at(usd_path, allowed_roots)
     shot = find_shot(stage)
@@ -120,7 +121,7 @@ def usd_optics(
 ) -> FrameOptics:
     """The optics at ``time_code``: the camera's lens (None for fStop = 0), or the eye prim's eye seeing through
     the camera's field of view; the caller's ``overrides`` applied; the header says where they came from."""
-    from rays_vfx.io.usd import camera_sample, eye_at, find_camera, prescription_at
+    from rays_vfx.io.usd.read import camera_sample, eye_at, find_camera, prescription_at
 
     stage = stage_at(usd_path, allowed_roots)
     sample = camera_sample(find_camera(stage, camera), time_code)

@@ -163,7 +163,7 @@ def test_cat_eye_through_the_command_line(write_exr, tmp_path):
 def test_a_usd_lens_carries_cat_eye_aperture_image_and_wavefront(tmp_path, write_exr):
     from pxr import Sdf, Usd
 
-    from rays_vfx.io.usd import author_camera
+    from rays_vfx.io.usd.author import author_camera
 
     sa = tmp_path / "sa.json"
     sa.write_text(json.dumps({"ordering": "OSA/ANSI", "pupil_diameter_mm": 30, "coefficients": {"4,0": 2.0}}))

@@ -377,7 +377,7 @@ def test_a_usd_shot_says_how_its_input_depth_is_written_and_a_flag_still_wins(tm
     from pxr import Sdf, Usd
 
     from rays_vfx.io.synthetic import card_scene
-    from rays_vfx.io.usd import author_camera
+    from rays_vfx.io.usd.author import author_camera
     from tests.conftest import rgbaz
 
     rgba, depth = card_scene(160, 90)

@@ -6,7 +6,9 @@ import pytest
 from pxr import Sdf, Usd, UsdGeom
 
 from rays_vfx.errors import InputError, MissingFileError
-from rays_vfx.io.usd import author_camera, camera_sample, eye_at, find_camera, find_shot, open_stage, shot_settings
+from rays_vfx.io.usd.author import author_camera
+from rays_vfx.io.usd.folders import open_stage
+from rays_vfx.io.usd.read import camera_sample, eye_at, find_camera, find_shot, shot_settings
 from rays_vfx.usd_schemas import PLUGIN_DIR
 
 

@@ -22,7 +22,7 @@ def rack_focus_stage(folder) -> str:
     """A metre stage whose 50 mm f/1.4 camera pulls focus 1.5 → 3.7 m over the frames."""
     from pxr import Usd
 
-    from rays_vfx.io.usd import author_camera
+    from rays_vfx.io.usd.author import author_camera
 
     stage = Usd.Stage.CreateNew(str(folder / "rack.usda"))
     author_camera(stage, "/World/Cam", focal_length_mm=50.0, horizontal_aperture_mm=36.0, vertical_aperture_mm=20.25,

@@ -16,7 +16,7 @@ from rays_vfx import params
 from rays_vfx.cli import main
 from rays_vfx.io.exr import read_parts
 from rays_vfx.io.synthetic import card_scene
-from rays_vfx.io.usd import author_camera
+from rays_vfx.io.usd.author import author_camera
 from tests.conftest import rgbaz
 
 LENS = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3"]
@@ -219,7 +219,7 @@ def test_importing_rays_vfx_io_usd_after_a_stage_is_open_still_reads_the_schemas
     stage = Usd.Stage.CreateInMemory()
     prim = stage.DefinePrim("/Cam", "Camera")
     prim.SetMetadata("apiSchemas", Sdf.TokenListOp.Create(prependedItems=["RaysLensAPI"]))
-    from rays_vfx.io.usd import _schema_defaults, has_api
+    from rays_vfx.io.usd.schemas import _schema_defaults, has_api
 
     assert has_api(prim, "RaysLensAPI") and _schema_defaults()["rays:lens:anamorphicSqueeze"] == 1
 
@@ -244,7 +244,7 @@ def test_no_declared_default_is_restated_in_code():
     import ast
     from pathlib import Path
 
-    from rays_vfx.io.usd import _schema_defaults
+    from rays_vfx.io.usd.schemas import _schema_defaults
 
     package = Path(params.__file__).parent
     restated = []

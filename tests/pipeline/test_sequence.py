@@ -7,7 +7,7 @@ from rays_vfx.errors import InputError
 from rays_vfx.io.exr import read_parts
 from rays_vfx.io.sequence import frame_path, is_sequence, parse_frames
 from rays_vfx.io.synthetic import Card, card_scene
-from rays_vfx.io.usd import author_camera
+from rays_vfx.io.usd.author import author_camera
 from rays_vfx.pipeline.executors import run_frames
 from rays_vfx.pipeline.frame import shared_banks
 from tests.conftest import lens_graph, rgbaz

@@ -64,7 +64,7 @@ def test_a_saved_graph_and_the_python_api_give_the_same_frame(traced_frame, tmp_
 def test_a_usd_shot_asks_for_traced_visibility_and_a_flag_still_wins(tmp_path):
     from pxr import Sdf, Usd
 
-    from rays_vfx.io.usd import author_camera
+    from rays_vfx.io.usd.author import author_camera
 
     stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
     author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20.25,

@@ -108,7 +108,7 @@ def test_a_usd_shot_naming_two_eyes_gives_each_view_the_eye_of_its_side(tmp_path
 def test_a_stereo_rig_of_two_cameras_each_carrying_its_eye_and_prescription(tmp_path):
     from pxr import Sdf, Usd
 
-    from rays_vfx.io.usd import author_camera
+    from rays_vfx.io.usd.author import author_camera
 
     stage = Usd.Stage.CreateNew(str(tmp_path / "rig.usda"))
     for name, side, rx in (("Left", "OS", "+1.50 DS"), ("Right", "OD", "-0.50 -0.75 x 90")):
