@@ -62,8 +62,10 @@ def main() -> None:
         flat_times.append(time.perf_counter() - start)
     with tempfile.TemporaryDirectory() as tmp:
         order = np.argsort(deep.pixel, kind="stable")
-        per_pixel = np.split(np.column_stack([deep.rgba, deep.z, deep.zback])[order],
-                             np.cumsum(np.bincount(deep.pixel, minlength=deep.height * deep.width))[:-1])  # fmt: skip
+        per_pixel = np.split(
+            np.column_stack([deep.rgba, deep.z, deep.zback])[order],
+            np.cumsum(np.bincount(deep.pixel, minlength=deep.height * deep.width))[:-1],
+        )
         path = Path(tmp) / "deep.exr"
         start = time.perf_counter()
         write_deep(path, deep.height, deep.width, [p.tolist() for p in per_pixel])
@@ -71,8 +73,10 @@ def main() -> None:
         start = time.perf_counter()
         read_deep(path)
         read_s = time.perf_counter() - start
-    print(f"deep 1920x1080, {deep.samples_per_pixel:.2f} samples/pixel ({len(deep.z)} samples), "
-          f"{len(bank.diopters)} planes")  # fmt: skip
+    print(
+        f"deep 1920x1080, {deep.samples_per_pixel:.2f} samples/pixel ({len(deep.z)} samples), "
+        f"{len(bank.diopters)} planes"
+    )
     flat_s = sorted(flat_times)[1]
     print(f"defocus: {sorted(times)[1]:.2f} s/frame (flat renderer on the visible surface: {flat_s:.2f} s)")
     print(f"read {read_s:.2f} s, write {write_s:.2f} s (test writer), build {build:.2f} s")

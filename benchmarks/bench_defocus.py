@@ -90,8 +90,10 @@ def main() -> None:
     plane_caps = [16] if args.quick else [8, 16, 32]
     blurs = [("large", 1.4)] if args.quick else [("small", 8.0), ("large", 1.4)]
     context = multiprocessing.get_context("spawn")
-    print("frame  planes blur(px)   fast s/frame (min)  naive s/frame (min)  ratio  fast peak MiB  naive peak MiB"
-          "  rel RMS")  # fmt: skip
+    print(
+        "frame  planes blur(px)   fast s/frame (min)  naive s/frame (min)  ratio  fast peak MiB  naive peak MiB"
+        "  rel RMS"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         for label, width, height in frames:
             for caps in plane_caps:
@@ -100,8 +102,9 @@ def main() -> None:
                     memory = {}
                     for name, path in files.items():
                         with context.Pool(1, maxtasksperchild=1) as pool:
-                            memory[name] = run(pool, measure_memory, width, height, f_number, caps, name == "naive",
-                                               path)  # fmt: skip
+                            memory[name] = run(
+                                pool, measure_memory, width, height, f_number, caps, name == "naive", path
+                            )
                     rounds = args.repeats if width < 2000 else max(1, args.repeats - 1)
                     with context.Pool(1, maxtasksperchild=1) as pool:
                         times = run(pool, measure_times, width, height, f_number, caps, rounds)

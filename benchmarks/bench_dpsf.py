@@ -57,10 +57,14 @@ def main() -> None:
     ray_naive_s, _ = timed(lambda: naive_ray_histograms(eye, pitch, 1_000_000))
     wave_s, kernels = timed(lambda: wave_kernels(eye, PLANES, pitch, [450.0, 550.0, 610.0]))
     wave_naive_s, _ = timed(lambda: naive_wave(eye))
-    print(f"ray:  11 planes x 1M rays: {ray_s:.2f} s (np.histogram2d baseline {ray_naive_s:.2f} s, "
-          f"{ray_naive_s / ray_s:.1f}x)")  # fmt: skip
-    print(f"wave: 3 wavelengths x 11 planes: {wave_s:.2f} s, kernels up to {max(k.shape[-1] for k in kernels)} px "
-          f"(numpy complex128 1024² baseline {wave_naive_s:.2f} s, {wave_naive_s / wave_s:.1f}x)")  # fmt: skip
+    print(
+        f"ray:  11 planes x 1M rays: {ray_s:.2f} s (np.histogram2d baseline {ray_naive_s:.2f} s, "
+        f"{ray_naive_s / ray_s:.1f}x)"
+    )
+    print(
+        f"wave: 3 wavelengths x 11 planes: {wave_s:.2f} s, kernels up to {max(k.shape[-1] for k in kernels)} px "
+        f"(numpy complex128 1024² baseline {wave_naive_s:.2f} s, {wave_naive_s / wave_s:.1f}x)"
+    )
     print(f"pixel pitch {pitch * 180 * 60 / math.pi:.2f} arcmin")
 
 

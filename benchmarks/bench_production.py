@@ -141,17 +141,21 @@ def main() -> None:
             deep_times, deep_peak = _marginal(deep, usd, work, args.frames, "exr", args.repeats)
             rows.append(("deep EXR", deep_times, deep_peak))
     theirs = statistics.median(meta["blender_seconds"])
-    print(f"{meta['scene']} {args.width}x{args.height}, {meta['focal_length_mm']:g} mm f/{meta['f_number']:g}, "
-          f"focus {args.near_m:g} -> {args.far_m:g} m over {args.frames} frames")  # fmt: skip
+    print(
+        f"{meta['scene']} {args.width}x{args.height}, {meta['focal_length_mm']:g} mm f/{meta['f_number']:g}, "
+        f"focus {args.near_m:g} -> {args.far_m:g} m over {args.frames} frames"
+    )
     print(f"I/O floor (OpenImageIO read + write): {floor:.3f} s/frame")
     print(f"Blender 5.0.1 Defocus node: {theirs:.3f} s/frame (median of {len(meta['blender_seconds'])})")
     flat_median = statistics.median(exr)
     for name, times, memory in rows:
         median = statistics.median(times)
         extra = f", peak {memory:.2f} GiB" if memory else ""
-        print(f"rays_vfx {name}: {median:.3f} s/frame (range {min(times):.3f}-{max(times):.3f}{extra}): "
-              f"{median / floor:.2f}x the I/O floor, {theirs / median:.1f}x faster than Blender, "
-              f"{median / flat_median:.2f}x the flat EXR")  # fmt: skip
+        print(
+            f"rays_vfx {name}: {median:.3f} s/frame (range {min(times):.3f}-{max(times):.3f}{extra}): "
+            f"{median / floor:.2f}x the I/O floor, {theirs / median:.1f}x faster than Blender, "
+            f"{median / flat_median:.2f}x the flat EXR"
+        )
 
 
 if __name__ == "__main__":

@@ -51,10 +51,27 @@ def main() -> None:
     near_m, far_m = 1.6, 3.0
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        subprocess.run([args.bpy_python, str(HERE / "blender_rack_defocus.py"), str(work), "--width",
-                        str(args.width), "--height", str(args.height), "--frames", str(args.frames), "--near-m",
-                        str(near_m), "--far-m", str(far_m), "--focal-length-mm", str(args.focal_length_mm)], check=True,
-                       capture_output=True)  # fmt: skip
+        subprocess.run(
+            [
+                args.bpy_python,
+                str(HERE / "blender_rack_defocus.py"),
+                str(work),
+                "--width",
+                str(args.width),
+                "--height",
+                str(args.height),
+                "--frames",
+                str(args.frames),
+                "--near-m",
+                str(near_m),
+                "--far-m",
+                str(far_m),
+                "--focal-length-mm",
+                str(args.focal_length_mm),
+            ],
+            check=True,
+            capture_output=True,
+        )
         blender = json.loads((work / "blender_timing.json").read_text())["seconds"]
         rgba = read_parts(work / "pinhole.exr")[0].pixels[..., :4]
         depth = read_parts(work / "depth.exr")[0].pixels[..., 0]
@@ -62,9 +79,15 @@ def main() -> None:
         stage = Usd.Stage.CreateNew(str(work / "rack.usda"))
         UsdGeom.SetStageMetersPerUnit(stage, 1.0)
         focus = {k + 1: near_m + (far_m - near_m) * k / max(args.frames - 1, 1) for k in range(args.frames)}
-        author_camera(stage, "/World/Cam", focal_length_mm=args.focal_length_mm, horizontal_aperture_mm=36.0,
-                      vertical_aperture_mm=36.0 * args.height / args.width, f_number=1.4,
-                      focus_distance_m=focus)  # fmt: skip
+        author_camera(
+            stage,
+            "/World/Cam",
+            focal_length_mm=args.focal_length_mm,
+            horizontal_aperture_mm=36.0,
+            vertical_aperture_mm=36.0 * args.height / args.width,
+            f_number=1.4,
+            focus_distance_m=focus,
+        )
         stage.GetRootLayer().Save()
         common = ["render", str(work / "still.exr"), "--usd", str(work / "rack.usda"), "--overwrite"]
         marginals = []
@@ -77,11 +100,15 @@ def main() -> None:
     print(
         f"{args.width}x{args.height}, {args.frames} frames, focus {near_m}-{far_m} m, {args.focal_length_mm:g} mm f/1.4"
     )
-    print(f"Blender 5.0.1 Defocus node: {theirs:.3f} s/frame (median of frames 2-{args.frames}; "
-          f"range {min(blender):.2f}-{max(blender):.2f})")  # fmt: skip
-    print(f"rays_vfx render --usd:      {ours:.3f} s/frame marginal (median of {args.repeats} runs, range "
-          f"{min(marginals):.3f}-{max(marginals):.3f}; last run {one:.2f} s for 1 frame, {many:.2f} s for "
-          f"{args.frames})")  # fmt: skip
+    print(
+        f"Blender 5.0.1 Defocus node: {theirs:.3f} s/frame (median of frames 2-{args.frames}; "
+        f"range {min(blender):.2f}-{max(blender):.2f})"
+    )
+    print(
+        f"rays_vfx render --usd:      {ours:.3f} s/frame marginal (median of {args.repeats} runs, range "
+        f"{min(marginals):.3f}-{max(marginals):.3f}; last run {one:.2f} s for 1 frame, {many:.2f} s for "
+        f"{args.frames})"
+    )
     print(f"ratio: {theirs / ours:.1f}x")
 
 

@@ -58,8 +58,10 @@ def _case(folder: Path, width: int, height: int, env: dict[str, str], repeats: i
     first = _seconds([*plate, "-o", str(folder / "seq1.####.exr"), "--frames", "1"], env, repeats)
     seven = _seconds([*plate, "-o", str(folder / "seq7.####.exr"), "--frames", "1-7"], env, repeats)
     marginal = (seven - first) / 6
-    print(f"{width}x{height}: one-frame task {one:.2f} s; marginal frame {marginal:.2f} s; task − marginal "
-          f"{one - marginal:.2f} s; task / marginal {one / marginal:.2f}×")  # fmt: skip
+    print(
+        f"{width}x{height}: one-frame task {one:.2f} s; marginal frame {marginal:.2f} s; task − marginal "
+        f"{one - marginal:.2f} s; task / marginal {one / marginal:.2f}×"
+    )
     if width == 960:
         info = _seconds([*RAYS, "info", str(still)], env, repeats)
         oiio = _seconds([str(OIIOTOOL), "--info", "-v", str(still)], env, repeats)

@@ -34,8 +34,9 @@ def _io_floor(source: Path, target: Path) -> float:
 
 
 def _render(source: Path, target: Path) -> float:
-    graph = render_graph(input=str(source), output=str(target), optics_node="Camera", optics=LENS,
-                         read={"depth_unit_m": 0.1})  # fmt: skip
+    graph = render_graph(
+        input=str(source), output=str(target), optics_node="Camera", optics=LENS, read={"depth_unit_m": 0.1}
+    )
     start = time.perf_counter()
     list(run_frames(graph, [1], overwrite=True))
     return time.perf_counter() - start

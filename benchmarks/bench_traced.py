@@ -60,8 +60,10 @@ def _row(name: str, deep, bank, flat, rays: int, breakdown: _Breakdown) -> None:
     fast_s = _median(lambda: defocus_deep(deep, bank))
     traced_s = _median(lambda: defocus_deep(deep, bank, RenderSettings(visibility="traced", trace_rays=rays)))
     flat_s = _median(flat)
-    print(f"{name}: flat {flat_s:.2f} s, deep fast {fast_s:.2f} s, deep traced {traced_s:.2f} s "
-          f"({traced_s / fast_s:.1f}x fast, {traced_s / flat_s:.1f}x flat); {breakdown.line}")  # fmt: skip
+    print(
+        f"{name}: flat {flat_s:.2f} s, deep fast {fast_s:.2f} s, deep traced {traced_s:.2f} s "
+        f"({traced_s / fast_s:.1f}x fast, {traced_s / flat_s:.1f}x flat); {breakdown.line}"
+    )
 
 
 def main() -> None:
@@ -80,20 +82,38 @@ def main() -> None:
         rgba, depth = card_scene(width, height)
         deep = deep_samples(rgba, depth)
         bank = frame_bank(lens, depth, rgba[..., 3], PlaneOptions())
-        _row(f"cards {width}x{height} ({deep.samples_per_pixel:.1f} samples/px, {len(bank.diopters)} planes)", deep,
-             bank, functools.partial(defocus, rgba, depth, bank), args.rays, breakdown)  # fmt: skip
+        _row(
+            f"cards {width}x{height} ({deep.samples_per_pixel:.1f} samples/px, {len(bank.diopters)} planes)",
+            deep,
+            bank,
+            functools.partial(defocus, rgba, depth, bank),
+            args.rays,
+            breakdown,
+        )
     scenes = json.loads((TRUTH / "scenes.json").read_text())
     for scene in ("fence", "silhouette"):
         meta = scenes[scene]
-        lens = ThinLens(meta["focal_length_mm"], meta["f_number"], meta["focus_distance_m"], meta["sensor_width_mm"],
-                        meta.get("blades", 0), meta.get("blade_rotation_deg", 0.0))  # fmt: skip
+        lens = ThinLens(
+            meta["focal_length_mm"],
+            meta["f_number"],
+            meta["focus_distance_m"],
+            meta["sensor_width_mm"],
+            meta.get("blades", 0),
+            meta.get("blade_rotation_deg", 0.0),
+        )
         deep = read_deep(TRUTH / f"{scene}.deep.exr")
         bank = deep_bank(lens, deep, PlaneOptions())
         frame = read_flat(TRUTH / f"{scene}.input.exr")
         depth = frame_depth_m(frame, lens, DepthOptions())
         flat_bank = frame_bank(lens, depth, frame.rgba[..., 3], PlaneOptions())
-        _row(f"Cycles {scene} {deep.width}x{deep.height} ({len(bank.diopters)} planes)", deep, bank,
-             functools.partial(defocus, frame.rgba, depth, flat_bank), args.rays, breakdown)  # fmt: skip
+        _row(
+            f"Cycles {scene} {deep.width}x{deep.height} ({len(bank.diopters)} planes)",
+            deep,
+            bank,
+            functools.partial(defocus, frame.rgba, depth, flat_bank),
+            args.rays,
+            breakdown,
+        )
 
 
 if __name__ == "__main__":

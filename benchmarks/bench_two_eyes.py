@@ -56,8 +56,10 @@ def main() -> None:
         source = folder / "monovision" / "pair.exr"
         one = _seconds(source, folder / "one.exr", ONE, repeats)
         two = _seconds(source, folder / "two.exr", TWO, repeats)
-    print(f"stereo 1920x1080: one eye {one:.2f} s, two eyes {two:.2f} s; ratio {two / one:.2f}×; the second "
-          f"eye's extra {two - one:.2f} s")  # fmt: skip
+    print(
+        f"stereo 1920x1080: one eye {one:.2f} s, two eyes {two:.2f} s; ratio {two / one:.2f}×; the second "
+        f"eye's extra {two - one:.2f} s"
+    )
 
 
 if __name__ == "__main__":

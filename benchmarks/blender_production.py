@@ -54,9 +54,12 @@ def main() -> None:
     scene.frame_start, scene.frame_end = 1, args.frames
     bpy = bs.bpy
     bpy.ops.wm.usd_export(
-        filepath=str(args.outdir / "rack.usda"), export_animation=True, export_meshes=False, export_materials=False,
+        filepath=str(args.outdir / "rack.usda"),
+        export_animation=True,
+        export_meshes=False,
+        export_materials=False,
         export_lights=False,
-    )  # fmt: skip
+    )
     scene.frame_set(1)
     bs.render(scene, args.outdir / "pinhole.exr", samples=args.samples, dof=False)
     bs.render_depth(scene, args.outdir / "depth.exr", samples=4)
@@ -72,14 +75,26 @@ def main() -> None:
         focus = scene.camera.data.dof.focus_distance
         blur_max = 1.25 * bs.max_blur_radius_px({**spec, "focus_distance_m": focus}, args.width) + 2
         start = time.perf_counter()
-        bs.blender_defocus(scene, args.outdir / "pinhole.exr", args.outdir / "depth.exr",
-                           args.outdir / f"blender.{frame:04d}.exr", blur_max_px=blur_max)  # fmt: skip
+        bs.blender_defocus(
+            scene,
+            args.outdir / "pinhole.exr",
+            args.outdir / "depth.exr",
+            args.outdir / f"blender.{frame:04d}.exr",
+            blur_max_px=blur_max,
+        )
         seconds.append(time.perf_counter() - start)
     meta = {key: spec[key] for key in ("focal_length_mm", "f_number")}
     meta |= {key: spec[key] for key in ("blades", "blade_rotation_deg") if key in spec}
-    meta |= {"scene": args.scene, "width": args.width, "height": args.height, "frames": args.frames,
-             "near_m": args.near_m, "far_m": args.far_m, "objects": [obj.name for obj in objects],
-             "blender_seconds": seconds[1:]}  # fmt: skip
+    meta |= {
+        "scene": args.scene,
+        "width": args.width,
+        "height": args.height,
+        "frames": args.frames,
+        "near_m": args.near_m,
+        "far_m": args.far_m,
+        "objects": [obj.name for obj in objects],
+        "blender_seconds": seconds[1:],
+    }
     (args.outdir / "production.json").write_text(json.dumps(meta, indent=2))
 
 

@@ -46,8 +46,13 @@ def main() -> None:
         focus = args.near_m + (args.far_m - args.near_m) * k / max(args.frames - 1, 1)
         scene.camera.data.dof.focus_distance = focus
         start = time.perf_counter()
-        bs.blender_defocus(scene, args.outdir / "pinhole.exr", args.outdir / "depth.exr",
-                           args.outdir / f"blender.{k:04d}.exr", blur_max_px=blur_max)  # fmt: skip
+        bs.blender_defocus(
+            scene,
+            args.outdir / "pinhole.exr",
+            args.outdir / "depth.exr",
+            args.outdir / f"blender.{k:04d}.exr",
+            blur_max_px=blur_max,
+        )
         seconds.append(time.perf_counter() - start)
     (args.outdir / "blender_timing.json").write_text(json.dumps({"seconds": seconds, "blur_max_px": blur_max}))
 

@@ -42,8 +42,13 @@ def main() -> None:
     for ax, (name, focus_m) in zip(axes.ravel(), PATIENTS, strict=True):
         wavefront, _ = load_wavefront(name)
         eye = Eye(wavefront, 5.0, focus_m, wavefront.wavelength_nm or 555.0)
-        planes = uniform_planes(float(diopters.min()), float(diopters.max()), 0.25,
-                                anchor_diopters=eye.accommodation_diopters, max_planes=64)  # fmt: skip
+        planes = uniform_planes(
+            float(diopters.min()),
+            float(diopters.max()),
+            0.25,
+            anchor_diopters=eye.accommodation_diopters,
+            max_planes=64,
+        )
         bank = eye_bank(eye, planes, pitch, [450.0, 550.0, 610.0], method="ray")
         seen = defocus(rgba, depth, bank)
         ax.imshow(srgb_encode(seen[..., :3]))
@@ -55,12 +60,17 @@ def main() -> None:
     fig.tight_layout()
     fig.savefig(HERE / "patients.png", dpi=80)
     normal, _ = load_wavefront("normal_mean")
-    ray_versus_wave(Eye(normal, 6.0, math.inf, chromatic_aberration=False), HERE / "ray_vs_wave.png",
-                    pupils_mm=(2.0, 3.0, 4.5, 6.0), defocus_diopters=(0, 0.25, 0.5, 1, 1.5, 2, 3),
-                    pixel_pitch_rad=pixel_pitch_rad(46.0, 1280))  # fmt: skip
+    ray_versus_wave(
+        Eye(normal, 6.0, math.inf, chromatic_aberration=False),
+        HERE / "ray_vs_wave.png",
+        pupils_mm=(2.0, 3.0, 4.5, 6.0),
+        defocus_diopters=(0, 0.25, 0.5, 1, 1.5, 2, 3),
+        pixel_pitch_rad=pixel_pitch_rad(46.0, 1280),
+    )
     monovision_figure()
-    print("wrote", *(HERE / n for n in ("patients.png", "keratoconus_contact.png", "ray_vs_wave.png",
-                                        "monovision.png")))  # fmt: skip
+    print(
+        "wrote", *(HERE / n for n in ("patients.png", "keratoconus_contact.png", "ray_vs_wave.png", "monovision.png"))
+    )
 
 
 def monovision_figure() -> None:
@@ -78,14 +88,18 @@ def monovision_figure() -> None:
         rays_vfx.render(stage, Path(folder) / "seen.exr")
         views = read_views(Path(folder) / "seen.exr")
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
-    titles = {"left": "left eye (OS): near prescription, plano add +1.50: the book at 0.67 m sharp",
-              "right": "right eye (OD): distance prescription, plano: the room sharp"}  # fmt: skip
+    titles = {
+        "left": "left eye (OS): near prescription, plano add +1.50: the book at 0.67 m sharp",
+        "right": "right eye (OD): distance prescription, plano: the room sharp",
+    }
     for ax, view in zip(axes, ("left", "right"), strict=True):  # the book and the person, pixel for pixel
         ax.imshow(srgb_encode(views[view].rgba[150:510, 60:600, :3]))
         ax.set_title(titles[view], fontsize=9)
         ax.axis("off")
-    fig.suptitle("Monovision: a presbyope (no accommodation, 3.5 mm pupils) with one eye for distance and one for "
-                 "near", fontsize=10)  # fmt: skip
+    fig.suptitle(
+        "Monovision: a presbyope (no accommodation, 3.5 mm pupils) with one eye for distance and one for near",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(HERE / "monovision.png", dpi=80)
 

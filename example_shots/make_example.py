@@ -105,8 +105,17 @@ def shot_prim(stage: Usd.Stage, *, input: str, output: Path, frames: str, camera
 
 def tin_toy(outdir: Path, width: int = 640, height: int = 360) -> Path:
     film_mm = 200.0 * math.tan(math.radians(21 + 1 / 3) / 2)  # 37.7 mm: 21⅓° with a 100 mm lens
-    rgba, depth = card_scene(width, height, cards=TIN_TOY_CARDS, focal_length_mm=100.0, sensor_width_mm=film_mm,
-                             wall_depth_m=15.0, camera_height_m=0.35, highlights=30, seed=11)  # fmt: skip
+    rgba, depth = card_scene(
+        width,
+        height,
+        cards=TIN_TOY_CARDS,
+        focal_length_mm=100.0,
+        sensor_width_mm=film_mm,
+        wall_depth_m=15.0,
+        camera_height_m=0.35,
+        highlights=30,
+        seed=11,
+    )
     write_frame(outdir / "tin_toy" / "scene.exr", rgba, depth)
     stage = new_stage(outdir / "tin_toy" / "shot.usda", meters_per_unit=0.01)
     stage.SetStartTimeCode(1001)
@@ -117,10 +126,22 @@ def tin_toy(outdir: Path, width: int = 640, height: int = 360) -> Path:
         s = (frame - 1001) / 47
         eased = s * s * (3 - 2 * s)  # smoothstep: the puller eases in and out
         keys[frame] = 1 / (near_d + (far_d - near_d) * eased)
-    author_camera(stage, "/World/Cam", focal_length_mm=100.0, horizontal_aperture_mm=film_mm,
-                  vertical_aperture_mm=film_mm * height / width, f_number=2.8, focus_distance_m=keys)  # fmt: skip
-    shot_prim(stage, input="scene.exr", output=RENDERS / "tin_toy" / "tin_toy.####.exr", frames="1001-1048",
-              camera="/World/Cam")  # fmt: skip
+    author_camera(
+        stage,
+        "/World/Cam",
+        focal_length_mm=100.0,
+        horizontal_aperture_mm=film_mm,
+        vertical_aperture_mm=film_mm * height / width,
+        f_number=2.8,
+        focus_distance_m=keys,
+    )
+    shot_prim(
+        stage,
+        input="scene.exr",
+        output=RENDERS / "tin_toy" / "tin_toy.####.exr",
+        frames="1001-1048",
+        camera="/World/Cam",
+    )
     stage.GetRootLayer().Save()
     return outdir / "tin_toy" / "shot.usda"
 
@@ -142,15 +163,37 @@ def author_patients(stage: Usd.Stage, accommodation_d: float) -> None:
 
 def room(outdir: Path, width: int = 640, height: int = 360) -> Path:
     focal_mm = 18.0 / math.tan(math.radians(23))  # 46° on a 36 mm back
-    rgba, depth = card_scene(width, height, cards=ROOM_CARDS, focal_length_mm=focal_mm, sensor_width_mm=36.0,
-                             wall_depth_m=5.0, camera_height_m=1.2, highlights=20, seed=5)  # fmt: skip
+    rgba, depth = card_scene(
+        width,
+        height,
+        cards=ROOM_CARDS,
+        focal_length_mm=focal_mm,
+        sensor_width_mm=36.0,
+        wall_depth_m=5.0,
+        camera_height_m=1.2,
+        highlights=20,
+        seed=5,
+    )
     write_frame(outdir / "room" / "room.exr", rgba, depth)
     stage = new_stage(outdir / "room" / "room.usda", meters_per_unit=1.0)
-    author_camera(stage, "/World/Cam", focal_length_mm=focal_mm, horizontal_aperture_mm=36.0,
-                  vertical_aperture_mm=36.0 * height / width, f_number=0.0, focus_distance_m=2.0)  # fmt: skip
+    author_camera(
+        stage,
+        "/World/Cam",
+        focal_length_mm=focal_mm,
+        horizontal_aperture_mm=36.0,
+        vertical_aperture_mm=36.0 * height / width,
+        f_number=0.0,
+        focus_distance_m=2.0,
+    )
     author_patients(stage, accommodation_d=0.5)
-    shot_prim(stage, input="room.exr", output=RENDERS / "room" / "room.exr", frames="1", camera="/World/Cam",
-              eye="/Patients/AberrationFree")  # fmt: skip
+    shot_prim(
+        stage,
+        input="room.exr",
+        output=RENDERS / "room" / "room.exr",
+        frames="1",
+        camera="/World/Cam",
+        eye="/Patients/AberrationFree",
+    )
     stage.GetRootLayer().Save()
     return outdir / "room" / "room.usda"
 
@@ -191,11 +234,24 @@ def snellen(outdir: Path, width: int = 960, height: int = 540) -> Path:
     write_frame(outdir / "snellen" / "chart.exr", rgba, np.full((height, width), 6.0, np.float32))
     stage = new_stage(outdir / "snellen" / "snellen.usda", meters_per_unit=1.0)
     focal_mm = 18.0 / math.tan(math.radians(fov_deg / 2))
-    author_camera(stage, "/World/Cam", focal_length_mm=focal_mm, horizontal_aperture_mm=36.0,
-                  vertical_aperture_mm=36.0 * height / width, f_number=0.0, focus_distance_m=6.0)  # fmt: skip
+    author_camera(
+        stage,
+        "/World/Cam",
+        focal_length_mm=focal_mm,
+        horizontal_aperture_mm=36.0,
+        vertical_aperture_mm=36.0 * height / width,
+        f_number=0.0,
+        focus_distance_m=6.0,
+    )
     author_patients(stage, accommodation_d=1 / 6)
-    shot_prim(stage, input="chart.exr", output=RENDERS / "snellen" / "chart.exr", frames="1",
-              camera="/World/Cam", eye="/Patients/AberrationFree")  # fmt: skip
+    shot_prim(
+        stage,
+        input="chart.exr",
+        output=RENDERS / "snellen" / "chart.exr",
+        frames="1",
+        camera="/World/Cam",
+        eye="/Patients/AberrationFree",
+    )
     stage.GetRootLayer().Save()
     return outdir / "snellen" / "snellen.usda"
 
@@ -239,14 +295,28 @@ def _printed(rgba: np.ndarray, depth: np.ndarray, offset_m: float, focal_px: flo
 def monovision(outdir: Path, width: int = 960, height: int = 540) -> Path:
     views = {}
     for view, offset in (("right", HALF_IPD_M), ("left", -HALF_IPD_M)):
-        rgba, depth = card_scene(width, height, cards=MONOVISION_CARDS, focal_length_mm=50.0, sensor_width_mm=36.0,
-                                 eye_offset_m=offset, seed=3)  # fmt: skip
+        rgba, depth = card_scene(
+            width,
+            height,
+            cards=MONOVISION_CARDS,
+            focal_length_mm=50.0,
+            sensor_width_mm=36.0,
+            eye_offset_m=offset,
+            seed=3,
+        )
         _printed(rgba, depth, offset, 50.0 * width / 36.0)
         views[view] = (rgba, depth)
     write_stereo(outdir / "monovision" / "pair.exr", views)
     stage = new_stage(outdir / "monovision" / "monovision.usda", meters_per_unit=1.0)
-    author_camera(stage, "/World/Cam", focal_length_mm=50.0, horizontal_aperture_mm=36.0,
-                  vertical_aperture_mm=36.0 * height / width, f_number=0.0, focus_distance_m=3.0)  # fmt: skip
+    author_camera(
+        stage,
+        "/World/Cam",
+        focal_length_mm=50.0,
+        horizontal_aperture_mm=36.0,
+        vertical_aperture_mm=36.0 * height / width,
+        f_number=0.0,
+        focus_distance_m=3.0,
+    )
     stage.DefinePrim("/Eyes", "Scope")
     for name, side, rx in (("Right", "OD", "plano"), ("Left", "OS", "plano add +1.50")):
         eye = stage.DefinePrim(f"/Eyes/{name}", "Scope")
@@ -256,10 +326,17 @@ def monovision(outdir: Path, width: int = 960, height: int = 540) -> Path:
         eye.GetAttribute("rays:eye:accommodationDiopters").Set(0.0)  # a presbyope: no accommodation left
         eye.GetAttribute("rays:eye:side").Set(side)
         eye.GetAttribute("rays:eye:rx").Set(rx)
-    shot_prim(stage, input="pair.exr", output=RENDERS / "monovision" / "monovision.exr", frames="1",
-              camera="/World/Cam", eye="/Eyes/Right")  # fmt: skip
-    stage.GetPrimAtPath("/Shot").GetRelationship("rays:shot:eye").SetTargets([Sdf.Path("/Eyes/Right"),
-                                                                              Sdf.Path("/Eyes/Left")])  # fmt: skip
+    shot_prim(
+        stage,
+        input="pair.exr",
+        output=RENDERS / "monovision" / "monovision.exr",
+        frames="1",
+        camera="/World/Cam",
+        eye="/Eyes/Right",
+    )
+    stage.GetPrimAtPath("/Shot").GetRelationship("rays:shot:eye").SetTargets(
+        [Sdf.Path("/Eyes/Right"), Sdf.Path("/Eyes/Left")]
+    )
     stage.GetRootLayer().Save()
     return outdir / "monovision" / "monovision.usda"
 

@@ -40,9 +40,14 @@ class _Optics(Node):
     def _from_usd(self, frame: int, eye: str = "") -> FrameOptics:
         p = self.params
         where = f"{type(self).__name__}.overrides"
-        return usd_optics(p["usd"], camera=p["camera"], eye=eye, time_code=frame + p["time_code_offset"],
-                          overrides=parse_overrides(p["overrides"], where),
-                          allowed_roots=p["usd_allowed_roots"] or None)  # fmt: skip
+        return usd_optics(
+            p["usd"],
+            camera=p["camera"],
+            eye=eye,
+            time_code=frame + p["time_code_offset"],
+            overrides=parse_overrides(p["overrides"], where),
+            allowed_roots=p["usd_allowed_roots"] or None,
+        )
 
     def reads(self, frame: int) -> list[Path]:
         return [Path(self.params["usd"])] if self.params["usd"] else []
@@ -75,7 +80,7 @@ class Eye(_Optics):
             str,
             "aberration_free",
             "preset name or wavefront file (empty: none, for a chain whose views each have their own)",
-        ),  # fmt: skip
+        ),
         "pupil_mm": Plug.declared("pupil_mm"),
         "focus_distance_m": Plug.declared("focus_distance_m"),
         "fov_deg": Plug.declared("fov_deg"),
@@ -91,7 +96,7 @@ class Eye(_Optics):
             "",
             "the view of a stereo frame this eye sees (empty: every view not given an eye of its "
             "own); chain one Eye node per view through 'also'",
-        ),  # fmt: skip
+        ),
     }
     #: Another Eye node's optics: the eyes of the other views (a pair's two eyes are two nodes, one per view).
     optional_inputs = ("also",)

@@ -29,7 +29,7 @@ class Read(Node):
         "depth_part": Plug(str, None, "part holding the depth (multi-part EXR); None auto-detects"),
         "views": Plug(
             str, "", "views of a multi-view EXR to render, comma-separated (empty: every view); the others pass through"
-        ),  # fmt: skip
+        ),
         "depth_kind": Plug.declared("depth_kind"),
         "depth_unit_m": Plug.declared("depth_unit_m"),
     }

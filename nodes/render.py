@@ -56,7 +56,7 @@ COLOR_PLUGS = {
         "",
         "colourspace of the input (empty: the file's tag, its chromaticities, else "
         "linear Rec.709, the OpenEXR default)",
-    ),  # fmt: skip
+    ),
 }
 
 
@@ -85,10 +85,14 @@ class ColorTransform(Node):
                 views.append(dataclasses.replace(view, deep=deep, linear_space=color.linear_space, other_views=()))
             return dataclasses.replace(views[0], other_views=tuple(views[1:]))
         views = [
-            dataclasses.replace(view, frame=dataclasses.replace(view.frame, rgba=color.linearise(view.frame.rgba)),
-                                linear_space=color.linear_space, other_views=())
+            dataclasses.replace(
+                view,
+                frame=dataclasses.replace(view.frame, rgba=color.linearise(view.frame.rgba)),
+                linear_space=color.linear_space,
+                other_views=(),
+            )
             for view in plate.views
-        ]  # fmt: skip
+        ]
         return dataclasses.replace(views[0], other_views=tuple(views[1:]))
 
 
@@ -112,13 +116,23 @@ class DPSFBank(Node):
             where = f"{view.path} (view {view.view})" if view.view else str(view.path)
             own = optics.for_view(view.view)
             if own is None:
-                raise InputError(f"{where}: no eye for this view (give --eye {view.view}=EYE, or --eye EYE for "
-                                 "every view)")  # fmt: skip
+                raise InputError(
+                    f"{where}: no eye for this view (give --eye {view.view}=EYE, or --eye EYE for every view)"
+                )
             if view.deep is not None:  # (a FieldBank is refused by Defocus)
                 banks.append(deep_bank(own, view.deep, planes, shared_banks()))
                 continue
-            banks.append(frame_bank(own, view.depth_m(own), view.frame.rgba[..., 3], planes, shared_banks(),
-                                    width=view.frame.film.width_px, where=where))  # fmt: skip
+            banks.append(
+                frame_bank(
+                    own,
+                    view.depth_m(own),
+                    view.frame.rgba[..., 3],
+                    planes,
+                    shared_banks(),
+                    width=view.frame.film.width_px,
+                    where=where,
+                )
+            )
         return banks[0] if len(banks) == 1 else ViewBanks(tuple(banks))
 
 
@@ -155,8 +169,11 @@ class Defocus(Node):
         plate: Plate = inputs["plate"]
         bank: DpsfBank | None = inputs["bank"]
         optics: FrameOptics = inputs["optics"]
-        settings = RenderSettings(fill_occluded=self.params["fill_occluded"], visibility=self.params["visibility"],
-                                  trace_rays=self.params["trace_rays"])  # fmt: skip
+        settings = RenderSettings(
+            fill_occluded=self.params["fill_occluded"],
+            visibility=self.params["visibility"],
+            trace_rays=self.params["trace_rays"],
+        )
         traced = settings.visibility == "traced" and bank is not None
         start = time.perf_counter()
         held_by: Plate | None = inputs.get("holdout")
@@ -167,12 +184,15 @@ class Defocus(Node):
             what = "a flat plate (it records no hidden surface)" if plate.deep is None else "a holdout (--holdout)"
             raise InputError(f"{plate.path}: --visibility traced traces deep samples; it cannot take {what}")
         if holdout is not None and isinstance(bank, FieldBank):
-            raise InputError(f"{held_by.path}: a holdout (--holdout) needs kernels that do not vary across the "
-                             "frame (no --cat-eye or traced lens field)")  # fmt: skip
+            raise InputError(
+                f"{held_by.path}: a holdout (--holdout) needs kernels that do not vary across the "
+                "frame (no --cat-eye or traced lens field)"
+            )
         if plate.deep is not None:
             if bank is None:
-                raise InputError(f"{plate.path}: a deep plate needs optics to be flattened, not a pinhole "
-                                 f"({params.PINHOLE_NOTE})")  # fmt: skip
+                raise InputError(
+                    f"{plate.path}: a deep plate needs optics to be flattened, not a pinhole ({params.PINHOLE_NOTE})"
+                )
             if isinstance(bank, FieldBank):
                 raise InputError(f"{plate.path}: kernels that vary across the frame (cat-eye) need flat input")
             rays = optics_rays(optics.optics, bank, settings.trace_rays, grid.film_window.width_px) if traced else None
@@ -191,8 +211,9 @@ class Defocus(Node):
             how = dataclasses.replace(settings, highlights=share is not None, split_edges=split is not None)
 
             def constant(pixels: np.ndarray, depth_m: np.ndarray, kernels: DpsfBank, part: np.ndarray | None):
-                return defocus(pixels, depth_m, kernels, how, shared_spectra(), share=part, holdout=holdout,
-                               split=split)  # fmt: skip
+                return defocus(
+                    pixels, depth_m, kernels, how, shared_spectra(), share=part, holdout=holdout, split=split
+                )
 
             def blur(image: np.ndarray) -> np.ndarray:
                 if isinstance(bank, FieldBank):
@@ -210,8 +231,9 @@ class Defocus(Node):
             key = params.param("holdout").header
             result.header = result.header | {key: str(held_by.path), f"{key}Hash": held_by.input_hash}
         largest = float(max(k.shape[-1] for k in bank.kernels))  # (a FieldBank's are its centre's)
-        result.report = FrameReport(len(bank.diopters), bank.step_diopters, largest,
-                                    {"defocus": time.perf_counter() - start})  # fmt: skip
+        result.report = FrameReport(
+            len(bank.diopters), bank.step_diopters, largest, {"defocus": time.perf_counter() - start}
+        )
         return result
 
 
@@ -255,7 +277,7 @@ class Write(Node):
             "",
             "with %V (the view's name) or %v (its first letter) in the path: the views, "
             "comma-separated, each written to a file of its own",
-        ),  # fmt: skip
+        ),
     }
 
     def writes(self, frame: int) -> list[Path]:
@@ -279,8 +301,9 @@ class Write(Node):
         image: Rendered = inputs["image"]
         plate: Plate = inputs["plate"]
         optics: FrameOptics = inputs["optics"]
-        color = pipeline_for(_color_options(self.params, self.params["display"], self.params["view"]),
-                             plate.header, target)  # fmt: skip
+        color = pipeline_for(
+            _color_options(self.params, self.params["display"], self.params["view"]), plate.header, target
+        )
         for view in image.views:
             refuse_non_finite(target, {"colour": view.rgba} | {ref.name: values for ref, values in view.aovs.items()})
         first_bank = view_banks(inputs["bank"], 1)[0]  # a multi-view plate's first view stands for all
@@ -288,8 +311,9 @@ class Write(Node):
         header = optics_header(seen, first_bank) | optics.header | image.header
         for view, own in optics.views.items():  # each view's own eye
             said = optics_header(own, first_bank).items()
-            header[f"rays:view:{view}"] = "; ".join(f"{k.removeprefix('rays:')} {v}" for k, v in said
-                                                    if k != "rays:software")  # fmt: skip
+            header[f"rays:view:{view}"] = "; ".join(
+                f"{k.removeprefix('rays:')} {v}" for k, v in said if k != "rays:software"
+            )
         header |= {"rays:color": color.describe(), "rays:inputHash": plate.input_hash}
         lens = seen.lens if isinstance(seen, RealLens) else seen if isinstance(seen, ThinLens) else None
         if lens is not None and plate.frame is not None:  # the lens it was rendered with, as OpenEXR says it

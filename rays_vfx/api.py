@@ -40,8 +40,24 @@ from rays_vfx.pipeline.node import Node
 from rays_vfx.renderer.field import FieldBank
 
 #: Keywords of files and jobs, which an in-memory frame does not have.
-_FILE_ONLY = frozenset({"output", "frames", "overwrite", "save_graph", "scheduler", "workers", "views", "rgba_layer",
-                        "depth_channel", "rgba_part", "depth_part", "display", "view", "holdout"})  # fmt: skip
+_FILE_ONLY = frozenset(
+    {
+        "output",
+        "frames",
+        "overwrite",
+        "save_graph",
+        "scheduler",
+        "workers",
+        "views",
+        "rgba_layer",
+        "depth_channel",
+        "rgba_part",
+        "depth_part",
+        "display",
+        "view",
+        "holdout",
+    }
+)
 #: Where an in-memory frame's errors say it is.
 _ARRAY = "<array>"
 
@@ -132,8 +148,9 @@ def build_bank(
     """The DPSF bank a render of a frame with planar depth ``depth_m`` (H, W; metres, inf: far; where ``alpha``
     > 0) would use: planes uniform in diopters over its depths, for a film ``width_px`` wide (default: W).
     Kernels that vary across the frame (cat-eye, a traced lens) give a field of banks."""
-    planes = PlaneOptions(params.check("coc_step_px", coc_step_px, "coc_step_px"),
-                          params.check("max_planes", max_planes, "max_planes"))  # fmt: skip
+    planes = PlaneOptions(
+        params.check("coc_step_px", coc_step_px, "coc_step_px"), params.check("max_planes", max_planes, "max_planes")
+    )
     depth_m = np.asarray(depth_m, np.float32)
     alpha = np.ones_like(depth_m) if alpha is None else np.asarray(alpha, np.float32)
     return frame_bank(optics, depth_m, alpha, planes, shared_banks(), width=width_px)
@@ -167,8 +184,9 @@ def _plate(image: Any, depth: Any, aov_names: Sequence[str], args: argparse.Name
     if isinstance(image, DeepFrame):
         if depth is not None:
             raise InputError("depth: a deep frame carries its own depth; give depth=None")
-        return Plate(image.path, DepthOptions(), _digest(image.pixel, image.rgba, image.z, image.zback), None,
-                     deep=image)  # fmt: skip
+        return Plate(
+            image.path, DepthOptions(), _digest(image.pixel, image.rgba, image.z, image.zback), None, deep=image
+        )
     rgba, depth = np.asarray(image), np.asarray(depth) if depth is not None else None
     if rgba.ndim != 3 or rgba.shape[2] < 3 or (rgba.shape[2] == 3 and aov_names):
         raise InputError(f"image: expected (H, W, 3 or 4 + AOVs) colour, got shape {rgba.shape}")
@@ -178,8 +196,10 @@ def _plate(image: Any, depth: Any, aov_names: Sequence[str], args: argparse.Name
     if len(aov_names) != rgba.shape[2] - len(names):
         raise InputError(f"aov_names: {len(aov_names)} name(s) for {rgba.shape[2] - len(names)} AOV channel(s)")
     frame = frame_from_arrays(rgba, depth, (*names, *map(str, aov_names)), _ARRAY)
-    options = DepthOptions(kind=args.depth_kind or params.param("depth_kind").default,
-                           unit_m=args.depth_unit_m or params.param("depth_unit_m").default)  # fmt: skip
+    options = DepthOptions(
+        kind=args.depth_kind or params.param("depth_kind").default,
+        unit_m=args.depth_unit_m or params.param("depth_unit_m").default,
+    )
     return Plate(frame.path, options, _digest(frame.parts[0].pixels), None, frame=frame)
 
 

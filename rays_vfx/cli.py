@@ -83,8 +83,11 @@ def _channel_flags(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--depth-channel", help="full name of the depth channel, e.g. 'ViewLayer.Depth.Z'")
     group.add_argument("--rgba-part", help="name of the part holding the colour (multi-part EXR)")
     group.add_argument("--depth-part", help="name of the part holding the depth (multi-part EXR)")
-    group.add_argument("--views", help="views of a stereo (multi-view) EXR to render, comma-separated, as Nuke's "
-                       "views (default: every view; the others pass through); --view is the OCIO view")  # fmt: skip
+    group.add_argument(
+        "--views",
+        help="views of a stereo (multi-view) EXR to render, comma-separated, as Nuke's "
+        "views (default: every view; the others pass through); --view is the OCIO view",
+    )
 
 
 def _eye_flags(parser: argparse.ArgumentParser, *, required: bool, defaults: bool) -> None:
@@ -92,8 +95,12 @@ def _eye_flags(parser: argparse.ArgumentParser, *, required: bool, defaults: boo
     from rays_vfx.io.presets import preset_names  # JSON only: cheap
 
     per_view = "" if required else "; VIEW=EYE for one view of a stereo frame, repeated per view"
-    group.add_argument("--eye", required=required, action="store" if required else "append",
-                       help=f"preset ({', '.join(preset_names())}) or wavefront file{per_view}")  # fmt: skip
+    group.add_argument(
+        "--eye",
+        required=required,
+        action="store" if required else "append",
+        help=f"preset ({', '.join(preset_names())}) or wavefront file{per_view}",
+    )
     for declared in params.EYE:
         if declared.name != "fov_deg":
             declared.add_to(group, default=... if defaults else None)
@@ -105,43 +112,58 @@ def _declared(parser: argparse._ActionsContainer, declarations: Sequence[params.
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="rays-vfx", description="Physically based defocus of EXR frames (RAYS: Render As You See).",
-                     epilog=EPILOG, formatter_class=_Formatter)  # fmt: skip
+    parser = _Parser(
+        prog="rays-vfx",
+        description="Physically based defocus of EXR frames (RAYS: Render As You See).",
+        epilog=EPILOG,
+        formatter_class=_Formatter,
+    )
     parser.add_argument("--version", action="version", version=f"rays_vfx {__version__}")
     parser.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
     parser.add_argument("-v", "--verbose", action="store_true", help="also debugging messages")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def command(name: str, text: str, examples: str = "") -> argparse.ArgumentParser:
-        parser = sub.add_parser(name, help=text, description=text, epilog=examples + "\n" + EPILOG,
-                                formatter_class=_Formatter)  # fmt: skip
+        parser = sub.add_parser(
+            name, help=text, description=text, epilog=examples + "\n" + EPILOG, formatter_class=_Formatter
+        )
         # also after the command (rays-vfx render ... -q); SUPPRESS keeps a flag given before it
         parser.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="only warnings")
         parser.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="debugging too")
         return parser
 
-    info = command("info", "list an EXR's parts and channels, and what is detected as colour, depth and colourspace",
-                   "example:\n  rays-vfx info shot.0001.exr\n")  # fmt: skip
+    info = command(
+        "info",
+        "list an EXR's parts and channels, and what is detected as colour, depth and colourspace",
+        "example:\n  rays-vfx info shot.0001.exr\n",
+    )
     info.add_argument("file", type=Path)
     _channel_flags(info)
     _declared(info.add_argument_group("depth"), params.DEPTH)
     info.add_argument("--ocio", help="OCIO config (default: $OCIO, else ocio://studio-config-latest)")
 
-    render = command("render", "defocus EXR frames through a thin lens, an eye, or a USD shot's camera",
-                     RENDER_EXAMPLES)  # fmt: skip
-    render.add_argument("input", help="sharp scene-linear EXR with depth, a frame pattern, or a USD shot "
-                        "(shot.usda) holding the job's settings")  # fmt: skip
+    render = command(
+        "render", "defocus EXR frames through a thin lens, an eye, or a USD shot's camera", RENDER_EXAMPLES
+    )
+    render.add_argument(
+        "input",
+        help="sharp scene-linear EXR with depth, a frame pattern, or a USD shot (shot.usda) holding the job's settings",
+    )
     render.add_argument("-o", "--output", help="output EXR (or PNG/JPEG/TIFF/DPX, display-referred) or pattern")
     shot = render.add_argument_group("USD shot (rack focus); a lens or eye flag given overrides the stage's value")
     shot.add_argument("--usd", type=Path, help="USD stage whose camera (and eye) drive the frames")
     shot.add_argument("--camera", help="camera prim path (default: the shot's, or the only camera)")
     shot.add_argument("--eye-prim", help="prim with RaysEyeAPI (default: the shot's, or the camera if it has one)")
     shot.add_argument("--frames", help="frame range, e.g. 1001-1096 or 1001-1096x2")
-    shot.add_argument("--usd-allowed-roots", help="strict mode: USD layers and assets may only come from these "
-                      "folders (os.pathsep-separated), however they are named")  # fmt: skip
+    shot.add_argument(
+        "--usd-allowed-roots",
+        help="strict mode: USD layers and assets may only come from these "
+        "folders (os.pathsep-separated), however they are named",
+    )
     _farm_flags(render)
-    render.add_argument("--save-graph", type=Path, help="also write the render's node graph (JSON) here, for "
-                        "'rays-vfx run'")  # fmt: skip
+    render.add_argument(
+        "--save-graph", type=Path, help="also write the render's node graph (JSON) here, for 'rays-vfx run'"
+    )
     _declared(render.add_argument_group("lens (a camera)"), params.LENS + params.REAL_LENS, default=None)
     _eye_flags(render, required=False, defaults=False)
     params.param("fov_deg").add_to(render)
@@ -155,14 +177,20 @@ def _parser() -> argparse.ArgumentParser:
     _channel_flags(render)
     color = render.add_argument_group("colour (OpenColorIO)")
     color.add_argument("--ocio", help="OCIO config (default: $OCIO, else ocio://studio-config-latest)")
-    color.add_argument("--input-colorspace", help="colorspace of the input (default: the file's tag, its "
-                       "chromaticities, else linear Rec.709, the OpenEXR default)")  # fmt: skip
+    color.add_argument(
+        "--input-colorspace",
+        help="colorspace of the input (default: the file's tag, its "
+        "chromaticities, else linear Rec.709, the OpenEXR default)",
+    )
     color.add_argument("--display", help="display for PNG/JPEG/TIFF/DPX outputs (default: the config's)")
     color.add_argument("--view", help="view for display-referred outputs (default: the display's)")
 
-    dpsf = command("dpsf", "build an eye's DPSF bank (multi-part EXR) with a contact sheet and MTF plot",
-                   "example:\n  rays-vfx dpsf --eye keratoconus --pupil-mm 5 --fov-deg 46 --width-px 1280 "
-                   "--focus-distance-m 2 -o bank.exr\n")  # fmt: skip
+    dpsf = command(
+        "dpsf",
+        "build an eye's DPSF bank (multi-part EXR) with a contact sheet and MTF plot",
+        "example:\n  rays-vfx dpsf --eye keratoconus --pupil-mm 5 --fov-deg 46 --width-px 1280 "
+        "--focus-distance-m 2 -o bank.exr\n",
+    )
     _eye_flags(dpsf, required=True, defaults=True)
     params.param("fov_deg").add_to(dpsf, required=True)
     params.param("width_px").add_to(dpsf, required=True)
@@ -170,16 +198,21 @@ def _parser() -> argparse.ArgumentParser:
     _declared(dpsf, (params.param("near_d"), params.param("far_d"), params.param("plane_step_d")))
     dpsf.add_argument("-o", "--output", type=Path, required=True, help="bank EXR; PNGs are written beside it")
 
-    run = command("run", "run a node graph (JSON, schema rays_vfx.Graph.2) frame by frame, resuming like render",
-                  "example:\n  rays-vfx render shot.usda --save-graph shot.json\n"
-                  "  rays-vfx run shot.json --frames 1001-1048\n")  # fmt: skip
+    run = command(
+        "run",
+        "run a node graph (JSON, schema rays_vfx.Graph.2) frame by frame, resuming like render",
+        "example:\n  rays-vfx render shot.usda --save-graph shot.json\n  rays-vfx run shot.json --frames 1001-1048\n",
+    )
     run.add_argument("graph", type=Path)
     run.add_argument("--frames", help="frame range (default: the graph's own, else 1)")
     run.add_argument("--overwrite", action="store_true", help="render every frame (default: skip up-to-date ones)")
     _farm_flags(run)
 
-    sheet = command("contact-sheet", "a PNG of thumbnails of a frame sequence (sRGB preview)",
-                    "example:\n  rays-vfx contact-sheet out.####.exr --frames 1001-1048x4 -o sheet.png\n")  # fmt: skip
+    sheet = command(
+        "contact-sheet",
+        "a PNG of thumbnails of a frame sequence (sRGB preview)",
+        "example:\n  rays-vfx contact-sheet out.####.exr --frames 1001-1048x4 -o sheet.png\n",
+    )
     sheet.add_argument("pattern", help="EXR frame pattern (####, %%04d, $F4)")
     sheet.add_argument("--frames", required=True, help="frame range, e.g. 1001-1048")
     params.param("columns").add_to(sheet)
@@ -208,8 +241,11 @@ def command_parser(command: str) -> argparse.ArgumentParser:
 def _farm_flags(parser: argparse.ArgumentParser) -> None:
     farm = parser.add_argument_group("scale-out (Dask distributed)")
     farm.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://10.0.0.5:8786: frames become tasks")
-    farm.add_argument("--workers", type=_positive_int("--workers", 256),
-                      help="start a local cluster of N worker processes on loopback")  # fmt: skip
+    farm.add_argument(
+        "--workers",
+        type=_positive_int("--workers", 256),
+        help="start a local cluster of N worker processes on loopback",
+    )
 
 
 def _positive_int(flag: str, most: int):
@@ -296,8 +332,10 @@ def _main(argv: Sequence[str] | None) -> int:
         if os.environ.get("RAYS_DEBUG"):
             raise
         message = _one_line(str(error))
-        print(f"rays-vfx: internal error: {type(error).__name__}: {message} (set RAYS_DEBUG=1 for a traceback)",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"rays-vfx: internal error: {type(error).__name__}: {message} (set RAYS_DEBUG=1 for a traceback)",
+            file=sys.stderr,
+        )
         return EXIT_INTERNAL
     finally:
         precompile.stop_early()

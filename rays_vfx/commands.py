@@ -84,19 +84,30 @@ def _info(args: argparse.Namespace) -> None:
         spec = part.spec
         window = ""
         if (spec.x, spec.y, spec.width, spec.height) != (spec.full_x, spec.full_y, spec.full_width, spec.full_height):
-            window = (f" (data window {spec.width}x{spec.height}+{spec.x}+{spec.y} over display window "
-                      f"{spec.full_width}x{spec.full_height}+{spec.full_x}+{spec.full_y})")  # fmt: skip
-        LOG.info(f"part {part.index} '{part.name}': {spec.width}x{spec.height}{window}, channels: "
-                 f"{', '.join(part.channel_names)}")  # fmt: skip
-    frames = read_views(args.file, views=parse_views(args.views), rgba_layer=args.rgba_layer,
-                        depth_channel=args.depth_channel, rgba_part=args.rgba_part,
-                        depth_part=args.depth_part)  # fmt: skip
+            window = (
+                f" (data window {spec.width}x{spec.height}+{spec.x}+{spec.y} over display window "
+                f"{spec.full_width}x{spec.full_height}+{spec.full_x}+{spec.full_y})"
+            )
+        LOG.info(
+            f"part {part.index} '{part.name}': {spec.width}x{spec.height}{window}, channels: "
+            f"{', '.join(part.channel_names)}"
+        )
+    frames = read_views(
+        args.file,
+        views=parse_views(args.views),
+        rgba_layer=args.rgba_layer,
+        depth_channel=args.depth_channel,
+        rgba_part=args.rgba_part,
+        depth_part=args.depth_part,
+    )
     if len(frames) > 1 or next(iter(frames)):
         LOG.info(f"views: {', '.join(frames)} (default {next(iter(frames))}); each rendered with its own depth")
     for view, frame in frames.items():
         aovs = ", ".join(ref.name for ref in aov_channels(frame)) or "(none)"
-        LOG.info(f"detected{f' (view {view})' if view else ''}: {frame.layout.describe([p.name for p in frame.parts])}"
-                 f"; AOVs {aovs}")  # fmt: skip
+        LOG.info(
+            f"detected{f' (view {view})' if view else ''}: {frame.layout.describe([p.name for p in frame.parts])}"
+            f"; AOVs {aovs}"
+        )
     frame = next(iter(frames.values()))
     layout = frame.layout
     lens = lens_in_header(parts[layout.color[0].part].spec, str(args.file))
@@ -110,8 +121,9 @@ def _info(args: argparse.Namespace) -> None:
     finite = depth[np.isfinite(depth) & (depth < FAR_DEPTH_THRESHOLD)]
     far = depth.size - finite.size
     if finite.size:
-        LOG.info(f"depth range: {finite.min():.6g} .. {finite.max():.6g} (file units of Z); {far} pixel(s) at "
-                 "infinity/NaN")  # fmt: skip
+        LOG.info(
+            f"depth range: {finite.min():.6g} .. {finite.max():.6g} (file units of Z); {far} pixel(s) at infinity/NaN"
+        )
     else:
         LOG.info(f"depth range: every pixel at infinity or NaN ({far})")
 
@@ -123,8 +135,9 @@ def _info_deep(args: argparse.Namespace) -> None:
     from rays_vfx.io.deep import read_deep_views  # (numba: deep input only)
     from rays_vfx.io.views import parse_views
 
-    views = read_deep_views(args.file, views=parse_views(args.views), rgba_layer=args.rgba_layer,
-                            depth_channel=args.depth_channel)  # fmt: skip
+    views = read_deep_views(
+        args.file, views=parse_views(args.views), rgba_layer=args.rgba_layer, depth_channel=args.depth_channel
+    )
     if len(views) > 1:
         LOG.info(f"views: {', '.join(views)} (a part each); each rendered from its own samples")
     for view, deep in views.items():
@@ -132,11 +145,15 @@ def _info_deep(args: argparse.Namespace) -> None:
         found = deep.channels
         counts = np.bincount(deep.pixel, minlength=deep.height * deep.width)
         volumetric = int(np.count_nonzero(deep.zback > deep.z))
-        LOG.info(f"deep image{named} {deep.width}x{deep.height}: {len(deep.z)} samples, {deep.samples_per_pixel:.2f} "
-                 f"per pixel (max {counts.max()}), {volumetric} volumetric")  # fmt: skip
+        LOG.info(
+            f"deep image{named} {deep.width}x{deep.height}: {len(deep.z)} samples, {deep.samples_per_pixel:.2f} "
+            f"per pixel (max {counts.max()}), {volumetric} volumetric"
+        )
         LOG.info(f"channels{named}: {', '.join(deep.channel_names)}")
-        LOG.info(f"detected{named}: colour {', '.join(found.rgba[:3])}; alpha {found.rgba[3]}; depth {found.z}"
-                 f"{'; back depth ' + found.zback if found.zback else ' (point samples, no ZBack)'}")  # fmt: skip
+        LOG.info(
+            f"detected{named}: colour {', '.join(found.rgba[:3])}; alpha {found.rgba[3]}; depth {found.z}"
+            f"{'; back depth ' + found.zback if found.zback else ' (point samples, no ZBack)'}"
+        )
         if deep.z.size:
             LOG.info(f"depth range{named}: {deep.z.min():.6g} .. {deep.zback.max():.6g}")
 
@@ -185,8 +202,11 @@ def optics_node(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
         if args.fov_deg is None:
             raise InputError("--eye needs --fov-deg (the frame's horizontal field of view)")
         given = {k: v for k, v in _given(args, params.EYE).items() if k != "rx"}  # (rx: per view, below)
-        base = given | {"plane_step_d": args.plane_step_d, "focus_distance_m": args.focus_distance_m,
-                        "eye": eye or ""} | ({"rx": rx} if rx else {})  # fmt: skip
+        base = (
+            given
+            | {"plane_step_d": args.plane_step_d, "focus_distance_m": args.focus_distance_m, "eye": eye or ""}
+            | ({"rx": rx} if rx else {})
+        )
         views = {}
         for view in dict.fromkeys([*eyes, *prescriptions]):
             views[view] = base | {"view": view, "eye": eyes.get(view, eye or "")}
@@ -233,16 +253,25 @@ def render_graph_of(args: argparse.Namespace):
         overrides = _given(args, params.LENS + params.REAL_LENS + params.EYE) | ({"eye": args.eye} if args.eye else {})
         overrides |= {"plane_step_d": args.plane_step_d} if args.plane_step_d is not None else {}
         node = "Eye" if shot.eye or shot.view_eyes else "Camera"
-        optics = {"usd": str(Path(usd).absolute()), "camera": shot.camera,
-                  "time_code_offset": shot.time_code_offset, "usd_allowed_roots": args.usd_allowed_roots,
-                  "overrides": json.dumps(overrides) if overrides else None, "eye_prim": shot.eye or None}  # fmt: skip
+        optics = {
+            "usd": str(Path(usd).absolute()),
+            "camera": shot.camera,
+            "time_code_offset": shot.time_code_offset,
+            "usd_allowed_roots": args.usd_allowed_roots,
+            "overrides": json.dumps(overrides) if overrides else None,
+            "eye_prim": shot.eye or None,
+        }
         for name in ("input_colorspace", "depth_kind", "depth_unit_m", "visibility", "trace_rays"):  # a flag wins
             if getattr(args, name) is None:
                 setattr(args, name, getattr(shot, name))
         if shot.view_eyes:  # a stereo pair: each view through its own eye prim, no eye for any other view
-            optics |= {"eye_prim": None, "views": {
-                view: optics | {"eye_prim": path, "view": view, "camera": shot.view_cameras.get(view, shot.camera)}
-                for view, path in shot.view_eyes.items()}}  # fmt: skip
+            optics |= {
+                "eye_prim": None,
+                "views": {
+                    view: optics | {"eye_prim": path, "view": view, "camera": shot.view_cameras.get(view, shot.camera)}
+                    for view, path in shot.view_eyes.items()
+                },
+            }
         if node == "Camera":
             optics.pop("eye_prim")
     planes = _given(args, params.PLANES)
@@ -251,15 +280,25 @@ def render_graph_of(args: argparse.Namespace):
     frame_list = parse_frames(frame_text)
     display = {"display": args.display, "view": args.view, "views": _output_views(target, source, frame_list, args)}
     graph = render_graph(
-        input=source, output=target, optics_node=node, optics=optics,
-        read={"rgba_layer": args.rgba_layer, "depth_channel": args.depth_channel, "rgba_part": args.rgba_part,
-              "depth_part": args.depth_part, "depth_kind": args.depth_kind, "depth_unit_m": args.depth_unit_m,
-              "views": args.views},
+        input=source,
+        output=target,
+        optics_node=node,
+        optics=optics,
+        read={
+            "rgba_layer": args.rgba_layer,
+            "depth_channel": args.depth_channel,
+            "rgba_part": args.rgba_part,
+            "depth_part": args.depth_part,
+            "depth_kind": args.depth_kind,
+            "depth_unit_m": args.depth_unit_m,
+            "views": args.views,
+        },
         bank={k: planes.get(k) for k in ("coc_step_px", "max_planes")},
         defocus={"fill_occluded": not args.no_fill, "aovs": args.aovs} | _given(args, params.VISIBILITY),
         color={"config": args.ocio, "input_colorspace": args.input_colorspace},
-        display=display, holdout=args.holdout,
-    )  # fmt: skip
+        display=display,
+        holdout=args.holdout,
+    )
     graph.frames = frame_text
     return graph, frame_list
 
@@ -272,8 +311,11 @@ def _lens_from_file(args: argparse.Namespace) -> None:
     from rays_vfx.io.lens_attributes import describe, lens_in_header
     from rays_vfx.io.sequence import frame_path, parse_frames
 
-    missing = [name for name in ("focal_length_mm", "f_number", "focus_distance_m", "sensor_width_mm")
-               if getattr(args, name) is None]  # fmt: skip
+    missing = [
+        name
+        for name in ("focal_length_mm", "f_number", "focus_distance_m", "sensor_width_mm")
+        if getattr(args, name) is None
+    ]
     if not missing:
         return
     path = frame_path(args.input, parse_frames(args.frames or "0")[0])
@@ -304,8 +346,9 @@ def _output_views(target: str, source: str, frames: list[int], args: argparse.Na
         found = file_views(read_parts(first, pixels=False))
     views = parse_views(args.views) or found
     if not views:
-        raise InputError(f"-o {target}: %V or %v names a file per view, but {frame_path(source, frames[0])} has no "
-                         "views")  # fmt: skip
+        raise InputError(
+            f"-o {target}: %V or %v names a file per view, but {frame_path(source, frames[0])} has no views"
+        )
     return ",".join(views)
 
 
@@ -340,8 +383,9 @@ def render_job(args: argparse.Namespace, progress: Progress | None = None) -> Re
     if args.save_graph:
         graph.save(args.save_graph)
         LOG.info(f"{args.save_graph}: graph of {len(graph.nodes)} nodes, frames {graph.frames}")
-    return execute(graph, frames, overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers,
-                   progress=progress)  # fmt: skip
+    return execute(
+        graph, frames, overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers, progress=progress
+    )
 
 
 def execute(
@@ -368,8 +412,15 @@ def execute(
     with timing(stopwatch):
         for frame, status, frame_report in _frames_run(graph, frames, overwrite, scheduler, workers, progress):
             stop.check()
-            _frame_done(report, graph.nodes[names[0]].writes(frame)[0] if names else Path(f"frame {frame}"), frame,
-                        status, frame_report, len(frames), progress)  # fmt: skip
+            _frame_done(
+                report,
+                graph.nodes[names[0]].writes(frame)[0] if names else Path(f"frame {frame}"),
+                frame,
+                status,
+                frame_report,
+                len(frames),
+                progress,
+            )
     report.banks_built = banks.builds - builds
     report.banks_read = (banks.disk.reads if banks.disk else 0) - reads
     if report.banks_built or report.banks_read:
@@ -387,8 +438,9 @@ def _breakdown(stopwatch) -> str:
     return f"{imports}{passes}{stopwatch.line()}"
 
 
-def _frame_done(report: RenderReport, target: Path, frame: int, status: str, timing: Any, total: int,
-                progress: Progress | None) -> None:  # fmt: skip
+def _frame_done(
+    report: RenderReport, target: Path, frame: int, status: str, timing: Any, total: int, progress: Progress | None
+) -> None:
     """Record and log a finished frame."""
     report.frames[frame] = (target, status)
     if progress is not None:
@@ -398,8 +450,10 @@ def _frame_done(report: RenderReport, target: Path, frame: int, status: str, tim
         LOG.info(f"{target}: {reason}")
         return
     seconds = ", ".join(f"{k} {v:.2f}s" for k, v in timing.seconds.items())
-    LOG.info(f"{target}: {timing.planes} planes, {timing.step_diopters:.4f} D apart, "
-             f"largest kernel {timing.largest_kernel_px:.0f} px ({seconds})")  # fmt: skip
+    LOG.info(
+        f"{target}: {timing.planes} planes, {timing.step_diopters:.4f} D apart, "
+        f"largest kernel {timing.largest_kernel_px:.0f} px ({seconds})"
+    )
 
 
 def _frames_run(graph, frames, overwrite, scheduler, workers, progress) -> Iterator[tuple[int, str, Any]]:
@@ -429,27 +483,47 @@ def _dpsf(args: argparse.Namespace) -> None:
     rx, by_view = per_view(args.rx, "--rx")
     if by_view:
         raise InputError("--rx VIEW=...: dpsf builds one eye's bank; give the prescription alone")
-    view = eye_view(args.eye, fov_deg=args.fov_deg, focus_distance_m=args.focus_distance_m, pupil_mm=args.pupil_mm,
-                    method=args.method, wavelengths_nm=args.wavelengths_nm, plane_step_d=args.plane_step_d,
-                    no_lca=args.no_lca, no_sce=args.no_sce, rx=rx, vertex_mm=args.vertex_mm)  # fmt: skip
+    view = eye_view(
+        args.eye,
+        fov_deg=args.fov_deg,
+        focus_distance_m=args.focus_distance_m,
+        pupil_mm=args.pupil_mm,
+        method=args.method,
+        wavelengths_nm=args.wavelengths_nm,
+        plane_step_d=args.plane_step_d,
+        no_lca=args.no_lca,
+        no_sce=args.no_sce,
+        rx=rx,
+        vertex_mm=args.vertex_mm,
+    )
     eye = view.eye
     pitch = pixel_pitch_rad(args.fov_deg, args.width_px)
     if args.near_d < args.far_d:
         raise InputError(f"--near-d {args.near_d} is farther than --far-d {args.far_d}")
-    planes = uniform_planes(args.far_d, args.near_d, args.plane_step_d, anchor_diopters=eye.accommodation_diopters,
-                            max_planes=512)  # fmt: skip
+    planes = uniform_planes(
+        args.far_d, args.near_d, args.plane_step_d, anchor_diopters=eye.accommodation_diopters, max_planes=512
+    )
     bank = eye_bank(eye, planes, pitch, view.wavelengths_nm, method=view.method)
     worn = f" wearing {view.prescription}: eye + lens {refraction_text(eye.wavefront)}" if view.prescription else ""
-    write_bank(bank, args.output, attributes={k: v for k, v in source_for(view).header(view).items()
-                                              if k in (params.param("rx").header, "rays:refraction")})  # fmt: skip
+    write_bank(
+        bank,
+        args.output,
+        attributes={
+            k: v
+            for k, v in source_for(view).header(view).items()
+            if k in (params.param("rx").header, "rays:refraction")
+        },
+    )
     stem = args.output.with_suffix("")
     title = f"{args.eye}{' + ' + str(view.prescription) if view.prescription else ''}"
     contact_sheet(bank, stem.with_name(stem.name + "_contact.png"), title=title)
     wavefront_and_mtf(eye, stem.with_name(stem.name + "_wavefront_mtf.png"), title=title)
     if worn:
         LOG.info(f"{args.eye}{worn}")
-    LOG.info(f"{args.output}: {len(planes)} planes {planes[0]:.2f}..{planes[-1]:.2f} D, {view.method} method, "
-             f"{pitch * 180 * 60 / math.pi:.3f} arcmin/px; {view.description}")  # fmt: skip
+    LOG.info(
+        f"{args.output}: {len(planes)} planes {planes[0]:.2f}..{planes[-1]:.2f} D, {view.method} method, "
+        f"{pitch * 180 * 60 / math.pi:.3f} arcmin/px; {view.description}"
+    )
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -492,9 +566,13 @@ def _compare(args: argparse.Namespace) -> None:
     pupil = params.param("pupil_mm")
     defocus = dataclasses.replace(params.param("near_d"), name="defocus_d", flag="--defocus-d", maximum=20)
     pupils = [min(p, wavefront.pupil_diameter_mm) for p in _floats(args.pupils_mm, "--pupils-mm", pupil)]
-    results = ray_versus_wave(eye, args.output, pupils_mm=pupils,
-                              defocus_diopters=_floats(args.defocus_d, "--defocus-d", defocus),
-                              pixel_pitch_rad=pixel_pitch_rad(args.fov_deg, args.width_px))  # fmt: skip
+    results = ray_versus_wave(
+        eye,
+        args.output,
+        pupils_mm=pupils,
+        defocus_diopters=_floats(args.defocus_d, "--defocus-d", defocus),
+        pixel_pitch_rad=pixel_pitch_rad(args.fov_deg, args.width_px),
+    )
     for size, values in results.items():
         LOG.info(f"{size:g} mm: " + ", ".join(f"{v:.3f}" for v in values))
 

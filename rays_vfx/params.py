@@ -105,6 +105,12 @@ class Param:
         per_view = "; VIEW=VALUE for one view of a stereo frame, repeated per view" if self.per_view else ""
         return f"{self.doc}{f' ({extra})' if extra else ''}{per_view}"
 
+    def usd_doc(self) -> str:
+        """The documentation of its USD attribute: the documentation and range, and that the flag wins."""
+        extra = self._range_text().strip()
+        text = f"{self.doc}{f' ({extra})' if extra else ''}"
+        return f"{text[:1].upper()}{text[1:]}. {self.flag} wins over it."
+
     def argparse_type(self) -> Callable[[str], Any]:
         """A converter for argparse: the same check, reported as argparse's one-line error."""
 
@@ -230,9 +236,11 @@ EYE_USD = (
        usd="rays:eye:measuredPupilDiameterMm"),
     _p("measurement_wavelength_nm", "--measurement-wavelength-nm", float, 555.0, "nm",
        "wavelength of the wavefront measurement", 380, 1100, usd="rays:eye:measurementWavelengthNm"),
-    _p("accommodation_d", "--accommodation-d", float, 0.0, "D", "accommodation (1/m)", 0, 30,
+    _p("accommodation_d", "--accommodation-d", float, 0.0, "D",
+       "accommodation: where the eye is focused, in 1/m (time-sampled in USD, for changing focus)", 0, 30,
        usd="rays:eye:accommodationDiopters"),
-    _p("stiles_crawford_rho", "--stiles-crawford-rho", float, 0.041, "1/mm2", "Stiles-Crawford rho", 0, 1,
+    _p("stiles_crawford_rho", "--stiles-crawford-rho", float, 0.041, "1/mm2",
+       "Stiles-Crawford rho: intensity weighted by 10^(-rho r^2) across the pupil (0: off)", 0, 1,
        usd="rays:eye:stilesCrawfordRho"),
 )  # fmt: skip
 
@@ -240,9 +248,9 @@ EYE_USD = (
 DEPTH = (
     _p("depth_kind", "--depth-kind", str, "planar", "",
        "planar Z along the view axis, distance from the camera centre, or inverse: 1/Z, 0 at infinity (Nuke's "
-       "ScanlineRender, game engines)", choices=("planar", "distance", "inverse")),
+       "ScanlineRender, game engines)", choices=("planar", "distance", "inverse"), usd="rays:shot:depthKind"),
     _p("depth_unit_m", "--depth-unit-m", float, 1.0, "m", "metres per depth unit (0.01 for a centimetre Z pass)",
-       1e-9, 1e6),
+       1e-9, 1e6, usd="rays:shot:depthUnitM"),
 )  # fmt: skip
 
 #: What the renderer takes beside the plate.
@@ -306,5 +314,4 @@ def wavelengths(values: str | Iterable[Any], where: str = "--wavelengths-nm") ->
     items = values.split(",") if isinstance(values, str) else list(values)
     if not items or len(items) > MAX_WAVELENGTHS:
         raise InputError(f"{where}: give 1 to {MAX_WAVELENGTHS} wavelengths, got {len(items)}")
-    return tuple(float(WAVELENGTH_NM.check(item.strip() if isinstance(item, str) else item, where))
-                 for item in items)  # fmt: skip
+    return tuple(float(WAVELENGTH_NM.check(item.strip() if isinstance(item, str) else item, where)) for item in items)

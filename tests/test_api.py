@@ -84,8 +84,16 @@ def test_an_array_through_a_lens_is_the_command_line_to_the_bit(tmp_path):
 def test_an_eye_with_ray_distance_in_centimetres_is_the_command_line_to_the_bit(tmp_path):
     rgba, depth = _frame()
     source = _write(tmp_path / "rgb.exr", rgba[..., :3], depth * 100, ("R", "G", "B", "Z"))
-    eye = {"eye": "myope_3d", "pupil_mm": 5.0, "fov_deg": 40.0, "focus_distance_m": 0.8, "depth_kind": "distance",
-           "depth_unit_m": 0.01, "method": "wave", "wavelengths_nm": "550"}  # fmt: skip
+    eye = {
+        "eye": "myope_3d",
+        "pupil_mm": 5.0,
+        "fov_deg": 40.0,
+        "focus_distance_m": 0.8,
+        "depth_kind": "distance",
+        "depth_unit_m": 0.01,
+        "method": "wave",
+        "wavelengths_nm": "550",
+    }
     out = rays_vfx.defocus(rgba[..., :3], depth * 100, **eye)
     np.testing.assert_array_equal(out, _cli_pixels(tmp_path, source, eye, names=("R", "G", "B")))
     assert out.shape == (H, W, 3)
@@ -125,12 +133,25 @@ def test_a_usd_shot_renders_and_reports(tmp_path):
     rgba, depth = _frame()
     source = _write(tmp_path / "plate.exr", rgba[..., :4], depth, ("R", "G", "B", "A", "Z"))
     stage = Usd.Stage.CreateNew(str(tmp_path / "rack.usda"))
-    author_camera(stage, "/World/Cam", focal_length_mm=50.0, horizontal_aperture_mm=36.0, vertical_aperture_mm=20.25,
-                  f_number=1.4, focus_distance_m={1: 1.2, 3: 6.0})  # fmt: skip
+    author_camera(
+        stage,
+        "/World/Cam",
+        focal_length_mm=50.0,
+        horizontal_aperture_mm=36.0,
+        vertical_aperture_mm=20.25,
+        f_number=1.4,
+        focus_distance_m={1: 1.2, 3: 6.0},
+    )
     stage.GetRootLayer().Save()
     seen = []
-    report = rays_vfx.render(source, tmp_path / "out.####.exr", frames=[1, 2, 3], usd=tmp_path / "rack.usda",
-                             camera="/World/Cam", progress=lambda *a: seen.append(a))  # fmt: skip
+    report = rays_vfx.render(
+        source,
+        tmp_path / "out.####.exr",
+        frames=[1, 2, 3],
+        usd=tmp_path / "rack.usda",
+        camera="/World/Cam",
+        progress=lambda *a: seen.append(a),
+    )
     assert [f[2:] for f in seen] == [(1, "rendered"), (2, "rendered"), (3, "rendered")] and seen[-1][:2] == (3, 3)
     assert report.written == [tmp_path / f"out.000{f}.exr" for f in (1, 2, 3)] and report.banks_built >= 1
     again = rays_vfx.render(source, tmp_path / "out.####.exr", frames="1-3", usd=tmp_path / "rack.usda")
@@ -223,8 +244,12 @@ sys.stdout.write("same")
 def test_the_api_changes_nothing_in_the_host_and_prints_nothing(tmp_path):
     rgba, depth = _frame()
     source = _write(tmp_path / "p.exr", rgba[..., :4], depth, ("R", "G", "B", "A", "Z"))
-    done = subprocess.run([sys.executable, "-c", HOST, str(source), str(tmp_path / "o.exr")], capture_output=True,
-                          text=True, env=os.environ | {"RAYS_COMPILE_AHEAD": "0"})  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-c", HOST, str(source), str(tmp_path / "o.exr")],
+        capture_output=True,
+        text=True,
+        env=os.environ | {"RAYS_COMPILE_AHEAD": "0"},
+    )
     assert (done.returncode, done.stdout, done.stderr) == (0, "same", "")
     assert (tmp_path / "o.exr").is_file()
 
@@ -238,11 +263,33 @@ def test_importing_the_package_loads_nothing_heavy():
 
 #: The public surface: a change to it is a change to the API, made on purpose here.
 SURFACE = [
-    "__version__", "defocus", "render", "make_optics", "build_bank", "run_graph", "RenderReport", "ThinLens",
-    "RealLens", "Eye", "EyeView", "DpsfBank", "FieldBank", "save_bank", "load_bank", "DeepFrame", "read_deep",
-    "Graph", "build_graph", "load_graph", "RaysError", "InputError", "MissingFileError", "OutputError",
-    "ServiceError", "NumericalError",
-]  # fmt: skip
+    "__version__",
+    "defocus",
+    "render",
+    "make_optics",
+    "build_bank",
+    "run_graph",
+    "RenderReport",
+    "ThinLens",
+    "RealLens",
+    "Eye",
+    "EyeView",
+    "DpsfBank",
+    "FieldBank",
+    "save_bank",
+    "load_bank",
+    "DeepFrame",
+    "read_deep",
+    "Graph",
+    "build_graph",
+    "load_graph",
+    "RaysError",
+    "InputError",
+    "MissingFileError",
+    "OutputError",
+    "ServiceError",
+    "NumericalError",
+]
 
 
 def test_the_public_surface_is_what_it_says():

@@ -87,8 +87,15 @@ def linked_stage(tmp_path):
     outside.mkdir()
     shot.mkdir()
     stage = Usd.Stage.CreateNew(str(outside / "evil.usda"))
-    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20, f_number=2,
-                  focus_distance_m=3)  # fmt: skip
+    author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20,
+        f_number=2,
+        focus_distance_m=3,
+    )
     stage.GetRootLayer().Save()
     (shot / "link_evil.usda").symlink_to(outside / "evil.usda")
     (shot / "linked").symlink_to(outside, target_is_directory=True)
@@ -121,8 +128,15 @@ def test_an_explicit_relative_path_still_reaches_its_assets_folder(plate, tmp_pa
     assets.mkdir()
     shot.mkdir(parents=True)
     stage = Usd.Stage.CreateNew(str(assets / "cam.usda"))
-    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20, f_number=2,
-                  focus_distance_m=3)  # fmt: skip
+    author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20,
+        f_number=2,
+        focus_distance_m=3,
+    )
     stage.GetRootLayer().Save()
     layer = Sdf.Layer.CreateNew(str(shot / "shot.usda"))
     layer.subLayerPaths.append("../../assets/cam.usda")
@@ -139,8 +153,16 @@ def test_an_asset_attribute_that_links_outside_the_shot_is_refused(plate, tmp_pa
     shot.mkdir()
     oiio.ImageBuf(np.ones((8, 8, 1), np.float32)).write(str(outside / "iris.exr"))
     (shot / "iris.exr").symlink_to(outside / "iris.exr")
-    args = ["render", "--usd", str(lens_stage(shot, "./iris.exr")), str(plate), "-o", str(tmp_path / "o.exr"),
-            "--frames", "1"]  # fmt: skip
+    args = [
+        "render",
+        "--usd",
+        str(lens_stage(shot, "./iris.exr")),
+        str(plate),
+        "-o",
+        str(tmp_path / "o.exr"),
+        "--frames",
+        "1",
+    ]
     err = refused(capsys, tmp_path, args, "outside the allowed folders")
     assert "rays:lens:bokehKernel" in err and "through a symbolic link" in err
 
@@ -149,8 +171,15 @@ def test_an_asset_attribute_that_links_outside_the_shot_is_refused(plate, tmp_pa
 
 
 def test_a_missing_pattern_with_a_huge_range_is_refused_at_once(tmp_path, capsys):
-    args = ["render", str(tmp_path / "nothere.####.exr"), "-o", str(tmp_path / "o.####.exr"), "--frames",
-            "1-1000000", *LENS]  # fmt: skip
+    args = [
+        "render",
+        str(tmp_path / "nothere.####.exr"),
+        "-o",
+        str(tmp_path / "o.####.exr"),
+        "--frames",
+        "1-1000000",
+        *LENS,
+    ]
     err = refused(capsys, tmp_path, args, "nothere.####.exr", code=3)
     assert "1000000" in err
 
@@ -159,8 +188,9 @@ def test_a_huge_range_over_a_few_frames_renders_them_then_names_the_first_missin
     for frame in (1, 2):
         os.link(plate, tmp_path / f"in.{frame:04d}.exr")
     start = time.perf_counter()
-    status = main(["render", str(tmp_path / "in.####.exr"), "-o", str(tmp_path / "o.####.exr"), "--frames",
-                   "1-1000000", *LENS])  # fmt: skip
+    status = main(
+        ["render", str(tmp_path / "in.####.exr"), "-o", str(tmp_path / "o.####.exr"), "--frames", "1-1000000", *LENS]
+    )
     assert time.perf_counter() - start < 3 * TIME_LIMIT_S
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 3 and "in.0003.exr" in err[-1], err
@@ -215,7 +245,7 @@ def _nested_reader_cases(tmp_path: Path, plate: Path) -> dict[str, list[str]]:
             "-o",
             str(tmp_path / "b.exr"),
             *eye_flags,
-        ],  # fmt: skip
+        ],
         "graph.json": ["run", str(graph)],
         "wavefront": ["render", str(plate), "-o", str(tmp_path / "o.exr"), *LENS, "--lens-wavefront", str(eye)],
     }
@@ -267,10 +297,25 @@ def _missing_cases(tmp_path: Path, plate: Path) -> dict[str, tuple[list[str], in
 
 @pytest.mark.parametrize(
     "case",
-    ["info", "render", "render pattern", "render holdout", "render lens wavefront", "render aperture image",
-     "render ocio", "render usd", "render usd shot", "render eye file", "run", "dpsf", "contact-sheet",
-     "compare-methods", "render bad flag", "run not a graph"],
-)  # fmt: skip
+    [
+        "info",
+        "render",
+        "render pattern",
+        "render holdout",
+        "render lens wavefront",
+        "render aperture image",
+        "render ocio",
+        "render usd",
+        "render usd shot",
+        "render eye file",
+        "run",
+        "dpsf",
+        "contact-sheet",
+        "compare-methods",
+        "render bad flag",
+        "run not a graph",
+    ],
+)
 def test_every_command_follows_the_exit_code_table(plate, tmp_path, capsys, case):
     args, code = _missing_cases(tmp_path, plate)[case]
     refused(capsys, tmp_path, args, "gone" if code == 3 else "", code=code)
@@ -336,8 +381,22 @@ def test_any_json_document_to_any_reader_is_a_result_or_one_line(plate, tmp_path
     document.write_text(json.dumps(doc))
     out = folder / "o.exr"
     if reader == "eye":
-        args = ["render", str(plate), "-o", str(out), "--eye", str(document), "--fov-deg", "46",
-                "--focus-distance-m", "2", "--pupil-mm", "3", "--wavelengths-nm", "555"]  # fmt: skip
+        args = [
+            "render",
+            str(plate),
+            "-o",
+            str(out),
+            "--eye",
+            str(document),
+            "--fov-deg",
+            "46",
+            "--focus-distance-m",
+            "2",
+            "--pupil-mm",
+            "3",
+            "--wavelengths-nm",
+            "555",
+        ]
     elif reader == "graph":
         args = ["run", str(document)]
     else:
@@ -357,12 +416,38 @@ def test_any_json_document_to_any_reader_is_a_result_or_one_line(plate, tmp_path
 
 def _graph_with_overrides(folder: Path, plate: Path, overrides: str) -> Path:
     stage = Usd.Stage.CreateNew(str(folder / "cam.usda"))
-    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20, f_number=2,
-                  focus_distance_m=3)  # fmt: skip
+    author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20,
+        f_number=2,
+        focus_distance_m=3,
+    )
     stage.GetRootLayer().Save()
     graph = folder / "g.json"
-    assert main(["render", "--usd", str(folder / "cam.usda"), "--camera", "/Cam", str(plate), "-o",
-                 str(folder / "o.exr"), "--fstop", "4", "--save-graph", str(graph), "--frames", "1"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                "--usd",
+                str(folder / "cam.usda"),
+                "--camera",
+                "/Cam",
+                str(plate),
+                "-o",
+                str(folder / "o.exr"),
+                "--fstop",
+                "4",
+                "--save-graph",
+                str(graph),
+                "--frames",
+                "1",
+            ]
+        )
+        == 0
+    )
     (folder / "o.exr").unlink()
     document = json.loads(graph.read_text())
     optics = next(n for n in document["nodes"].values() if n["type"] == "Camera")

@@ -106,7 +106,7 @@ def test_missing_depth_and_missing_file(write_exr, tmp_path, capsys):
                 "lenslets": [[0, 0, 1, 1]],
             },
             "lenslets give",
-        ),  # fmt: skip
+        ),
     ],
 )
 def test_bad_wavefront_files(good_exr, tmp_path, capsys, content, culprit):
@@ -119,8 +119,7 @@ def test_bad_wavefront_files(good_exr, tmp_path, capsys, content, culprit):
 def usd_stage(tmp_path, name, **camera):
     stage = Usd.Stage.CreateNew(str(tmp_path / name))
     if camera:
-        author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20,
-                      **camera)  # fmt: skip
+        author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20, **camera)
     stage.GetRootLayer().Save()
     return tmp_path / name
 
@@ -168,18 +167,33 @@ def test_usd_layers_outside_the_allowed_folders_are_refused(good_exr, tmp_path, 
     monkeypatch.delenv("RAYS_USD_ALLOWED_ROOTS")
     relative = shot_dir / "relative.usda"  # how shots reach ../../assets: an explicit relative path is allowed
     relative.write_text("#usda 1.0\n(\n    subLayers = [@../elsewhere/cam.usda@]\n)\n")
-    check_refused(capsys, tmp_path, ["render", "--usd", str(relative), str(good_exr), "--frames", "1"],
-                  "no UsdGeom.Camera")  # fmt: skip
+    check_refused(
+        capsys, tmp_path, ["render", "--usd", str(relative), str(good_exr), "--frames", "1"], "no UsdGeom.Camera"
+    )
     strict = ["render", "--usd", str(relative), str(good_exr), "--frames", "1", "--usd-allowed-roots", str(shot_dir)]
     check_refused(capsys, tmp_path, strict, "outside the allowed folders")
     variable = shot_dir / "variable.usda"  # an expression variable is resolved before the check, not after
-    variable.write_text(f'#usda 1.0\n(\n    expressionVariables = {{ string WHERE = "{outside}" }}\n'
-                        '    subLayers = [@`"${WHERE}/cam.usda"`@]\n)\n')  # fmt: skip
-    check_refused(capsys, tmp_path, ["render", "--usd", str(variable), str(good_exr), "--frames", "1"],
-                  "outside the allowed folders")  # fmt: skip
+    variable.write_text(
+        f'#usda 1.0\n(\n    expressionVariables = {{ string WHERE = "{outside}" }}\n'
+        '    subLayers = [@`"${WHERE}/cam.usda"`@]\n)\n'
+    )
+    check_refused(
+        capsys,
+        tmp_path,
+        ["render", "--usd", str(variable), str(good_exr), "--frames", "1"],
+        "outside the allowed folders",
+    )
     (shot_dir / "ref.usda").write_text('#usda 1.0\ndef "X" ( references = @/etc/passwd@ ) {}\n')
-    check_refused(capsys, tmp_path, ["render", "--usd", str(shot_dir / "ref.usda"), str(good_exr), "--frames", "1"],
-                  "'/etc/passwd'")  # fmt: skip
+    check_refused(
+        capsys,
+        tmp_path,
+        ["render", "--usd", str(shot_dir / "ref.usda"), str(good_exr), "--frames", "1"],
+        "'/etc/passwd'",
+    )
     (shot_dir / "url.usda").write_text('#usda 1.0\ndef "X" ( references = @https://example.com/a.usda@ ) {}\n')
-    check_refused(capsys, tmp_path, ["render", "--usd", str(shot_dir / "url.usda"), str(good_exr), "--frames", "1"],
-                  "URLs and schemes are not read")  # fmt: skip
+    check_refused(
+        capsys,
+        tmp_path,
+        ["render", "--usd", str(shot_dir / "url.usda"), str(good_exr), "--frames", "1"],
+        "URLs and schemes are not read",
+    )

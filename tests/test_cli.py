@@ -124,8 +124,25 @@ def test_eye_render_needs_a_field_of_view_and_a_valid_eye(scene_exr, tmp_path, c
 
 def test_dpsf_command_writes_the_bank_and_its_pictures(tmp_path, capsys):
     out = tmp_path / "bank.exr"
-    args = ["dpsf", "--eye", "keratoconus", "--pupil-mm", "4", "--fov-deg", "46", "--width-px", "640",
-            "--focus-distance-m", "2", "--near-d", "1.5", "--method", "wave", "-o", str(out)]  # fmt: skip
+    args = [
+        "dpsf",
+        "--eye",
+        "keratoconus",
+        "--pupil-mm",
+        "4",
+        "--fov-deg",
+        "46",
+        "--width-px",
+        "640",
+        "--focus-distance-m",
+        "2",
+        "--near-d",
+        "1.5",
+        "--method",
+        "wave",
+        "-o",
+        str(out),
+    ]
     assert main(args) == 0
     assert "7 planes" in capsys.readouterr().out
     assert len(read_parts(out)) == 7
@@ -135,8 +152,19 @@ def test_dpsf_command_writes_the_bank_and_its_pictures(tmp_path, capsys):
 
 def test_compare_methods_reports_similarity(tmp_path, capsys):
     out = tmp_path / "compare.png"
-    args = ["compare-methods", "--eye", "normal_mean", "--pupils-mm", "3,6", "--defocus-d", "0,1,2",
-            "--width-px", "640", "-o", str(out)]  # fmt: skip
+    args = [
+        "compare-methods",
+        "--eye",
+        "normal_mean",
+        "--pupils-mm",
+        "3,6",
+        "--defocus-d",
+        "0,1,2",
+        "--width-px",
+        "640",
+        "-o",
+        str(out),
+    ]
     assert main(args) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     small, large = ([float(v) for v in line.split(":")[1].split(",")] for line in lines[-2:])

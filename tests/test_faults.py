@@ -26,8 +26,9 @@ def big_frame(tmp_path_factory):
 def start(frame, out):
     return subprocess.Popen(
         [sys.executable, "-m", "rays_vfx.cli", "render", str(frame), "-o", str(out), *LENS],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )  # fmt: skip
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
 
 
 @pytest.mark.parametrize("delay_s", [0.4, 0.8, 1.2, 1.6, 2.0, 2.4, 2.8, 3.5])
@@ -56,8 +57,12 @@ def test_a_kill_inside_the_write_leaves_no_frame_and_the_next_run_removes_the_te
     process.kill()
     process.wait(timeout=10)
     assert not out.exists(), "a partial frame under the output's name"
-    assert subprocess.run([sys.executable, "-m", "rays_vfx", "render", str(big_frame), "-o", str(out), *LENS],
-                          capture_output=True).returncode == 0  # fmt: skip
+    assert (
+        subprocess.run(
+            [sys.executable, "-m", "rays_vfx", "render", str(big_frame), "-o", str(out), *LENS], capture_output=True
+        ).returncode
+        == 0
+    )
     assert [p.name for p in tmp_path.iterdir()] == ["out.exr"]  # the killed run's temporary removed
     (part,) = read_parts(out)
     assert part.pixels.shape == (1080, 1920, 5) and np.all(np.isfinite(part.pixels))
@@ -93,8 +98,10 @@ def test_a_full_disk_is_reported_not_hidden(big_frame, tmp_path):
     out = tmp_path / "out.exr"
     result = subprocess.run(
         [sys.executable, "-m", "rays_vfx.cli", "render", str(big_frame), "-o", str(out), *LENS],
-        capture_output=True, preexec_fn=_limit_file_size, timeout=60,
-    )  # fmt: skip
+        capture_output=True,
+        preexec_fn=_limit_file_size,
+        timeout=60,
+    )
     err = result.stderr.decode().strip()
     assert result.returncode == 4, err
     assert err.startswith(f"rays-vfx: error: {out}: write failed") and len(err.splitlines()) == 1
@@ -104,8 +111,13 @@ def test_a_full_disk_is_reported_not_hidden(big_frame, tmp_path):
 def test_rerun_is_byte_identical_and_concurrent_writers_do_not_corrupt(big_frame, tmp_path):
     first, second = tmp_path / "a.exr", tmp_path / "b.exr"
     for out in (first, second):
-        assert subprocess.run([sys.executable, "-m", "rays_vfx.cli", "render", str(big_frame), "-o", str(out), *LENS],
-                              capture_output=True).returncode == 0  # fmt: skip
+        assert (
+            subprocess.run(
+                [sys.executable, "-m", "rays_vfx.cli", "render", str(big_frame), "-o", str(out), *LENS],
+                capture_output=True,
+            ).returncode
+            == 0
+        )
     assert first.read_bytes() == second.read_bytes()
     shared = tmp_path / "same.exr"
     writers = [start(big_frame, shared) for _ in range(2)]
@@ -136,8 +148,9 @@ def test_a_sequence_stopped_and_rerun_equals_an_uninterrupted_one(tmp_path):
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
     command = [sys.executable, "-m", "rays_vfx", "render", str(plate), "--frames", "1-12", *LENS, "-o"]
     assert subprocess.run([*command, str(whole / "f.####.exr")], capture_output=True).returncode == 0
-    process = subprocess.Popen([*command, str(resumed / "f.####.exr")], stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL)  # fmt: skip
+    process = subprocess.Popen(
+        [*command, str(resumed / "f.####.exr")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     time.sleep(2.5)
     process.send_signal(signal.SIGTERM)
     assert process.wait(timeout=20) in (0, 130)

@@ -41,17 +41,24 @@ print("ok")
 def test_the_wheel_embeds_cleanly(tmp_path):
     wheels, target, work = tmp_path / "wheels", tmp_path / "site", tmp_path / "work"
     work.mkdir()
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(ROOT)],
-                   check=True, capture_output=True)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(ROOT)],
+        check=True,
+        capture_output=True,
+    )
     (wheel,) = wheels.glob("rays_vfx-*.whl")
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(wheel)],
-                   check=True, capture_output=True)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(wheel)],
+        check=True,
+        capture_output=True,
+    )
     assert (next(target.glob("rays_vfx-*.dist-info")) / "top_level.txt").read_text().split() == ["rays_vfx"]
     assert (next(target.glob("rays_vfx-*.dist-info")) / "licenses" / "LICENSE").is_file()
     assert (target / "rays_vfx" / "py.typed").is_file() and (target / "rays_vfx" / "api.py").is_file()  # typed API
     (work / "nodes.py").write_text("raise SystemExit('the working folder shadowed the nodes')\n")
     (work / "usd_schemas.py").write_text("raise SystemExit('the working folder shadowed the schemas')\n")
     env = {"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
-    result = subprocess.run([sys.executable, "-c", PROBE, str(target)], cwd=work, env=env, capture_output=True,
-                            text=True)  # fmt: skip
+    result = subprocess.run(
+        [sys.executable, "-c", PROBE, str(target)], cwd=work, env=env, capture_output=True, text=True
+    )
     assert result.returncode == 0 and result.stdout.strip() == "ok", result.stderr

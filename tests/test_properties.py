@@ -53,8 +53,20 @@ JSON = st.recursive(
     lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=12), children, max_size=5),
     max_leaves=12,
 )
-KEYS = st.sampled_from(["ordering", "pupil_diameter_mm", "wavelength_nm", "units", "coefficients", "kind",
-                        "lenslets", "lenslet_focal_length_mm", "max_order", "slopes_mrad"])  # fmt: skip
+KEYS = st.sampled_from(
+    [
+        "ordering",
+        "pupil_diameter_mm",
+        "wavelength_nm",
+        "units",
+        "coefficients",
+        "kind",
+        "lenslets",
+        "lenslet_focal_length_mm",
+        "max_order",
+        "slopes_mrad",
+    ]
+)
 
 
 @FAST
@@ -77,9 +89,35 @@ class _Spec:
 
 
 @FAST
-@given(st.lists(st.lists(st.sampled_from(["R", "G", "B", "A", "Z", "depth.Z", "rgba.red", "rgba.green", "rgba.blue",
-                                          "V.Combined.R", "V.Combined.G", "V.Combined.B", "V.Depth.Z", "N.X", "x"]),
-                         max_size=8, unique=True), min_size=1, max_size=3))  # fmt: skip
+@given(
+    st.lists(
+        st.lists(
+            st.sampled_from(
+                [
+                    "R",
+                    "G",
+                    "B",
+                    "A",
+                    "Z",
+                    "depth.Z",
+                    "rgba.red",
+                    "rgba.green",
+                    "rgba.blue",
+                    "V.Combined.R",
+                    "V.Combined.G",
+                    "V.Combined.B",
+                    "V.Depth.Z",
+                    "N.X",
+                    "x",
+                ]
+            ),
+            max_size=8,
+            unique=True,
+        ),
+        min_size=1,
+        max_size=3,
+    )
+)
 def test_any_channel_set_is_detected_or_refused(channel_sets):
     parts = [ExrPart(index=i, name=f"p{i}", spec=_Spec(tuple(names))) for i, names in enumerate(channel_sets)]
     try:

@@ -87,30 +87,49 @@ def test_output_pattern_equal_to_the_input_pattern_is_refused(write_exr, tmp_pat
     for frame in (1, 2, 3):
         write_exr(f"plate.{frame:04d}.exr", rgbaz(rgba, depth))
     pattern = str(tmp_path / "plate.####.exr")
-    refused(capsys, tmp_path, ["render", pattern, "-o", str(tmp_path / "plate.%04d.exr"), "--frames", "1-3", *LENS],
-            "never writes over its inputs")  # fmt: skip
+    refused(
+        capsys,
+        tmp_path,
+        ["render", pattern, "-o", str(tmp_path / "plate.%04d.exr"), "--frames", "1-3", *LENS],
+        "never writes over its inputs",
+    )
     still = write_exr("still.exr", rgbaz(rgba, depth))  # a still feeding every frame is an input of each
-    refused(capsys, tmp_path, ["render", str(still), "-o", str(tmp_path / "still.exr"), "--frames", "1-3", *LENS],
-            "output")  # fmt: skip
+    refused(
+        capsys, tmp_path, ["render", str(still), "-o", str(tmp_path / "still.exr"), "--frames", "1-3", *LENS], "output"
+    )
 
 
 def test_graph_writing_its_own_read_is_refused(plate, tmp_path, capsys):
-    graph = {"schema": "rays_vfx.Graph.2", "nodes": {
-        "read": {"type": "Read", "params": {"path": "plate.exr"}},
-        "lens": {"type": "Camera"},
-        "bank": {"type": "DPSFBank", "inputs": {"optics": "lens", "plate": "read"}},
-        "defocus": {"type": "Defocus", "inputs": {"plate": "read", "bank": "bank", "optics": "lens"}},
-        "write": {"type": "Write", "params": {"path": "plate.exr"},
-                  "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"}}},
-        "outputs": ["write"]}  # fmt: skip
+    graph = {
+        "schema": "rays_vfx.Graph.2",
+        "nodes": {
+            "read": {"type": "Read", "params": {"path": "plate.exr"}},
+            "lens": {"type": "Camera"},
+            "bank": {"type": "DPSFBank", "inputs": {"optics": "lens", "plate": "read"}},
+            "defocus": {"type": "Defocus", "inputs": {"plate": "read", "bank": "bank", "optics": "lens"}},
+            "write": {
+                "type": "Write",
+                "params": {"path": "plate.exr"},
+                "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"},
+            },
+        },
+        "outputs": ["write"],
+    }
     (tmp_path / "g.json").write_text(json.dumps(graph))
     refused(capsys, tmp_path, ["run", str(tmp_path / "g.json")], "never writes over its inputs")
 
 
 def test_usd_shot_writing_over_its_input_is_refused(plate, tmp_path, capsys):
     stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
-    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20,
-                  f_number=2, focus_distance_m=3)  # fmt: skip
+    author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20,
+        f_number=2,
+        focus_distance_m=3,
+    )
     shot = stage.DefinePrim("/Shot", "Scope")
     shot.ApplyAPI("RaysShotAPI")
     shot.GetAttribute("rays:shot:input").Set("plate.exr")
@@ -118,8 +137,21 @@ def test_usd_shot_writing_over_its_input_is_refused(plate, tmp_path, capsys):
     shot.GetAttribute("rays:shot:frames").Set("1")
     stage.GetRootLayer().Save()
     refused(capsys, tmp_path, ["render", str(tmp_path / "shot.usda")], "never writes over its inputs")
-    refused(capsys, tmp_path, ["render", "--usd", str(tmp_path / "shot.usda"), str(plate), "-o",
-                               str(tmp_path / "shot.usda"), "--frames", "1"], "is the input")  # fmt: skip
+    refused(
+        capsys,
+        tmp_path,
+        [
+            "render",
+            "--usd",
+            str(tmp_path / "shot.usda"),
+            str(plate),
+            "-o",
+            str(tmp_path / "shot.usda"),
+            "--frames",
+            "1",
+        ],
+        "is the input",
+    )
 
 
 # --- no non-finite frame ---------------------------------------------------------------------------------------
@@ -154,8 +186,12 @@ def test_bad_flags_are_named(plate, tmp_path, capsys, flags, culprit):
 
 
 def test_an_unknown_output_format_is_refused_before_any_frame(plate, tmp_path, capsys):
-    refused(capsys, plate.parent, ["render", str(plate), "-o", str(tmp_path / "out.xyz"), *LENS],
-            "unsupported output format '.xyz'")  # fmt: skip
+    refused(
+        capsys,
+        plate.parent,
+        ["render", str(plate), "-o", str(tmp_path / "out.xyz"), *LENS],
+        "unsupported output format '.xyz'",
+    )
 
 
 def test_huge_blur_is_refused_with_the_value_to_change(plate, tmp_path, capsys):
@@ -186,26 +222,70 @@ def test_absurd_pixels_are_refused(write_exr, tmp_path, capsys, mutate, culprit)
 @pytest.mark.parametrize(
     ("entry", "culprit"),
     [
-        ({"ordering": "OSA/ANSI", "pupil_diameter_mm": 6, "coefficients": {str(j): 0.01 for j in range(1000)}},
-         "Zernike terms"),
+        (
+            {"ordering": "OSA/ANSI", "pupil_diameter_mm": 6, "coefficients": {str(j): 0.01 for j in range(1000)}},
+            "Zernike terms",
+        ),
         ({"ordering": "OSA/ANSI", "pupil_diameter_mm": 6, "coefficients": {"200,0": 0.1}}, "order 200"),
         ({"ordering": "OSA/ANSI", "pupil_diameter_mm": "abc", "coefficients": {}}, "pupil_diameter_mm"),
         ({"ordering": "OSA/ANSI", "pupil_diameter_mm": 6, "coefficients": {"4": "x"}}, "not a number"),
-        ({"kind": "shack_hartmann", "pupil_diameter_mm": 6, "lenslet_focal_length_mm": 7, "max_order": "abc",
-          "lenslets": [[0, 0, 1, 1]]}, "max_order"),
-        ({"kind": "shack_hartmann", "pupil_diameter_mm": 6, "lenslet_focal_length_mm": 7, "max_order": 0,
-          "lenslets": [[0, 0, 1, 1]]}, "max_order"),
-        ({"kind": "shack_hartmann", "pupil_diameter_mm": 6, "lenslet_focal_length_mm": 7, "max_order": 2,
-          "lenslets": [["a", 0, 1, 1]] * 10}, "rows of four numbers"),
-        ({"kind": "shack_hartmann", "pupil_diameter_mm": 6, "lenslet_focal_length_mm": 7, "max_order": 4,
-          "lenslets": [[0.5, 0.5, 1, 1]] * 40}, "do not span the pupil"),
+        (
+            {
+                "kind": "shack_hartmann",
+                "pupil_diameter_mm": 6,
+                "lenslet_focal_length_mm": 7,
+                "max_order": "abc",
+                "lenslets": [[0, 0, 1, 1]],
+            },
+            "max_order",
+        ),
+        (
+            {
+                "kind": "shack_hartmann",
+                "pupil_diameter_mm": 6,
+                "lenslet_focal_length_mm": 7,
+                "max_order": 0,
+                "lenslets": [[0, 0, 1, 1]],
+            },
+            "max_order",
+        ),
+        (
+            {
+                "kind": "shack_hartmann",
+                "pupil_diameter_mm": 6,
+                "lenslet_focal_length_mm": 7,
+                "max_order": 2,
+                "lenslets": [["a", 0, 1, 1]] * 10,
+            },
+            "rows of four numbers",
+        ),
+        (
+            {
+                "kind": "shack_hartmann",
+                "pupil_diameter_mm": 6,
+                "lenslet_focal_length_mm": 7,
+                "max_order": 4,
+                "lenslets": [[0.5, 0.5, 1, 1]] * 40,
+            },
+            "do not span the pupil",
+        ),
     ],
-)  # fmt: skip
+)
 def test_bad_eye_files_are_named(plate, tmp_path, capsys, entry, culprit):
     eye = tmp_path / "eye.json"
     eye.write_text(json.dumps(entry))
-    args = ["render", str(plate), "-o", str(tmp_path / "o.exr"), "--eye", str(eye), "--fov-deg", "46",
-            "--focus-distance-m", "2"]  # fmt: skip
+    args = [
+        "render",
+        str(plate),
+        "-o",
+        str(tmp_path / "o.exr"),
+        "--eye",
+        str(eye),
+        "--fov-deg",
+        "46",
+        "--focus-distance-m",
+        "2",
+    ]
     refused(capsys, tmp_path, args, culprit)
 
 
@@ -220,13 +300,23 @@ def test_dpsf_span_and_view_are_checked(tmp_path, capsys):
     [
         ({"schema": "rays_vfx.Graph.2", "nodes": []}, "'nodes' must be an object"),
         ({"schema": "rays_vfx.Graph.2", "nodes": {"a": "Read"}}, "node 'a' must be an object"),
-        ({"schema": "rays_vfx.Graph.2", "nodes": {"w": {"type": "Write", "inputs": {"image": "r", "plate": "r",
-          "optics": "r", "bank": "r"}}, "r": {"type": "Read", "params": {"path": "plate.exr"}}}, "outputs": ["w"]},
-         "'path' is empty"),
-        ({"schema": "rays_vfx.Graph.2", "nodes": {"r": {"type": "Read", "params": {"depth_unit_m": "x"}}}},
-         "depth_unit_m"),
+        (
+            {
+                "schema": "rays_vfx.Graph.2",
+                "nodes": {
+                    "w": {"type": "Write", "inputs": {"image": "r", "plate": "r", "optics": "r", "bank": "r"}},
+                    "r": {"type": "Read", "params": {"path": "plate.exr"}},
+                },
+                "outputs": ["w"],
+            },
+            "'path' is empty",
+        ),
+        (
+            {"schema": "rays_vfx.Graph.2", "nodes": {"r": {"type": "Read", "params": {"depth_unit_m": "x"}}}},
+            "depth_unit_m",
+        ),
     ],
-)  # fmt: skip
+)
 def test_bad_graphs_are_named(plate, tmp_path, capsys, graph, culprit):
     (tmp_path / "g.json").write_text(json.dumps(graph))
     refused(capsys, tmp_path, ["run", str(tmp_path / "g.json")], culprit)
@@ -248,13 +338,31 @@ colorspaces:
   - !<ColorSpace> {name: raw, isdata: false, encoding: scene-linear}
   - !<ColorSpace> {name: lut_space, from_scene_reference: !<FileTransform> {src: missing.cube}}
 """)
-    refused(capsys, tmp_path, ["render", str(plate), "-o", str(tmp_path / "o.exr"), *LENS, "--ocio", str(config),
-                               "--input-colorspace", "lut_space"], "missing.cube")  # fmt: skip
+    refused(
+        capsys,
+        tmp_path,
+        [
+            "render",
+            str(plate),
+            "-o",
+            str(tmp_path / "o.exr"),
+            *LENS,
+            "--ocio",
+            str(config),
+            "--input-colorspace",
+            "lut_space",
+        ],
+        "missing.cube",
+    )
 
 
 def test_contact_sheet_columns_and_long_output_names(plate, tmp_path, capsys):
-    refused(capsys, tmp_path, ["contact-sheet", str(plate), "--frames", "1", "--columns", "0", "-o",
-                               str(tmp_path / "s.png")], "--columns")  # fmt: skip
+    refused(
+        capsys,
+        tmp_path,
+        ["contact-sheet", str(plate), "--frames", "1", "--columns", "0", "-o", str(tmp_path / "s.png")],
+        "--columns",
+    )
     long_name = tmp_path / ("x" * 250 + ".exr")  # its temporary name would be over the 255-byte limit
     assert main(["render", str(plate), "-o", str(long_name), *LENS]) == 0
     assert long_name.is_file() and not [p for p in tmp_path.iterdir() if ".tmp" in p.name]
@@ -262,9 +370,14 @@ def test_contact_sheet_columns_and_long_output_names(plate, tmp_path, capsys):
 
 @pytest.mark.parametrize(
     ("variable", "value"),
-    [("RAYS_MEMORY_BUDGET_MB", "abc"), ("RAYS_MEMORY_BUDGET_MB", "1e40"), ("RAYS_MEMORY_BUDGET_MB", "12.5"),
-     ("RAYS_MAX_DEEP_SAMPLES", "abc"), ("RAYS_MAX_DEEP_SAMPLES", "-3")],
-)  # fmt: skip
+    [
+        ("RAYS_MEMORY_BUDGET_MB", "abc"),
+        ("RAYS_MEMORY_BUDGET_MB", "1e40"),
+        ("RAYS_MEMORY_BUDGET_MB", "12.5"),
+        ("RAYS_MAX_DEEP_SAMPLES", "abc"),
+        ("RAYS_MAX_DEEP_SAMPLES", "-3"),
+    ],
+)
 def test_bad_environment_variables_are_named(plate, tmp_path, capsys, monkeypatch, variable, value):
     monkeypatch.setenv(variable, value)
     refused(capsys, tmp_path, ["render", str(plate), "-o", str(tmp_path / "o.exr"), *LENS], variable)
@@ -291,13 +404,28 @@ def test_budget_in_exponent_notation_is_a_number(plate, tmp_path, monkeypatch):
 def test_usd_camera_values_are_named(plate, tmp_path, capsys, attribute, value, type_name):
     stage = Usd.Stage.CreateNew(str(tmp_path / "cam.usda"))
     UsdGeom.SetStageMetersPerUnit(stage, 0.01)
-    camera = author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20,
-                           f_number=2, focus_distance_m=3)  # fmt: skip
+    camera = author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20,
+        f_number=2,
+        focus_distance_m=3,
+    )
     camera.ApplyAPI("RaysLensAPI")
     camera.CreateAttribute(attribute, type_name).Set(value, 1001)
     stage.GetRootLayer().Save()
-    args = ["render", "--usd", str(tmp_path / "cam.usda"), str(plate), "-o", str(tmp_path / "o.exr"), "--frames",
-            "1001"]  # fmt: skip
+    args = [
+        "render",
+        "--usd",
+        str(tmp_path / "cam.usda"),
+        str(plate),
+        "-o",
+        str(tmp_path / "o.exr"),
+        "--frames",
+        "1001",
+    ]
     err = refused(capsys, tmp_path, args, f"/Cam.{attribute} = ")
     assert "cam.usda" in err and "at time 1001" in err
 
@@ -312,8 +440,15 @@ def test_usd_camera_values_are_named(plate, tmp_path, capsys, attribute, value, 
 )
 def test_usd_eye_values_are_named(plate, tmp_path, capsys, attribute, value, type_name):
     stage = Usd.Stage.CreateNew(str(tmp_path / "eye.usda"))
-    camera = author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20,
-                           f_number=0, focus_distance_m=3)  # fmt: skip
+    camera = author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20,
+        f_number=0,
+        focus_distance_m=3,
+    )
     camera.ApplyAPI("RaysEyeAPI")
     camera.GetAttribute("rays:eye:preset").Set("aberration_free")
     camera.CreateAttribute(attribute, type_name).Set(value)
@@ -479,9 +614,14 @@ SHACK_HARTMANN = {
 
 
 @FUZZ
-@given(st.sampled_from([("wavefront", k) for k in WAVEFRONT] + [("sh", k) for k in SHACK_HARTMANN]
-                       + [("wavefront", "coefficients.4"), ("sh", "lenslets.0")]),
-       st.sampled_from(BAD_JSON))  # fmt: skip
+@given(
+    st.sampled_from(
+        [("wavefront", k) for k in WAVEFRONT]
+        + [("sh", k) for k in SHACK_HARTMANN]
+        + [("wavefront", "coefficients.4"), ("sh", "lenslets.0")]
+    ),
+    st.sampled_from(BAD_JSON),
+)
 def test_fuzz_eye_file_fields(plate, tmp_path_factory, capsys, field, value):
     folder = tmp_path_factory.mktemp("fuzz")
     kind, key = field
@@ -495,28 +635,68 @@ def test_fuzz_eye_file_fields(plate, tmp_path_factory, capsys, field, value):
     eye = folder / "eye.json"
     eye.write_text(json.dumps(entry))
     out = folder / "o.exr"
-    args = ["render", str(plate), "-o", str(out), "--eye", str(eye), "--fov-deg", "46", "--focus-distance-m", "2",
-            "--pupil-mm", "4", "--wavelengths-nm", "555"]  # fmt: skip
+    args = [
+        "render",
+        str(plate),
+        "-o",
+        str(out),
+        "--eye",
+        str(eye),
+        "--fov-deg",
+        "46",
+        "--focus-distance-m",
+        "2",
+        "--pupil-mm",
+        "4",
+        "--wavelengths-nm",
+        "555",
+    ]
     accepted_or_refused(capsys, folder, args, out)
 
 
 @FUZZ
-@given(st.sampled_from(["depth_unit_m", "depth_kind", "rgba_layer", "coc_step_px", "max_planes", "fill_occluded",
-                        "focal_length_mm", "f_number", "blades", "path"]),
-       st.sampled_from(BAD_JSON))  # fmt: skip
+@given(
+    st.sampled_from(
+        [
+            "depth_unit_m",
+            "depth_kind",
+            "rgba_layer",
+            "coc_step_px",
+            "max_planes",
+            "fill_occluded",
+            "focal_length_mm",
+            "f_number",
+            "blades",
+            "path",
+        ]
+    ),
+    st.sampled_from(BAD_JSON),
+)
 def test_fuzz_graph_fields(plate, tmp_path_factory, capsys, key, value):
     folder = tmp_path_factory.mktemp("fuzz")
-    node_of = {"depth_unit_m": "read", "depth_kind": "read", "rgba_layer": "read", "coc_step_px": "bank",
-               "max_planes": "bank", "fill_occluded": "defocus", "focal_length_mm": "lens", "f_number": "lens",
-               "blades": "lens", "path": "read"}  # fmt: skip
+    node_of = {
+        "depth_unit_m": "read",
+        "depth_kind": "read",
+        "rgba_layer": "read",
+        "coc_step_px": "bank",
+        "max_planes": "bank",
+        "fill_occluded": "defocus",
+        "focal_length_mm": "lens",
+        "f_number": "lens",
+        "blades": "lens",
+        "path": "read",
+    }
     nodes = {
         "read": {"type": "Read", "params": {"path": str(plate)}},
         "lens": {"type": "Camera"},
         "bank": {"type": "DPSFBank", "inputs": {"optics": "lens", "plate": "read"}},
         "defocus": {"type": "Defocus", "inputs": {"plate": "read", "bank": "bank", "optics": "lens"}},
-        "write": {"type": "Write", "params": {"path": str(folder / "o.exr")},
-                  "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"}},
-    }  # fmt: skip
+        "write": {
+            "type": "Write",
+            "params": {"path": str(folder / "o.exr")},
+            "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"},
+        },
+    }
     nodes[node_of[key]].setdefault("params", {})[key] = value
     graph = folder / "g.json"
     graph.write_text(json.dumps({"schema": "rays_vfx.Graph.2", "nodes": nodes, "outputs": ["write"]}))
@@ -533,8 +713,16 @@ def test_strict_usd_roots_hold_for_asset_attributes_too(plate, tmp_path, capsys)
     oiio.ImageBuf(np.ones((8, 8, 1), np.float32)).write(str(oiio_mask))
     shot = tmp_path / "shot"
     shot.mkdir()
-    args = ["render", "--usd", str(lens_stage(shot, "../elsewhere/iris.exr")), str(plate), "-o",
-            str(tmp_path / "o.exr"), "--frames", "1"]  # fmt: skip
+    args = [
+        "render",
+        "--usd",
+        str(lens_stage(shot, "../elsewhere/iris.exr")),
+        str(plate),
+        "-o",
+        str(tmp_path / "o.exr"),
+        "--frames",
+        "1",
+    ]
     refused(capsys, tmp_path, [*args, "--usd-allowed-roots", str(shot)], "outside the allowed folders")
 
 
@@ -543,8 +731,15 @@ def lens_stage(shot: Path, aperture_image: str) -> Path:
     from pxr import Sdf
 
     stage = Usd.Stage.CreateNew(str(shot / "lens.usda"))
-    camera = author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20,
-                           f_number=2, focus_distance_m=3)  # fmt: skip
+    camera = author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20,
+        f_number=2,
+        focus_distance_m=3,
+    )
     camera.ApplyAPI("RaysLensAPI")
     camera.GetAttribute("rays:lens:bokehKernel").Set(Sdf.AssetPath(aperture_image))
     stage.GetRootLayer().Save()

@@ -20,8 +20,10 @@ LENS = ["--focal-length-mm", "50", "--fstop", "2", "--focus-distance-m", "3", "-
 
 
 def _imported(*argv: str) -> set[str]:
-    code = (f"import sys, json; from rays_vfx.cli import main; code = main({list(argv)!r}); "
-            f"print(json.dumps([code, [m for m in {HEAVY!r} if m in sys.modules]]))")  # fmt: skip
+    code = (
+        f"import sys, json; from rays_vfx.cli import main; code = main({list(argv)!r}); "
+        f"print(json.dumps([code, [m for m in {HEAVY!r} if m in sys.modules]]))"
+    )
     env = os.environ | {"RAYS_COMPILE_AHEAD": "0"}
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     code, modules = json.loads(done.stdout.strip().splitlines()[-1])
@@ -59,11 +61,26 @@ def test_what_is_used_is_loaded(plate):
     from rays_vfx.io.usd.author import author_camera
 
     stage = Usd.Stage.CreateNew(str(plate / "cam.usda"))
-    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=24, f_number=2,
-                  focus_distance_m=3)  # fmt: skip
+    author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=24,
+        f_number=2,
+        focus_distance_m=3,
+    )
     stage.GetRootLayer().Save()
-    loaded = _imported("render", str(plate / "plate.exr"), "-o", str(plate / "usd.exr"), "--usd",
-                       str(plate / "cam.usda"), "--frames", "1")  # fmt: skip
+    loaded = _imported(
+        "render",
+        str(plate / "plate.exr"),
+        "-o",
+        str(plate / "usd.exr"),
+        "--usd",
+        str(plate / "cam.usda"),
+        "--frames",
+        "1",
+    )
     assert "pxr" in loaded and loaded.isdisjoint({"dask", "matplotlib"})
 
 
@@ -78,7 +95,8 @@ def test_the_command_line_and_its_commands_import_one_way():
     for module in ("commands.py", "pipeline/stop.py"):
         tree = ast.parse((package / module).read_text())
         imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {
-            a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}  # fmt: skip
+            a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names
+        }
         assert "rays_vfx.cli" not in imported, module
     stop_tree = ast.parse((package / "pipeline" / "stop.py").read_text())
     assert not [

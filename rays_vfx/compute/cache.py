@@ -2,36 +2,18 @@
 (the background writer and Dask's threads share them). DPSF banks, kernel spectra and node results each have
 one, shared by every graph run in the process (the command line, ``rays-vfx run`` and Dask workers alike).
 
-``$RAYS_CACHE_MB`` (default 2048) is the budget of all of them together: banks get an eighth, spectra half, node
-results the rest.
+``$RAYS_CACHE_MB`` is the budget of all of them together (:func:`rays_vfx.io.limits.cache_share_bytes`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import os
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from typing import Any
 
 import numpy as np
-
-from rays_vfx.errors import InputError
-
-_DEFAULT_MB = 2048
-
-
-def cache_budget_bytes() -> int:
-    """$RAYS_CACHE_MB in bytes, checked (0 turns caching off)."""
-    text = os.environ.get("RAYS_CACHE_MB", "").strip()
-    try:
-        value = float(text) if text else _DEFAULT_MB
-    except ValueError:
-        raise InputError(f"environment variable RAYS_CACHE_MB={text!r}: expected a number of MiB") from None
-    if not 0 <= value <= 1 << 24:
-        raise InputError(f"environment variable RAYS_CACHE_MB={text!r}: expected 0 to {1 << 24} MiB")
-    return int(value * 2**20)
 
 
 def size_of(value: Any, depth: int = 4) -> int:
@@ -53,7 +35,8 @@ def size_of(value: Any, depth: int = 4) -> int:
 
 
 class ByteCache:
-    """An LRU cache holding at most ``budget_bytes`` (as :func:`size_of` counts them)."""
+    """An LRU cache holding at most ``budget_bytes`` (as :func:`size_of` counts them). (Not cachetools' LRUCache
+    with ``getsizeof``: it has no generations, the entries a frame did not reuse dropped after it.)"""
 
     def __init__(self, budget_bytes: int) -> None:
         self.budget_bytes = budget_bytes
@@ -111,12 +94,3 @@ class ByteCache:
             self._entries.clear()
             self._touched.clear()
             self.held_bytes = 0
-
-
-_SHARES = {"banks": 1 / 8, "spectra": 1 / 2, "results": 3 / 8}
-
-
-def share_bytes(name: str) -> int:
-    """The budget of the process's cache ``name`` ("banks", "spectra" or "results"): its share of
-    $RAYS_CACHE_MB."""
-    return int(cache_budget_bytes() * _SHARES[name])

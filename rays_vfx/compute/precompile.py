@@ -79,8 +79,13 @@ def spawn_compiler(command: str, *args: str) -> subprocess.Popen:
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(_PACKAGE.parent), os.environ.get("PYTHONPATH")]))
     )
-    return subprocess.Popen([sys.executable, "-c", command, *args], env=env, stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    return subprocess.Popen(
+        [sys.executable, "-c", command, *args],
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
 def mark_warm() -> None:

@@ -102,8 +102,9 @@ def _inverse_transform(cdf: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.n
 def _rays(intercepts: np.ndarray, slopes: np.ndarray, weights: np.ndarray, focus: float) -> ApertureRays:
     keep = weights.sum(axis=1) > 0
     weights = weights[keep] / weights[keep].mean(axis=0, keepdims=True)
-    return ApertureRays(intercepts[keep].astype(np.float32), slopes[keep].astype(np.float32),
-                        weights.astype(np.float32), float(focus))  # fmt: skip
+    return ApertureRays(
+        intercepts[keep].astype(np.float32), slopes[keep].astype(np.float32), weights.astype(np.float32), float(focus)
+    )
 
 
 def pupil_rays(
@@ -177,5 +178,6 @@ def real_lens_rays(lens: RealLens, count: int, width_px: int) -> ApertureRays:
         colour = np.ones(3) if groups == 1 else np.eye(3)[c]
         weights[these, c] = colour * transmission[min(c, len(transmission) - 1)][these, None]
     to_px = lens.pixels_per_mrad(width_px)
-    return pupil_rays(x, y, slopes, shifts, weights, (to_px / lens.lens.anamorphic_squeeze, to_px),
-                      lens.lens.focus_diopters)  # fmt: skip
+    return pupil_rays(
+        x, y, slopes, shifts, weights, (to_px / lens.lens.anamorphic_squeeze, to_px), lens.lens.focus_diopters
+    )

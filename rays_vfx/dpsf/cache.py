@@ -90,8 +90,11 @@ class DiskBanks:
     def _prune(self, keep: Path) -> None:
         """Remove the least recently used bank files until the folder is within budget (``keep`` stays)."""
         try:
-            entries = [(e.stat().st_mtime_ns, e.stat().st_size, Path(e.path)) for e in os.scandir(self.folder)
-                       if e.name.endswith(".npz") and e.is_file()]  # fmt: skip
+            entries = [
+                (e.stat().st_mtime_ns, e.stat().st_size, Path(e.path))
+                for e in os.scandir(self.folder)
+                if e.name.endswith(".npz") and e.is_file()
+            ]
         except OSError:
             return
         held = sum(size for _, size, _ in entries)
@@ -111,8 +114,14 @@ def _code() -> str:
 
 def _arrays(bank: DpsfBank) -> dict[str, np.ndarray]:
     """A bank as named arrays, with the SHA-1 of them all under ``checksum``."""
-    meta = np.array([bank.focus_diopters, np.nan if bank.pixel_pitch_rad is None else bank.pixel_pitch_rad,
-                     np.nan if bank.pupil_diameter_mm is None else bank.pupil_diameter_mm], np.float64)  # fmt: skip
+    meta = np.array(
+        [
+            bank.focus_diopters,
+            np.nan if bank.pixel_pitch_rad is None else bank.pixel_pitch_rad,
+            np.nan if bank.pupil_diameter_mm is None else bank.pupil_diameter_mm,
+        ],
+        np.float64,
+    )
     arrays = {"diopters": np.asarray(bank.diopters, np.float64), "meta": meta, "method": np.array(bank.method)}
     arrays |= {f"kernel{k}": np.ascontiguousarray(kernel) for k, kernel in enumerate(bank.kernels)}
     return arrays | {"checksum": np.array(_checksum(arrays))}
@@ -134,9 +143,14 @@ def _bank(arrays: dict[str, np.ndarray]) -> DpsfBank:
     diopters = arrays["diopters"]
     focus, pitch, pupil = (float(v) for v in arrays["meta"])
     kernels = tuple(arrays[f"kernel{k}"] for k in range(len(diopters)))
-    return DpsfBank(diopters=diopters, kernels=kernels, focus_diopters=focus, method=str(arrays["method"]),
-                    pixel_pitch_rad=None if np.isnan(pitch) else pitch,
-                    pupil_diameter_mm=None if np.isnan(pupil) else pupil)  # fmt: skip
+    return DpsfBank(
+        diopters=diopters,
+        kernels=kernels,
+        focus_diopters=focus,
+        method=str(arrays["method"]),
+        pixel_pitch_rad=None if np.isnan(pitch) else pitch,
+        pupil_diameter_mm=None if np.isnan(pupil) else pupil,
+    )
 
 
 class BankCache(ByteCache):

@@ -70,8 +70,11 @@ def wavefront_and_mtf(eye: Eye, path: Path, title: str = "", wavelength_nm: floa
     image = left.imshow(w, extent=(-r, r, -r, r), origin="lower", cmap="RdBu_r")
     fig.colorbar(image, ax=left, label="wavefront error (µm)")
     pv = wavefront.power_vector()
-    left.set_title(f"{title[:60]}\n{eye.pupil_diameter_mm:g} mm pupil, RMS {wavefront.rms_um():.3f} µm, "
-                   f"M {pv.M:+.2f} D, J0 {pv.J0:+.2f}, J45 {pv.J45:+.2f}", fontsize=9)  # fmt: skip
+    left.set_title(
+        f"{title[:60]}\n{eye.pupil_diameter_mm:g} mm pupil, RMS {wavefront.rms_um():.3f} µm, "
+        f"M {pv.M:+.2f} D, J0 {pv.J0:+.2f}, J45 {pv.J45:+.2f}",
+        fontsize=9,
+    )
     left.set_xlabel("x (mm)")
     left.set_ylabel("y (mm)")
     centres = 0.5 * (edges[1:] + edges[:-1])
@@ -132,8 +135,9 @@ def ray_versus_wave(
     ax.set_xlabel("defocus (D)")
     ax.set_ylabel("similarity 1 − ½·L1(ray, wave)")
     ax.set_ylim(0, 1.02)
-    ax.set_title(f"Ray vs wave DPSF, {wavelength_nm:g} nm, {pixel_pitch_rad * _ARCMIN_PER_RAD:.2f} arcmin/px",
-                 fontsize=9)  # fmt: skip
+    ax.set_title(
+        f"Ray vs wave DPSF, {wavelength_nm:g} nm, {pixel_pitch_rad * _ARCMIN_PER_RAD:.2f} arcmin/px", fontsize=9
+    )
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()

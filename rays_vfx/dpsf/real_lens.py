@@ -48,8 +48,11 @@ def real_lens_kernels(
     slope_limit = 0.0
     designed = lens.design_wavefronts(at) if lens.design is not None else None
     slope_cache: dict[int, list] = {}
-    for slope_x, slope_y in ([_slope(wavefront, *_spiral(pupil, MIN_RAYS))] if designed is None
-                             else design_slopes(designed, *_spiral(pupil, MIN_RAYS), at)):  # fmt: skip
+    for slope_x, slope_y in (
+        [_slope(wavefront, *_spiral(pupil, MIN_RAYS))]
+        if designed is None
+        else design_slopes(designed, *_spiral(pupil, MIN_RAYS), at)
+    ):
         slope_limit = max(slope_limit, float(np.max(np.hypot(slope_x, slope_y))))
     worst = max(abs(p - focus) for p in plane_diopters) + abs(lens.lca_diopters)
     check_kernel_diameter(2 * (0.5 * pupil * worst + slope_limit) * to_px + 1, "--fstop, --lens-wavefront or the depth")

@@ -89,7 +89,8 @@ def _eye_bank(view: EyeView, diopters: np.ndarray, width_px: int, _at=(0.0, 0.0)
 
 SOURCES: dict[str, OpticsSource] = {
     "thin_lens": OpticsSource(
-        "thin_lens", ThinLens,
+        "thin_lens",
+        ThinLens,
         focus_diopters=lambda lens: lens.focus_diopters,
         plane_step_diopters=plane_step_diopters,
         pinhole_camera_mm=lambda lens: (lens.focal_length_mm, lens.sensor_width_mm),
@@ -97,27 +98,35 @@ SOURCES: dict[str, OpticsSource] = {
         header=_lens_header,
     ),
     "real_lens": OpticsSource(
-        "real_lens", RealLens,
+        "real_lens",
+        RealLens,
         focus_diopters=lambda real: real.lens.focus_diopters,
         plane_step_diopters=lambda real, width, step: plane_step_diopters(real.lens, width, step),
         pinhole_camera_mm=lambda real: (real.lens.focal_length_mm, real.lens.sensor_width_mm),
         build_bank=real_lens_bank,
-        header=lambda real: _lens_header(real.lens) | {
-            _key("lens_wavefront"): real.wavefront.source if real.wavefront else "",
-            _key("aperture_image"): real.aperture_name, _key("cat_eye"): float(real.cat_eye),
-            _key("lens_lca_d"): float(real.lca_diopters), _key("lateral_ca"): float(real.lateral_ca),
-            _key("lens_design"): real.design_name},
+        header=lambda real: (
+            _lens_header(real.lens)
+            | {
+                _key("lens_wavefront"): real.wavefront.source if real.wavefront else "",
+                _key("aperture_image"): real.aperture_name,
+                _key("cat_eye"): float(real.cat_eye),
+                _key("lens_lca_d"): float(real.lca_diopters),
+                _key("lateral_ca"): float(real.lateral_ca),
+                _key("lens_design"): real.design_name,
+            }
+        ),
         field_grid=lambda real: FIELD_GRID if real.field_dependent else 1,
     ),
     "eye": OpticsSource(
-        "eye", EyeView,
+        "eye",
+        EyeView,
         focus_diopters=lambda view: view.eye.accommodation_diopters,
         plane_step_diopters=lambda view, _width, _step: view.plane_step_diopters,
         pinhole_camera_mm=lambda view: view.pinhole_camera_mm,
         build_bank=_eye_bank,
         header=_eye_header,
     ),
-}  # fmt: skip
+}
 
 
 def source_for(optics: Any) -> OpticsSource:

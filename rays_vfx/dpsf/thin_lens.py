@@ -81,7 +81,7 @@ def thin_lens_bank(lens: ThinLens, image_width_px: int, plane_diopters: np.ndarr
                 d, blades=lens.blades, rotation_deg=lens.blade_rotation_deg, squeeze=lens.anamorphic_squeeze
             ),
             plane < lens.focus_diopters,
-        )  # fmt: skip
+        )
         for d, plane in zip(diameters, plane_diopters, strict=True)
     )
     return DpsfBank(

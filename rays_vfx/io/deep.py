@@ -76,8 +76,9 @@ class DeepFrame:
         wherever its data window lies); the display window stays. A data window that fills the display window is
         returned as it is."""
         film = self.film_window
-        left, top = (origin - max(origin - margin_px, 0) // GRID_PX * GRID_PX for origin in
-                     (film.data_x_px, film.data_y_px))  # fmt: skip
+        left, top = (
+            origin - max(origin - margin_px, 0) // GRID_PX * GRID_PX for origin in (film.data_x_px, film.data_y_px)
+        )
         right = int(np.clip(film.width_px - film.data_x_px - self.width, 0, margin_px))
         bottom = int(np.clip(film.height_px - film.data_y_px - self.height, 0, margin_px))
         if not (left or top or right or bottom):
@@ -163,8 +164,12 @@ def read_deep_views(path: Path | str, *, views: Sequence[str] = (), **options: A
     if unknown:
         raise InputError(f"{path}: no view {', '.join(map(repr, unknown))}; the file's views: {', '.join(names)}")
     data = path.read_bytes()  # (read once for every part)
-    return {view: dataclasses.replace(_read_part(path, names.index(view), specs[names.index(view)], data, **options),
-                                      view=view) for view in views or names}  # fmt: skip
+    return {
+        view: dataclasses.replace(
+            _read_part(path, names.index(view), specs[names.index(view)], data, **options), view=view
+        )
+        for view in views or names
+    }
 
 
 def deep_file_views(path: Path | str) -> list[str]:
@@ -190,8 +195,15 @@ def read_deep(
     depth in metres, far samples dropped. Other channels are ignored (the output is flat RGBA + Z). A frame may
     hold no samples (a holdout's element out of frame); a plate needs some (the Defocus node says so)."""
     path = Path(path)
-    return _read_part(path, part, deep_header(path, part), None, depth_unit_m=depth_unit_m, rgba_layer=rgba_layer,
-                      depth_channel=depth_channel)  # fmt: skip
+    return _read_part(
+        path,
+        part,
+        deep_header(path, part),
+        None,
+        depth_unit_m=depth_unit_m,
+        rgba_layer=rgba_layer,
+        depth_channel=depth_channel,
+    )
 
 
 def _read_part(
@@ -211,8 +223,10 @@ def _read_part(
     try:
         counts, columns = read_deep_samples(path, wanted, max_deep_samples(), part, data)
     except NotDecoded as why:
-        LOG.warning(f"{path}: {why}: read through the OpenEXR binding, one Python object per pixel (about 20× "
-                    "slower than the bulk decoder)")  # fmt: skip
+        LOG.warning(
+            f"{path}: {why}: read through the OpenEXR binding, one Python object per pixel (about 20× "
+            "slower than the bulk decoder)"
+        )
         counts, columns = _binding_samples(path, wanted, part)
     total = int(counts.sum())
     if total > max_deep_samples():
@@ -221,14 +235,16 @@ def _read_part(
         )
     height, width = counts.shape
     if (width, height) != (spec.width, spec.height):
-        raise InputError(f"{path}: deep samples cover {width}x{height} pixels, the header's data window "
-                         f"{spec.width}x{spec.height}")  # fmt: skip
+        raise InputError(
+            f"{path}: deep samples cover {width}x{height} pixels, the header's data window {spec.width}x{spec.height}"
+        )
     zback = columns[5] if channels.zback else columns[4]
     pixel, rgba = np.empty(total, np.int64), np.empty((total, 4), np.float32)
     z, zback_out = np.empty(total, np.float32), np.empty(total, np.float32)
     limits = (np.float32(FAR_DEPTH_THRESHOLD), np.float32(COLOR_LIMIT), np.float32(0.5 + ALPHA_TOLERANCE))
-    kept = _gather(counts.reshape(-1), *columns[:5], zback, *limits, np.float32(depth_unit_m), pixel, rgba, z,
-                   zback_out)  # fmt: skip
+    kept = _gather(
+        counts.reshape(-1), *columns[:5], zback, *limits, np.float32(depth_unit_m), pixel, rgba, z, zback_out
+    )
     if kept < 0:
         _refuse(path, np.stack(columns[:4], axis=-1), columns[4])
     if kept < total:  # far samples dropped
@@ -318,10 +334,12 @@ def write_deep(
             cell[y, x] = data[:, column].copy()
     x, y = data_origin_px
     display_width, display_height = display_size_px or (x + width, y + height)
-    header: dict = {"compression": OpenEXR.ZIPS_COMPRESSION, "type": OpenEXR.deepscanline,
-                    "dataWindow": (np.array([x, y], np.int32), np.array([x + width - 1, y + height - 1], np.int32)),
-                    "displayWindow": (np.array([0, 0], np.int32),
-                                      np.array([display_width - 1, display_height - 1], np.int32))}  # fmt: skip
+    header: dict = {
+        "compression": OpenEXR.ZIPS_COMPRESSION,
+        "type": OpenEXR.deepscanline,
+        "dataWindow": (np.array([x, y], np.int32), np.array([x + width - 1, y + height - 1], np.int32)),
+        "displayWindow": (np.array([0, 0], np.int32), np.array([display_width - 1, display_height - 1], np.int32)),
+    }
     if tile_px:
         tiles = OpenEXR.TileDescription()
         tiles.xSize = tiles.ySize = tile_px

@@ -218,8 +218,10 @@ def _inflate(data: bytes, offset: int, layout: DeepLayout, path: Path, max_sampl
                 raise ValueError
         pixels = (rows.stop - rows.start) * (cols.stop - cols.start)
         if unpacked_size > max_samples * sum(_DTYPES[t].itemsize for _, t in layout.channels):
-            raise InputError(f"{path}: a deep chunk (byte {offset}) holds more than the {max_samples} samples "
-                             "allowed (RAYS_MAX_DEEP_SAMPLES)")  # fmt: skip
+            raise InputError(
+                f"{path}: a deep chunk (byte {offset}) holds more than the {max_samples} samples "
+                "allowed (RAYS_MAX_DEEP_SAMPLES)"
+            )
         # a tile's table is stored at the full tile size when uncompressed, at the tile's own when zipped
         full = 4 * (layout.tile[0] * layout.tile[1] if layout.tile else layout.width)
         packed_table = data[start : start + table_size]
@@ -232,8 +234,11 @@ def _inflate(data: bytes, offset: int, layout: DeepLayout, path: Path, max_sampl
         table = (
             _unpack(packed_table, full, layout.compression) if table_packed else np.frombuffer(packed_table, np.uint8)
         )
-        samples = (_unpack(packed_samples, unpacked_size, layout.compression) if samples_packed
-                   else np.frombuffer(packed_samples, np.uint8))  # fmt: skip
+        samples = (
+            _unpack(packed_samples, unpacked_size, layout.compression)
+            if samples_packed
+            else np.frombuffer(packed_samples, np.uint8)
+        )
         if not 4 * pixels <= len(table) <= full or len(samples) != unpacked_size:
             raise ValueError
     except (struct.error, zlib.error, ValueError):
@@ -303,8 +308,9 @@ def _parse(chunk: _Chunk, layout: DeepLayout, path: Path):
     per_row = cumulative[:, -1]
     sizes = [_DTYPES[t].itemsize for _, t in layout.channels]
     if (counts < 0).any() or int(per_row.sum()) * sum(sizes) != samples.size:
-        raise InputError(f"{path}: damaged deep image (chunk at byte {chunk.offset}: sample counts disagree with "
-                         "its data)")  # fmt: skip
+        raise InputError(
+            f"{path}: damaged deep image (chunk at byte {chunk.offset}: sample counts disagree with its data)"
+        )
     if len(per_row) == 1:  # a scanline: each channel's samples in one run
         bounds = np.cumsum([0] + [int(per_row[0]) * size for size in sizes])
         runs = zip(layout.channels, bounds[:-1], bounds[1:], strict=True)

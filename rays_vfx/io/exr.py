@@ -48,8 +48,9 @@ class FilmWindow:
 
 def film_window(spec: oiio.ImageSpec) -> FilmWindow:
     """The film window of a part's header: its display window and where its data window starts within it."""
-    return FilmWindow(spec.full_width, spec.full_height, spec.x - spec.full_x, spec.y - spec.full_y, spec.full_x,
-                      spec.full_y)  # fmt: skip
+    return FilmWindow(
+        spec.full_width, spec.full_height, spec.x - spec.full_x, spec.y - spec.full_y, spec.full_x, spec.full_y
+    )
 
 
 def _open(path: Path) -> oiio.ImageInput:
@@ -229,8 +230,10 @@ def _write_like_source(
             return False
         header = {key: value for key, value in part.header.items() if key not in _DERIVED}
         header |= _exr_attributes(attributes, header)
-        channels = {name: np.ascontiguousarray(values[:, :, k]).astype(kind) for k, (name, kind) in
-                    enumerate(zip(names, types, strict=True))}  # fmt: skip
+        channels = {
+            name: np.ascontiguousarray(values[:, :, k]).astype(kind)
+            for k, (name, kind) in enumerate(zip(names, types, strict=True))
+        }
         parts.append(OpenEXR.Part(header, channels, part.name() or ""))
     OpenEXR.File(parts).write(str(tmp))
     return True
@@ -240,8 +243,11 @@ def _exr_attributes(attributes: Mapping[str, str | float | int | tuple], header:
     """``attributes`` as OpenImageIO writes them into an EXR header: ``oiio:`` entries are not written, and
     ``oiio:ColorSpace`` becomes the ``colorInteropID`` OpenImageIO gives that colourspace unless the header has
     one already."""
-    written = {key: tuple(float(v) for v in value) if isinstance(value, tuple) else value
-               for key, value in attributes.items() if not key.startswith("oiio:")}  # fmt: skip
+    written = {
+        key: tuple(float(v) for v in value) if isinstance(value, tuple) else value
+        for key, value in attributes.items()
+        if not key.startswith("oiio:")
+    }
     space = attributes.get("oiio:ColorSpace")
     if isinstance(space, str) and "colorInteropID" not in header:
         interop = _color_config().get_color_interop_id(space)
@@ -317,11 +323,18 @@ def write_rgba_z_views(
         height, width = z.shape
         film = film or FilmWindow(width, height)
         x, y = film.display_x_px + film.data_x_px, film.display_y_px + film.data_y_px
-        display = (film.display_x_px, film.display_y_px, film.display_x_px + film.width_px - 1,
-                   film.display_y_px + film.height_px - 1)  # fmt: skip
-        header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
-                  "dataWindow": (np.array([x, y], np.int32), np.array([x + width - 1, y + height - 1], np.int32)),
-                  "displayWindow": (np.array(display[:2], np.int32), np.array(display[2:], np.int32))}  # fmt: skip
+        display = (
+            film.display_x_px,
+            film.display_y_px,
+            film.display_x_px + film.width_px - 1,
+            film.display_y_px + film.height_px - 1,
+        )
+        header = {
+            "compression": OpenEXR.ZIP_COMPRESSION,
+            "type": OpenEXR.scanlineimage,
+            "dataWindow": (np.array([x, y], np.int32), np.array([x + width - 1, y + height - 1], np.int32)),
+            "displayWindow": (np.array(display[:2], np.int32), np.array(display[2:], np.int32)),
+        }
         header |= _exr_attributes(attributes, {}) | ({"view": view} if view else {})
         channels = {name: np.ascontiguousarray(rgba[..., k]).astype(np.float16) for k, name in enumerate("RGBA")}
         channels["Z"] = np.ascontiguousarray(z, dtype=np.float32)

@@ -57,8 +57,12 @@ def read_flat(
 ) -> FlatFrame:
     """Read a flat EXR and pull out premultiplied RGBA and the raw depth channel (of a multi-view file: its
     default view's; :func:`read_views` reads them all)."""
-    options = {"rgba_layer": rgba_layer, "depth_channel": depth_channel, "rgba_part": rgba_part,
-               "depth_part": depth_part}  # fmt: skip
+    options = {
+        "rgba_layer": rgba_layer,
+        "depth_channel": depth_channel,
+        "rgba_part": rgba_part,
+        "depth_part": depth_part,
+    }
     return next(iter(read_views(path, **options).values()))
 
 
@@ -79,8 +83,12 @@ def read_views(path: Path | str, *, views: Sequence[str] = (), **options: str | 
     frames = {}
     for view in views or names:
         own = view_parts(parts, names, view)
-        frames[view] = dataclasses.replace(_frame(path, own.parts, where=f"{path} (view {view})", **options),
-                                           view=view, source=parts, origin=own.origin)  # fmt: skip
+        frames[view] = dataclasses.replace(
+            _frame(path, own.parts, where=f"{path} (view {view})", **options),
+            view=view,
+            source=parts,
+            origin=own.origin,
+        )
     return frames
 
 

@@ -44,8 +44,9 @@ def lens_in_header(header: Any, where: str) -> dict[str, tuple[float, str]]:
 
 def describe(found: Mapping[str, tuple[float, str]]) -> str:
     """What :func:`lens_in_header` found, for ``info`` and the log."""
-    return ", ".join(f"{params.param(name).flag} {value:g} (from {attribute})" for name, (value, attribute) in
-                     found.items())  # fmt: skip
+    return ", ".join(
+        f"{params.param(name).flag} {value:g} (from {attribute})" for name, (value, attribute) in found.items()
+    )
 
 
 def lens_attributes(lens: Any, film_aspect: float) -> dict[str, float | tuple[float, float]]:

@@ -77,8 +77,16 @@ def _trace(path: str, _mtime: int, _size: int) -> LensDesign:
     green = [row[1].coefficients_um.get((2, 0), 0.0) for row in fields]
     focused = tuple(tuple(_without_defocus(w, g) for w in row) for row, g in zip(fields, green, strict=True))
     digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12]
-    return LensDesign(f"{Path(path).name} (sha1 {digest})", efl, epd, tuple(f * largest for f in FIELD_FRACTIONS),
-                      channels, focused, tuple(masks), extent)  # type: ignore[arg-type]  # fmt: skip
+    return LensDesign(
+        f"{Path(path).name} (sha1 {digest})",
+        efl,
+        epd,
+        tuple(f * largest for f in FIELD_FRACTIONS),
+        channels,
+        focused,
+        tuple(masks),
+        extent,
+    )  # type: ignore[arg-type]
 
 
 def _quiet_codev_reader() -> None:

@@ -23,6 +23,9 @@ WORKING_SET_FACTOR = 14
 _BUDGET = ("RAYS_MEMORY_BUDGET_MB", 8192, 256, 1 << 24)
 _DEEP = ("RAYS_MAX_DEEP_SAMPLES", 60_000_000, 1, 1 << 40)
 _BANKS = ("RAYS_BANK_CACHE_MB", 1024, 0, 1 << 24)
+_CACHE = ("RAYS_CACHE_MB", 2048, 0, 1 << 24)
+#: Each in-memory cache's share of $RAYS_CACHE_MB.
+_CACHE_SHARES = {"banks": 1 / 8, "spectra": 1 / 2, "results": 3 / 8}
 
 
 def _whole_number(variable: str, default: int, low: int, high: int) -> int:
@@ -36,6 +39,12 @@ def _whole_number(variable: str, default: int, low: int, high: int) -> int:
     if not (low <= value <= high) or value != int(value):
         raise InputError(f"environment variable {variable}={text!r}: expected a whole number in [{low}, {high}]")
     return int(value)
+
+
+def cache_share_bytes(name: str) -> int:
+    """The budget of the process's in-memory cache ``name`` ("banks", "spectra" or "results"): its share of
+    $RAYS_CACHE_MB, checked (0 turns caching off)."""
+    return int(_whole_number(*_CACHE) * 2**20 * _CACHE_SHARES[name])
 
 
 def memory_budget_mb() -> int:
@@ -58,6 +67,7 @@ def check_environment() -> None:
     memory_budget_mb()
     max_deep_samples()
     bank_cache_mb()
+    cache_share_bytes("banks")
 
 
 def apply_process_limits() -> None:

@@ -63,8 +63,9 @@ def parse_frames(text: str) -> list[int]:
     """Frame numbers of a range expression, in order."""
     if not _RANGE.fullmatch(str(text).strip()):
         hint = " (every second frame is 1001-1010x2)" if ":" in str(text) else ""
-        raise InputError(f"bad frame range {text!r}: expected frames like 1001, 1001-1096, 1001-1096x2 or "
-                         f"1,5,10-12{hint}")  # fmt: skip
+        raise InputError(
+            f"bad frame range {text!r}: expected frames like 1001, 1001-1096, 1001-1096x2 or 1,5,10-12{hint}"
+        )
     try:
         frame_set = fileseq.FrameSet(str(text).strip())
         if len(frame_set) > MAX_FRAMES:

@@ -156,8 +156,13 @@ def _from_shack_hartmann(entry: dict[str, Any], where: str) -> tuple[Wavefront, 
     if data.ndim != 2 or data.shape[1] != 4 or not np.all(np.isfinite(data)) or np.any(np.abs(data) > 1e6):
         raise InputError(f"{where}: lenslet data must be finite rows [x_mm, y_mm, dx, dy]")
     wavefront, residual = fit_slopes(
-        data[:, 0], data[:, 1], data[:, 2] * scale, data[:, 3] * scale, pupil_diameter_mm=pupil, max_order=order,
+        data[:, 0],
+        data[:, 1],
+        data[:, 2] * scale,
+        data[:, 3] * scale,
+        pupil_diameter_mm=pupil,
+        max_order=order,
         source=where,
-    )  # fmt: skip
+    )
     wavelength = _number(entry, "wavelength_nm", where, required=False)
     return Wavefront(wavefront.coefficients_um, wavefront.pupil_diameter_mm, wavelength, where), residual

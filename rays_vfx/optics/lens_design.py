@@ -52,8 +52,9 @@ class LensDesign:
         channels = []
         for a, b in zip(self.wavefronts[lower], self.wavefronts[upper], strict=True):
             keys = set(a.coefficients_um) | set(b.coefficients_um)
-            channels.append({k: (1 - t) * a.coefficients_um.get(k, 0.0) + t * b.coefficients_um.get(k, 0.0)
-                             for k in keys})  # fmt: skip
+            channels.append(
+                {k: (1 - t) * a.coefficients_um.get(k, 0.0) + t * b.coefficients_um.get(k, 0.0) for k in keys}
+            )
         return tuple(channels), self.masks[lower if t < 0.5 else upper]
 
     def mask_lookup(self, mask: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -57,8 +57,11 @@ class Prescription:
     vertex_mm: float = params.param("vertex_mm").default
 
     def __post_init__(self) -> None:
-        for name, value, most in (("sphere", self.sphere_d, MAX_POWER_D), ("cylinder", self.cylinder_d, MAX_POWER_D),
-                                  ("add", self.add_d, MAX_ADD_D)):  # fmt: skip
+        for name, value, most in (
+            ("sphere", self.sphere_d, MAX_POWER_D),
+            ("cylinder", self.cylinder_d, MAX_POWER_D),
+            ("add", self.add_d, MAX_ADD_D),
+        ):
             if not (math.isfinite(value) and abs(value) <= most):
                 raise InputError(f"--rx: {name} {value:+.2f} D is beyond ±{most:g} D")
         if self.add_d < 0:
@@ -94,8 +97,11 @@ class Prescription:
     def _added(self, wavefront: Wavefront, sign: float) -> Wavefront:
         lens = self.corneal_power_vector()
         r2 = wavefront.pupil_radius_mm**2
-        added = {(2, 0): lens.M * r2 / (4 * math.sqrt(3)), (2, 2): lens.J0 * r2 / (2 * math.sqrt(6)),
-                 (2, -2): lens.J45 * r2 / (2 * math.sqrt(6))}  # fmt: skip
+        added = {
+            (2, 0): lens.M * r2 / (4 * math.sqrt(3)),
+            (2, 2): lens.J0 * r2 / (2 * math.sqrt(6)),
+            (2, -2): lens.J45 * r2 / (2 * math.sqrt(6)),
+        }
         coefficients = dict(wavefront.coefficients_um)
         for term, value in added.items():
             coefficients[term] = coefficients.get(term, 0.0) + sign * value
@@ -131,12 +137,19 @@ def parse_rx(text: str, *, vertex_mm: float | None = None, where: str = "--rx") 
     """A prescription from its written form ("-2.00 -0.75 x 180", "+1.00 DS add +1.50", "plano")."""
     match = _RX.match(text or "")
     if match is None:
-        raise InputError(f"{where}: {text!r} is not a prescription (write it as '-2.00 -0.75 x 180', '+1.50 DS', "
-                         "'plano', with 'add +1.50' for near)")  # fmt: skip
+        raise InputError(
+            f"{where}: {text!r} is not a prescription (write it as '-2.00 -0.75 x 180', '+1.50 DS', "
+            "'plano', with 'add +1.50' for near)"
+        )
     sphere = match["sphere"].lower()
     kwargs = {"vertex_mm": vertex_mm} if vertex_mm is not None else {}
     try:
-        return Prescription(0.0 if sphere in ("plano", "pl") else float(sphere), float(match["cylinder"] or 0),
-                            float(match["axis"] or 0), float(match["add"] or 0), **kwargs)  # fmt: skip
+        return Prescription(
+            0.0 if sphere in ("plano", "pl") else float(sphere),
+            float(match["cylinder"] or 0),
+            float(match["axis"] or 0),
+            float(match["add"] or 0),
+            **kwargs,
+        )
     except InputError as error:
         raise InputError(str(error).replace("--rx", where, 1)) from None

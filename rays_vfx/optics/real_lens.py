@@ -125,8 +125,13 @@ class RealLens:
         for coefficients in channels:
             scaled = Wavefront({k: c * scale for k, c in coefficients.items()}, full, source=self.design.name)
             pupil = scaled.rescaled(min(self.pupil_diameter_mm, full))
-            out.append(Wavefront({nm: c for nm, c in pupil.coefficients_um.items() if nm[0] >= 2},
-                                 pupil.pupil_diameter_mm, source=self.design.name))  # fmt: skip
+            out.append(
+                Wavefront(
+                    {nm: c for nm, c in pupil.coefficients_um.items() if nm[0] >= 2},
+                    pupil.pupil_diameter_mm,
+                    source=self.design.name,
+                )
+            )
         return tuple(out)
 
     def pixels_per_mrad(self, width_px: int) -> float:

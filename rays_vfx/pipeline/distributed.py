@@ -93,8 +93,9 @@ def connect(address: str):
     thread.join(CONNECT_TIMEOUT_S + 2)
     if not result or isinstance(result[0], BaseException):
         why = "no Dask answer" if not result else " ".join(str(result[0]).split())[:200] or type(result[0]).__name__
-        raise ServiceError(f"--scheduler {address}: not a Dask scheduler answering within "
-                           f"{CONNECT_TIMEOUT_S:g} s ({why})")  # fmt: skip
+        raise ServiceError(
+            f"--scheduler {address}: not a Dask scheduler answering within {CONNECT_TIMEOUT_S:g} s ({why})"
+        )
     return result[0]
 
 
@@ -112,8 +113,14 @@ def render_on_cluster(
     if scheduler:
         client = connect(scheduler)
     elif workers > 0:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.CRITICAL)  # fmt: skip
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.CRITICAL,
+        )
         client = connect(cluster.scheduler_address)
     else:
         raise InputError("distributed rendering needs --scheduler ADDRESS or --workers N")

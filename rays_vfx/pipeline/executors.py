@@ -18,11 +18,12 @@ from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
-from rays_vfx.compute.cache import ByteCache, share_bytes
+from rays_vfx.compute.cache import ByteCache
 from rays_vfx.compute.passes import compiling_ahead
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.color import check_output_format
 from rays_vfx.io.exr import is_complete, recorded_attribute
+from rays_vfx.io.limits import cache_share_bytes
 from rays_vfx.io.paths import remove_stale_temporaries
 from rays_vfx.io.sequence import frames_on_disk, is_sequence
 from rays_vfx.pipeline.frame import FrameReport, shared_banks, shared_spectra
@@ -38,7 +39,7 @@ _RESULTS: list[ByteCache] = []
 def shared_results() -> ByteCache:
     """The process's cache of frame-independent node results (a still's Read, a constant lens's bank)."""
     if not _RESULTS:
-        _RESULTS.append(ByteCache(share_bytes("results")))
+        _RESULTS.append(ByteCache(cache_share_bytes("results")))
     return _RESULTS[0]
 
 
@@ -55,8 +56,9 @@ def check_job(graph: Graph, frames: list[int]) -> None:
         path = str(graph.nodes[name].params.get("path", ""))
         check_output_format(path)
         if len(frames) > 1 and not is_sequence(path):
-            raise InputError(f"output {path!r} has no frame pattern (####, %04d or $F4) but {len(frames)} frames "
-                             "are rendered")  # fmt: skip
+            raise InputError(
+                f"output {path!r} has no frame pattern (####, %04d or $F4) but {len(frames)} frames are rendered"
+            )
 
 
 def frames_with_inputs(graph: Graph, frames: list[int]) -> list[int]:

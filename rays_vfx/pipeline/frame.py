@@ -14,7 +14,6 @@ from typing import Any, Literal
 import numpy as np
 
 from rays_vfx import __version__, params
-from rays_vfx.compute import cache
 from rays_vfx.dpsf.bank import DpsfBank, uniform_planes
 from rays_vfx.dpsf.cache import BankCache, DiskBanks
 from rays_vfx.dpsf.sources import source_for
@@ -23,6 +22,7 @@ from rays_vfx.io.deep import DeepFrame, pad_pixels
 from rays_vfx.io.exr import FilmWindow
 from rays_vfx.io.flat import FlatFrame, aov_channels
 from rays_vfx.io.layout import ChannelRef
+from rays_vfx.io.limits import cache_share_bytes
 from rays_vfx.io.values import COLOR_LIMIT, depth_from_inverse, depth_to_metres
 from rays_vfx.optics.lens import planar_depth_from_ray_distance
 from rays_vfx.renderer.convolve import SpectrumCache
@@ -99,8 +99,9 @@ class FrameOptics:
         unknown = sorted(set(self.views) - set(names))
         if unknown:
             known = f"its views: {', '.join(names)}" if any(names) else "it has no views (not a stereo EXR)"
-            raise InputError(f"{where}: optics given for view(s) {', '.join(unknown)} (--eye/--rx VIEW=...), but "
-                             f"{known}")  # fmt: skip
+            raise InputError(
+                f"{where}: optics given for view(s) {', '.join(unknown)} (--eye/--rx VIEW=...), but {known}"
+            )
 
 
 @dataclass(eq=False)
@@ -187,14 +188,14 @@ def shared_banks() -> BankCache:
     """The process's DPSF-bank cache (its share of $RAYS_CACHE_MB, and the disk's, $RAYS_BANK_CACHE_MB),
     shared by every graph run."""
     if "banks" not in _SHARED:
-        _SHARED["banks"] = BankCache(cache.share_bytes("banks"), DiskBanks.from_environment())
+        _SHARED["banks"] = BankCache(cache_share_bytes("banks"), DiskBanks.from_environment())
     return _SHARED["banks"]
 
 
 def shared_spectra() -> SpectrumCache:
     """The process's kernel-spectrum cache (its share of $RAYS_CACHE_MB), shared by every graph run."""
     if "spectra" not in _SHARED:
-        _SHARED["spectra"] = SpectrumCache(cache.share_bytes("spectra"))
+        _SHARED["spectra"] = SpectrumCache(cache_share_bytes("spectra"))
     return _SHARED["spectra"]
 
 
@@ -205,9 +206,14 @@ def frame_depth_m(frame: FlatFrame, optics: Any, depth: DepthOptions) -> np.ndar
     if depth.kind == "distance":
         focal_mm, film_mm = source_for(optics).pinhole_camera_mm(optics)
         film = frame.film
-        metres = planar_depth_from_ray_distance(metres, focal_mm, film_mm, film_width_px=film.width_px,
-                                                film_height_px=film.height_px,
-                                                data_origin_px=(film.data_x_px, film.data_y_px))  # fmt: skip
+        metres = planar_depth_from_ray_distance(
+            metres,
+            focal_mm,
+            film_mm,
+            film_width_px=film.width_px,
+            film_height_px=film.height_px,
+            data_origin_px=(film.data_x_px, film.data_y_px),
+        )
     return metres
 
 
@@ -228,8 +234,9 @@ def frame_bank(
     source = source_for(optics)
     far, near = visible_range_diopters(inverse_depth(depth_m), alpha, where)
     step = source.plane_step_diopters(optics, width, planes.coc_step_px)
-    diopters = uniform_planes(far, near, step, anchor_diopters=source.focus_diopters(optics),
-                              max_planes=planes.max_planes)  # fmt: skip
+    diopters = uniform_planes(
+        far, near, step, anchor_diopters=source.focus_diopters(optics), max_planes=planes.max_planes
+    )
     banks = banks if banks is not None else BankCache()
     grid = source.field_grid(optics)
     identity = source.identity(optics)
@@ -241,8 +248,9 @@ def frame_bank(
 
     def at(x: float, y: float) -> DpsfBank:  # grid coordinates (−1 … 1 per axis) → units of the half-diagonal
         position = (x * width / half_diagonal, y * height / half_diagonal)
-        return banks.bank((identity, position), width, diopters,
-                          lambda: source.build_bank(optics, diopters, width, position))  # fmt: skip
+        return banks.bank(
+            (identity, position), width, diopters, lambda: source.build_bank(optics, diopters, width, position)
+        )
 
     return FieldBank(grid, tuple(tuple(at(float(x), float(y)) for x in nodes) for y in nodes))
 
@@ -252,8 +260,15 @@ def deep_bank(optics: Any, deep: DeepFrame, planes: PlaneOptions, banks: BankCac
     if deep.z.size == 0:
         raise InputError(f"{deep.path}: deep image has no samples (nearer than the far limit) to defocus")
     sample_depths = deep.z[None, :]
-    return frame_bank(optics, sample_depths, np.ones_like(sample_depths), planes, banks,
-                      width=deep.film_window.width_px, where=str(deep.path))  # fmt: skip
+    return frame_bank(
+        optics,
+        sample_depths,
+        np.ones_like(sample_depths),
+        planes,
+        banks,
+        width=deep.film_window.width_px,
+        where=str(deep.path),
+    )
 
 
 def nearest_depth(deep: DeepFrame) -> np.ndarray:
@@ -375,8 +390,10 @@ def frame_holdout(holdout: Plate, plate: Plate, optics: Any, grid: DeepFrame | N
         samples = (pixel, alpha.reshape(-1)[pixel], depth.reshape(-1)[pixel], depth.reshape(-1)[pixel])
     plate_size = (plate.deep.height, plate.deep.width) if plate.deep is not None else plate.frame.rgba.shape[:2]  # type: ignore[union-attr]
     if tuple(size) != tuple(plate_size):
-        raise InputError(f"{holdout.path}: the holdout (--holdout) is {size[1]}x{size[0]} px, the plate "
-                         f"{plate.path} {plate_size[1]}x{plate_size[0]}")  # fmt: skip
+        raise InputError(
+            f"{holdout.path}: the holdout (--holdout) is {size[1]}x{size[0]} px, the plate "
+            f"{plate.path} {plate_size[1]}x{plate_size[0]}"
+        )
     if grid is not None and (grid.height, grid.width) != tuple(plate_size):
         own, grown = plate.deep.film_window, grid.film_window  # type: ignore[union-attr]
         left, top = own.data_x_px - grown.data_x_px, own.data_y_px - grown.data_y_px

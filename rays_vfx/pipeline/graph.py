@@ -186,8 +186,9 @@ def build_graph(spec: dict[str, dict[str, Any]], outputs: list[str], where: str 
         unknown = set(inputs) - set(node_type.inputs) - set(node_type.optional_inputs)
         if unknown:
             known = sorted(node_type.inputs + node_type.optional_inputs)
-            raise InputError(f"{where}: node '{name}' ({entry['type']}) has no input(s) {sorted(unknown)}; it takes "
-                             f"{known}")  # fmt: skip
+            raise InputError(
+                f"{where}: node '{name}' ({entry['type']}) has no input(s) {sorted(unknown)}; it takes {known}"
+            )
         if not all(isinstance(v, str) for v in inputs.values()):
             raise InputError(f"{where}: node '{name}': each input names an upstream node")
         wiring[name] = dict(inputs)
@@ -218,12 +219,14 @@ def graph_from_document(document: Any, where: str, base: Path | None = None) -> 
     for name, entry in specs.items():
         if base is not None and isinstance(entry, dict) and isinstance(entry.get("params", {}), dict):
             given = entry.get("params", {})
-            entry = entry | {"params": {
-                key: str(base / value)
-                if key in ("path", "usd") and isinstance(value, str) and value and not Path(value).is_absolute()
-                else value
-                for key, value in given.items()
-            }}  # fmt: skip
+            entry = entry | {
+                "params": {
+                    key: str(base / value)
+                    if key in ("path", "usd") and isinstance(value, str) and value and not Path(value).is_absolute()
+                    else value
+                    for key, value in given.items()
+                }
+            }
         resolved[name] = entry
     outputs = document.get("outputs") or list(specs)[-1:]
     if not isinstance(outputs, list) or not all(isinstance(o, str) for o in outputs):

@@ -45,8 +45,12 @@ class Plug:
         """The plug of a parameter declared in :mod:`rays_vfx.params`: its type, default, documentation and
         range check."""
         declared = params.param(name)
-        fields = {"type": declared.kind, "default": declared.default, "doc": declared.help_text(),
-                  "check": declared.check} | overrides  # fmt: skip
+        fields = {
+            "type": declared.kind,
+            "default": declared.default,
+            "doc": declared.help_text(),
+            "check": declared.check,
+        } | overrides
         return cls(**fields)
 
 

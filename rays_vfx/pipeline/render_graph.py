@@ -50,11 +50,17 @@ def render_graph(
         "colour": {"type": "ColorTransform", "params": color, "inputs": {"plate": "read"}},
         **chain,
         "bank": {"type": "DPSFBank", "params": _given(bank or {}), "inputs": {"optics": last, "plate": "colour"}},
-        "defocus": {"type": "Defocus", "params": _given(defocus or {}),
-                    "inputs": {"plate": "colour", "bank": "bank", "optics": last} | held},
-        "write": {"type": "Write", "params": {"path": output} | color | _given(display or {}),
-                  "inputs": {"image": "defocus", "plate": "colour", "optics": last, "bank": "bank"}},
-    }  # fmt: skip
+        "defocus": {
+            "type": "Defocus",
+            "params": _given(defocus or {}),
+            "inputs": {"plate": "colour", "bank": "bank", "optics": last} | held,
+        },
+        "write": {
+            "type": "Write",
+            "params": {"path": output} | color | _given(display or {}),
+            "inputs": {"image": "defocus", "plate": "colour", "optics": last, "bank": "bank"},
+        },
+    }
     if holdout:  # read like the plate (its depth's kind and unit), channels found on their own
         depth = {k: v for k, v in _given(read or {}).items() if k in ("depth_kind", "depth_unit_m")}
         spec["holdout"] = {"type": "Read", "params": {"path": str(Path(holdout).absolute())} | depth}

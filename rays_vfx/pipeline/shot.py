@@ -36,8 +36,11 @@ def stage_at(path: Path | str, allowed_roots: str | None = None):
     """The stage at ``path``, opened (and folder-checked) once while the file is unchanged."""
     resolved = Path(path).resolve()
     stamp = resolved.stat() if resolved.is_file() else None
-    return _open((str(resolved) if stamp else str(path)), allowed_roots or "",
-                 (stamp.st_mtime_ns, stamp.st_size) if stamp else None)  # fmt: skip
+    return _open(
+        (str(resolved) if stamp else str(path)),
+        allowed_roots or "",
+        (stamp.st_mtime_ns, stamp.st_size) if stamp else None,
+    )
 
 
 @functools.lru_cache(maxsize=8)
@@ -69,8 +72,9 @@ class ShotDefaults:
     trace_rays: int | None = None
 
 
-def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str | None = None,
-                  allowed_roots: str | None = None) -> ShotDefaults:  # fmt: skip
+def shot_defaults(
+    usd_path: Path | str, *, camera: str | None = None, eye: str | None = None, allowed_roots: str | None = None
+) -> ShotDefaults:
     """The shot's settings (``camera`` and ``eye`` override the shot prim's), with the camera and eye prims
     resolved and checked."""
     from rays_vfx.io.usd.read import find_camera, find_shot, shot_settings, view_of_eye
@@ -98,16 +102,34 @@ def shot_defaults(usd_path: Path | str, *, camera: str | None = None, eye: str |
                 raise InputError(f"{usd_path}: the shot names {path} as an eye, but it has no RaysEyeAPI")
             view = view_of_eye(prim)
             if view in view_eyes:
-                raise InputError(f"{usd_path}: rays:shot:eye names two eyes for the {view} view ({view_eyes[view]}, "
-                                 f"{path}): give each its rays:eye:side, OD or OS")  # fmt: skip
+                raise InputError(
+                    f"{usd_path}: rays:shot:eye names two eyes for the {view} view ({view_eyes[view]}, "
+                    f"{path}): give each its rays:eye:side, OD or OS"
+                )
             view_eyes[view] = path
     view_cameras = dict(view_eyes) if rig else {}  # each camera of a rig sees through its own eye
-    reading = {"input_colorspace": settings.input_colorspace or None, "depth_kind": settings.depth_kind,
-               "depth_unit_m": settings.depth_unit_m, "visibility": settings.visibility,
-               "trace_rays": settings.trace_rays} if settings else {}  # fmt: skip
-    return ShotDefaults(settings.input if settings else "", settings.output if settings else "", frames,
-                        str(camera_prim.GetPath()), eye_path or "", offset, view_eyes, view_cameras,
-                        **reading)  # fmt: skip
+    reading = (
+        {
+            "input_colorspace": settings.input_colorspace or None,
+            "depth_kind": settings.depth_kind,
+            "depth_unit_m": settings.depth_unit_m,
+            "visibility": settings.visibility,
+            "trace_rays": settings.trace_rays,
+        }
+        if settings
+        else {}
+    )
+    return ShotDefaults(
+        settings.input if settings else "",
+        settings.output if settings else "",
+        frames,
+        str(camera_prim.GetPath()),
+        eye_path or "",
+        offset,
+        view_eyes,
+        view_cameras,
+        **reading,
+    )
 
 
 def usd_optics(
@@ -132,13 +154,17 @@ def usd_optics(
             raise InputError(f"{usd_path}: no eye prim at {eye}")
         seen_by, wavelengths, method, description = eye_at(prim, time_code)
         step = params.param("plane_step_d").default
-        optics = wearing(EyeView(seen_by, sample.fov_deg, method, wavelengths, step, description),
-                         prescription_at(prim, time_code))  # fmt: skip
+        optics = wearing(
+            EyeView(seen_by, sample.fov_deg, method, wavelengths, step, description), prescription_at(prim, time_code)
+        )
     else:
         optics = real_lens(sample.lens(), **sample.real_lens_extras)
     overrides = dict(overrides or {})
-    header: dict[str, str | float | int] = {"rays:usdStage": str(Path(usd_path).resolve()), "rays:usdCamera": camera,
-                                            "rays:usdTimeCode": float(time_code)}  # fmt: skip
+    header: dict[str, str | float | int] = {
+        "rays:usdStage": str(Path(usd_path).resolve()),
+        "rays:usdCamera": camera,
+        "rays:usdTimeCode": float(time_code),
+    }
     header |= {"rays:usdEye": eye} if eye else {}
     if overrides:
         header["rays:overrides"] = ", ".join(
@@ -186,8 +212,12 @@ def apply_overrides(optics: Any, overrides: Mapping[str, Any]) -> Any:
         if "aperture_image" in overrides:
             return real_lens(lens, **extras)
         updated = real_lens(lens, **(extras | {"aperture_image": None}))
-        kept = {"aperture": optics.aperture, "aperture_name": optics.aperture_name, "design": optics.design,
-                "design_name": optics.design_name}  # the stage's aperture image and design stay  # fmt: skip
+        kept = {
+            "aperture": optics.aperture,
+            "aperture_name": optics.aperture_name,
+            "design": optics.design,
+            "design_name": optics.design_name,
+        }  # the stage's aperture image and design stay
         if optics.aperture is not None or optics.design is not None:
             base = updated if isinstance(updated, RealLens) else RealLens(lens)
             updated = dataclasses.replace(base, **kept)
@@ -233,8 +263,9 @@ def real_lens(
     wavefront = load_wavefront(lens_wavefront)[0] if lens_wavefront else None
     aperture, name = read_aperture(aperture_image) if aperture_image else (None, "")
     design = read_lens_design(lens_design) if lens_design else None
-    return RealLens(lens, wavefront, aperture, name, cat_eye, lens_lca_d, lateral_ca, design,
-                    design.name if design else "")  # fmt: skip
+    return RealLens(
+        lens, wavefront, aperture, name, cat_eye, lens_lca_d, lateral_ca, design, design.name if design else ""
+    )
 
 
 def eye_view(

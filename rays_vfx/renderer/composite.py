@@ -143,12 +143,32 @@ def window(box: tuple[slice, slice], margin: int, height: int, width: int) -> tu
 
 #: The compiled passes in the order a frame first calls them ("module:function"; rays_vfx.compute.passes.compiling_ahead
 #: compiles them ahead from the last).
-FRAME_CALL_ORDER = tuple(f"rays_vfx.renderer.{name}" for name in (
-    "highlights:_share", "planes:_assign", "layers:_row_extents", "layers:_extract", "edges:_add", "highlights:_count",
-    "highlights:_take", "fill:_pull_known_rows", "fill:_pull_values_rows", "fill:_push_rows", "layers:_split",
-    "convolve:_pad_planar", "convolve:_multiply_add", "highlights:_scatter", "visibility:_over", "holes:_bridge_rows",
-    "holes:_surround_rows", "layers:_over", "highlights:_trace", "highlights:_scatter_passed", "layers:_normalise",
-))  # fmt: skip
+FRAME_CALL_ORDER = tuple(
+    f"rays_vfx.renderer.{name}"
+    for name in (
+        "highlights:_share",
+        "planes:_assign",
+        "layers:_row_extents",
+        "layers:_extract",
+        "edges:_add",
+        "highlights:_count",
+        "highlights:_take",
+        "fill:_pull_known_rows",
+        "fill:_pull_values_rows",
+        "fill:_push_rows",
+        "layers:_split",
+        "convolve:_pad_planar",
+        "convolve:_multiply_add",
+        "highlights:_scatter",
+        "visibility:_over",
+        "holes:_bridge_rows",
+        "holes:_surround_rows",
+        "layers:_over",
+        "highlights:_trace",
+        "highlights:_scatter_passed",
+        "layers:_normalise",
+    )
+)
 #: A blurred interval: the layer and its aperture moments (None: a layer the same for every ray).
 Blurred = tuple[np.ndarray, Moments | None]
 #: Intervals blurred ahead of the one being composited, one per core at a time (compiled.side_by_side), and the
@@ -273,10 +293,22 @@ def defocus(
             if split is not None:
                 add_far_fragments(layer, near_share, known, split, far, far_index, far_fraction, i, window)
             window_share = None if share is None else np.ascontiguousarray(share[rows, cols])
-            defer = None if rays is None else functools.partial(rays.defer, top=rows.start, left=cols.start,
-                                                                 interval=i, planes=(lo, hi), bank=bank)  # fmt: skip
-            blur = IntervalBlur(bank, lo, hi, settings, cache, frame_edges(window, height, width),
-                                 None if settings.crop else shared_shape)  # fmt: skip
+            defer = (
+                None
+                if rays is None
+                else functools.partial(
+                    rays.defer, top=rows.start, left=cols.start, interval=i, planes=(lo, hi), bank=bank
+                )
+            )
+            blur = IntervalBlur(
+                bank,
+                lo,
+                hi,
+                settings,
+                cache,
+                frame_edges(window, height, width),
+                None if settings.crop else shared_shape,
+            )
             rest = blur_interval(layer, near_share, known, blur, window_share, out_moments is not None, defer, texture)
             yield (i, window), rest, layer.shape[0] * layer.shape[1]
 
@@ -363,8 +395,9 @@ def blur_interval(
     repeats = plan_texture(known, texture) if fills else None
     if fills and holes_now:
         layer, near_share, known = fill_thin_holes(layer, near_share, known, BRIDGE_REACH_PX, repeats)
-    return PreparedLayer(layer, near_share, known, interval, moments, highlights, factor, fills, radius, repeats,
-                         fills and not holes_now).blur  # fmt: skip
+    return PreparedLayer(
+        layer, near_share, known, interval, moments, highlights, factor, fills, radius, repeats, fills and not holes_now
+    ).blur
 
 
 @dataclass(frozen=True)
@@ -400,12 +433,29 @@ class PreparedLayer:
         if factor > 1:
             blurred = enlarge(blurred, factor, self.layer.shape[:2])
         if highlights is not None:
-            add_highlights(blurred, highlights, [plane_kernel(bank, p, 1, cache) for p in (lo, hi)],
-                           [(bank.kernel_keys[lo], 1), (bank.kernel_keys[hi], 1)], interval.edges, cache)  # fmt: skip
+            add_highlights(
+                blurred,
+                highlights,
+                [plane_kernel(bank, p, 1, cache) for p in (lo, hi)],
+                [(bank.kernel_keys[lo], 1), (bank.kernel_keys[hi], 1)],
+                interval.edges,
+                cache,
+            )
         if not self.with_moments:
             return blurred, None
-        return blurred, layer_moments(layer, near_share, bank, lo, hi, factor, self.layer.shape[:2], interval.edges,
-                                      interval.cache, highlights, at_factor)  # fmt: skip
+        return blurred, layer_moments(
+            layer,
+            near_share,
+            bank,
+            lo,
+            hi,
+            factor,
+            self.layer.shape[:2],
+            interval.edges,
+            interval.cache,
+            highlights,
+            at_factor,
+        )
 
     def filled(self) -> tuple[np.ndarray, np.ndarray, Highlights | None]:
         """(layer, near_share) at 1/``factor`` resolution, their thin holes and the rest of their unknown share
@@ -430,8 +480,10 @@ class PreparedLayer:
 def plane_kernel(bank: DpsfBank, plane: int, factor: int, cache: SpectrumCache) -> np.ndarray:
     """``bank``'s plane ``plane`` kernel for premultiplied RGBA at 1/``factor`` resolution (kept in ``cache``:
     each interval's planes are met again by its neighbours and the next frames)."""
-    return cache.get(("plane kernel", bank.kernel_keys[plane], factor),
-                     lambda: rgba_kernel(reduced_kernel(bank.kernels[plane], factor)))  # fmt: skip
+    return cache.get(
+        ("plane kernel", bank.kernel_keys[plane], factor),
+        lambda: rgba_kernel(reduced_kernel(bank.kernels[plane], factor)),
+    )
 
 
 def _convolved(
@@ -458,6 +510,7 @@ def _convolved(
         moment_kernel_sets(bank, (lo, hi)[: len(layers)], factor, interval.cache) if shared else ([], [])
     )
     pad = interval.pad_to if factor == 1 else None
-    blurred, *at_factor = convolve_fft_sets(layers, [kernels, *kernel_sets], [keys, *key_sets], edges, interval.cache,
-                                            pad_to=pad)  # fmt: skip
+    blurred, *at_factor = convolve_fft_sets(
+        layers, [kernels, *kernel_sets], [keys, *key_sets], edges, interval.cache, pad_to=pad
+    )
     return blurred, at_factor if shared else None

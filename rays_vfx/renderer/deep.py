@@ -73,8 +73,17 @@ def slice_volumes(deep: DeepFrame, step_diopters: float) -> tuple[np.ndarray, np
     offsets = np.concatenate([[0], np.cumsum(counts)])
     total = int(offsets[-1])
     pixel, rgba, depth = np.empty(total, np.int64), np.empty((total, 4), np.float32), np.empty(total, np.float32)
-    _slice_fill(deep.pixel.astype(np.int64, copy=False), np.ascontiguousarray(deep.rgba, dtype=np.float32), z, zback,
-                counts, offsets, pixel, rgba, depth)  # fmt: skip
+    _slice_fill(
+        deep.pixel.astype(np.int64, copy=False),
+        np.ascontiguousarray(deep.rgba, dtype=np.float32),
+        z,
+        zback,
+        counts,
+        offsets,
+        pixel,
+        rgba,
+        depth,
+    )
     return pixel, rgba, depth
 
 
@@ -177,8 +186,17 @@ def defocus_deep(
         layer = np.zeros((*shape, 4), np.float32)
         near_share = np.zeros(shape, np.float32)
         present = np.zeros(shape, np.bool_)
-        _accumulate(where, contribution[first:last], fraction[first:last], rows.start, cols.start, width, layer,
-                    near_share, present)  # fmt: skip
+        _accumulate(
+            where,
+            contribution[first:last],
+            fraction[first:last],
+            rows.start,
+            cols.start,
+            width,
+            layer,
+            near_share,
+            present,
+        )
         share = highlight_share(layer) if settings.highlights else None
         return (rows, cols), layer, near_share, present, share
 
@@ -192,13 +210,29 @@ def defocus_deep(
             shape = layer.shape[:2]
             known = None
             if settings.fill_occluded:
-                known = _known(present, nearer_transmittance, seen, farthest, i, empty_reach, layer, near_share,
-                               rows.start, cols.start)  # fmt: skip
-            defer = None if lights is None else functools.partial(lights.defer, top=rows.start, left=cols.start,
-                                                                 interval=i, planes=planes[i], bank=bank)  # fmt: skip
+                known = _known(
+                    present,
+                    nearer_transmittance,
+                    seen,
+                    farthest,
+                    i,
+                    empty_reach,
+                    layer,
+                    near_share,
+                    rows.start,
+                    cols.start,
+                )
+            defer = (
+                None
+                if lights is None
+                else functools.partial(
+                    lights.defer, top=rows.start, left=cols.start, interval=i, planes=planes[i], bank=bank
+                )
+            )
             blur = IntervalBlur(bank, *planes[i], settings, cache, frame_edges((rows, cols), height, width))
-            rest = blur_interval(layer, near_share, known, blur, share, passing_moments is not None, defer, texture,
-                                 holes_now=True)  # fmt: skip
+            rest = blur_interval(
+                layer, near_share, known, blur, share, passing_moments is not None, defer, texture, holes_now=True
+            )
             nearer_transmittance[rows, cols] *= 1 - layer[..., 3]  # (the layer as filled, before its blur)
             yield (i, (rows, cols)), rest, shape[0] * shape[1]
 
@@ -225,15 +259,22 @@ def defocus_deep(
     return out
 
 
-def traced_near_edges(out: np.ndarray, samples: SortedSamples, bank: DpsfBank, rays: ApertureRays | None,
-                      lit: set[int]) -> None:  # fmt: skip
+def traced_near_edges(
+    out: np.ndarray, samples: SortedSamples, bank: DpsfBank, rays: ApertureRays | None, lit: set[int]
+) -> None:
     """Replace the per-interval result ``out`` (H, W, 4, highlights traced apart not yet in) by the one traced with
     ``rays`` (:mod:`rays_vfx.renderer.traced`; None: nothing is blurred) where an edge makes visibility uncertain,
     in place; the ``lit`` intervals' highlights are traced apart. Logs the rays a pixel and the share traced."""
     start = time.perf_counter()
     occluders = samples.occluders
-    surfaces = Surfaces(occluders.shape, occluders.starts, occluders.interval, occluders.alpha, samples.group_rgba,
-                        samples.group_diopters)  # fmt: skip
+    surfaces = Surfaces(
+        occluders.shape,
+        occluders.starts,
+        occluders.interval,
+        occluders.alpha,
+        samples.group_rgba,
+        samples.group_diopters,
+    )
     planes = np.array(interval_planes(bank))
     middles = 0.5 * (bank.diopters[planes[:, 0]] + bank.diopters[planes[:, 1]])
     gap = max(2, round(edge_gap_diopters(bank) / max(bank.step_diopters, 1e-12)))
@@ -250,9 +291,14 @@ def traced_near_edges(out: np.ndarray, samples: SortedSamples, bank: DpsfBank, r
         w = weight.ravel()[pixels][:, None]
         flat[pixels] = w * traced + (1 - w) * fast
     share = pixels.size / max(out.shape[0] * out.shape[1], 1)
-    log.info("traced visibility: %d rays a pixel over %.1f %% of the frame in %.2f s (region %.2f s, tracing %.2f s)",
-             rays.count if rays else 0, 100 * share, time.perf_counter() - start, region_s,
-             time.perf_counter() - start - region_s)  # fmt: skip
+    log.info(
+        "traced visibility: %d rays a pixel over %.1f %% of the frame in %.2f s (region %.2f s, tracing %.2f s)",
+        rays.count if rays else 0,
+        100 * share,
+        time.perf_counter() - start,
+        region_s,
+        time.perf_counter() - start - region_s,
+    )
 
 
 @_jit_serial(
@@ -299,9 +345,25 @@ def _known(present, nearer, seen, farthest, interval: int, empty_reach: int, lay
     intervals meet without a dark seam. Farther in front, nothing recorded is nothing there: a sharp subject
     is not extended past its silhouette behind a blurred fence."""
     known = np.empty(present.shape, np.float32)
-    unknown = sum(by_rows(_known_kernel, known.shape[0], known.size, present, nearer, seen, farthest,
-                          np.int32(interval), np.int32(CONTINUING_INTERVALS), np.int32(empty_reach), layer,
-                          near, top, left, known))  # fmt: skip
+    unknown = sum(
+        by_rows(
+            _known_kernel,
+            known.shape[0],
+            known.size,
+            present,
+            nearer,
+            seen,
+            farthest,
+            np.int32(interval),
+            np.int32(CONTINUING_INTERVALS),
+            np.int32(empty_reach),
+            layer,
+            near,
+            top,
+            left,
+            known,
+        )
+    )
     return known if unknown else None
 
 
@@ -372,23 +434,67 @@ def sort_samples(pixel, depth, index, fraction, rgba, count: int, height: int, w
     group_interval, group_alpha = np.empty(n, np.int32), np.empty(n, np.float32)
     boxes = np.zeros((count, 4), np.int64)
     group_rgba, group_diopters = np.zeros((n, 4), np.float32), np.zeros(n, np.float32)
-    arrays = (pixel.astype(np.int64, copy=False), depth.astype(np.float32, copy=False),
-              index.astype(np.int32, copy=False), fraction.astype(np.float32, copy=False),
-              np.ascontiguousarray(rgba, dtype=np.float32))  # fmt: skip
-    groups = _sort_kernel(*arrays, width, bounds, pixel_out, fraction_out, contribution, passed, farthest,
-                          groups_before, group_interval, group_alpha, group_rgba, group_diopters, boxes)  # fmt: skip
+    arrays = (
+        pixel.astype(np.int64, copy=False),
+        depth.astype(np.float32, copy=False),
+        index.astype(np.int32, copy=False),
+        fraction.astype(np.float32, copy=False),
+        np.ascontiguousarray(rgba, dtype=np.float32),
+    )
+    groups = _sort_kernel(
+        *arrays,
+        width,
+        bounds,
+        pixel_out,
+        fraction_out,
+        contribution,
+        passed,
+        farthest,
+        groups_before,
+        group_interval,
+        group_alpha,
+        group_rgba,
+        group_diopters,
+        boxes,
+    )
     occluders = Occluders((height, width), groups_before, group_interval[:groups], group_alpha[:groups], boxes)
-    return SortedSamples(bounds, pixel_out, fraction_out, contribution, passed, farthest.reshape(height, width),
-                         occluders, group_rgba[:groups], group_diopters[:groups])  # fmt: skip
+    return SortedSamples(
+        bounds,
+        pixel_out,
+        fraction_out,
+        contribution,
+        passed,
+        farthest.reshape(height, width),
+        occluders,
+        group_rgba[:groups],
+        group_diopters[:groups],
+    )
 
 
 @_jit_serial(
     "(i8[::1], f4[::1], i4[::1], f4[::1], f4[:, ::1], i8, i8[::1], i8[::1], f4[::1], f4[:, ::1], f8[::1], i4[::1], "
     "i8[::1], i4[::1], f4[::1], f4[:, ::1], f4[::1], i8[:, ::1])"
 )
-def _sort_kernel(pixel, depth, index, fraction, rgba, width, bounds, pixel_out, fraction_out, contribution, passed,
-                 farthest, groups_before, group_interval, group_alpha, group_rgba, group_diopters,
-                 boxes):  # fmt: skip  # pragma: no cover
+def _sort_kernel(
+    pixel,
+    depth,
+    index,
+    fraction,
+    rgba,
+    width,
+    bounds,
+    pixel_out,
+    fraction_out,
+    contribution,
+    passed,
+    farthest,
+    groups_before,
+    group_interval,
+    group_alpha,
+    group_rgba,
+    group_diopters,
+    boxes,
+):  # pragma: no cover
     n = pixel.size
     by_pixel = np.arange(n)
     group_weight = np.zeros(n, np.float32)
@@ -479,5 +585,14 @@ def _accumulate_kernel(where, values, fraction, top, left, width, layer, near, p
 def _accumulate(where, values, fraction, top, left, width, layer, near, present) -> None:
     """An interval's samples summed into its window: premultiplied RGBA, the near plane's share of coverage, and
     which pixels have samples."""
-    _accumulate_kernel(where.astype(np.int64, copy=False), values, fraction.astype(np.float32, copy=False), top, left,
-                       width, layer, near, present)  # fmt: skip
+    _accumulate_kernel(
+        where.astype(np.int64, copy=False),
+        values,
+        fraction.astype(np.float32, copy=False),
+        top,
+        left,
+        width,
+        layer,
+        near,
+        present,
+    )

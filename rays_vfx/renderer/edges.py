@@ -111,16 +111,18 @@ def split_edges(rgba: np.ndarray, depth_m: np.ndarray, gap_diopters: float, focu
         near_m = (1.0 / near_d).astype(np.float32)
         far_m = np.where(far_d > 0, 1.0 / np.maximum(far_d, 1e-12), np.inf).astype(np.float32)
     sharper = np.abs(near_d - focus_diopters) <= np.abs(far_d - focus_diopters)
-    return EdgeSplit(pixels[keep], near[keep], far[keep], coverage[keep].astype(np.float32), near_m, far_m,
-                     sharper, (height, width))  # fmt: skip
+    return EdgeSplit(
+        pixels[keep], near[keep], far[keep], coverage[keep].astype(np.float32), near_m, far_m, sharper, (height, width)
+    )
 
 
 def _neighbours(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     """The 8 neighbours (edges repeated) of each of ``pixels`` in ``image`` (H, W, C): (N, 8, C)."""
     height, width = image.shape[:2]
     rows, cols = pixels // width, pixels % width
-    return np.stack([image[np.clip(rows + dy, 0, height - 1), np.clip(cols + dx, 0, width - 1)]
-                     for dy, dx in _OFFSETS], axis=1)  # fmt: skip
+    return np.stack(
+        [image[np.clip(rows + dy, 0, height - 1), np.clip(cols + dx, 0, width - 1)] for dy, dx in _OFFSETS], axis=1
+    )
 
 
 def _mean(around: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -162,5 +164,18 @@ def add_far_fragments(
     fragment is seen, not guessed)."""
     rows, cols = region
     mask = known if known is not None else np.empty((0, 0), np.float32)
-    _add(layer, near_share, mask, split.pixels, far, index, fraction, interval, rows.start, cols.start,
-         split.shape[1], 0, split.pixels.size)  # fmt: skip
+    _add(
+        layer,
+        near_share,
+        mask,
+        split.pixels,
+        far,
+        index,
+        fraction,
+        interval,
+        rows.start,
+        cols.start,
+        split.shape[1],
+        0,
+        split.pixels.size,
+    )

@@ -48,8 +48,10 @@ class FieldBank:
     @property
     def kernels(self) -> tuple[np.ndarray, ...]:
         """The widest kernel of each plane over the grid (for reports)."""
-        return tuple(max((b.kernels[p] for row in self.banks for b in row), key=lambda k: k.shape[-1])
-                     for p in range(len(self.diopters)))  # fmt: skip
+        return tuple(
+            max((b.kernels[p] for row in self.banks for b in row), key=lambda k: k.shape[-1])
+            for p in range(len(self.diopters))
+        )
 
     @property
     def max_radius_px(self) -> int:

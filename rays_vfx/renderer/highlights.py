@@ -75,8 +75,9 @@ def restore_highlights(layer: np.ndarray, highlights: Highlights) -> None:
     layer.reshape(-1, 4)[highlights.pixels] += highlights.far + highlights.near
 
 
-def add_highlights(out: np.ndarray, highlights: Highlights, kernels: list[np.ndarray], keys: list, edges: Edges,
-                   cache: SpectrumCache) -> None:  # fmt: skip
+def add_highlights(
+    out: np.ndarray, highlights: Highlights, kernels: list[np.ndarray], keys: list, edges: Edges, cache: SpectrumCache
+) -> None:
     """Add the highlights blurred at full resolution by the (far, near) ``kernels`` into ``out`` (h, w, 4): the
     same linear convolution as :func:`convolve_fft`, scattered kernel by kernel for a few lights, else by FFT."""
     height, width = highlights.shape
@@ -220,8 +221,9 @@ class HighlightRays:
     def occluders(self) -> Occluders:
         return self.find_occluders()
 
-    def defer(self, highlights: Highlights, top: int, left: int, interval: int, planes: tuple[int, int],
-              bank: DpsfBank) -> bool:  # fmt: skip
+    def defer(
+        self, highlights: Highlights, top: int, left: int, interval: int, planes: tuple[int, int], bank: DpsfBank
+    ) -> bool:
         """Take an interval's ``highlights`` (window at (top, left)) to trace, if the budget allows."""
         taps = sum(bank.kernels[p].shape[-1] ** 2 for p in planes)
         nearer = self.occluders.nonempty(interval + 1)
@@ -253,8 +255,18 @@ class HighlightRays:
                 for start in range(0, rows.size, chunk):
                     part = slice(start, start + chunk)
                     passed = np.empty((rows[part].size, *kernel.shape[-2:]), np.float32)
-                    by_rows(_trace, passed.shape[0], passed.size, rows[part], cols[part], kernel, ratios,
-                            nearer.astype(np.int32), *self.occluders, passed)  # fmt: skip
+                    by_rows(
+                        _trace,
+                        passed.shape[0],
+                        passed.size,
+                        rows[part],
+                        cols[part],
+                        kernel,
+                        ratios,
+                        nearer.astype(np.int32),
+                        *self.occluders,
+                        passed,
+                    )
                     _scatter_passed(out, rows[part], cols[part], np.ascontiguousarray(values[part]), kernel, passed)
 
 

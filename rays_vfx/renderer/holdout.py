@@ -39,9 +39,14 @@ def holdout_from_samples(
     order = np.argsort(pixel, kind="stable")
     starts = np.zeros(height * width + 1, np.int64)
     np.cumsum(np.bincount(pixel, minlength=height * width), out=starts[1:])
-    return Holdout(height, width, starts, np.ascontiguousarray(front_m[order], np.float32),
-                   np.ascontiguousarray(np.maximum(back_m, front_m)[order], np.float32),
-                   np.ascontiguousarray(np.clip(alpha[order], 0, 1), np.float32))  # fmt: skip
+    return Holdout(
+        height,
+        width,
+        starts,
+        np.ascontiguousarray(front_m[order], np.float32),
+        np.ascontiguousarray(np.maximum(back_m, front_m)[order], np.float32),
+        np.ascontiguousarray(np.clip(alpha[order], 0, 1), np.float32),
+    )
 
 
 @_jit_serial("(i8[::1], f4[::1], f4[::1], f4[::1], f4, i8, i8, i8, f4[:, ::1], i8, i8)")
@@ -69,8 +74,17 @@ def transmittance(holdout: Holdout, depth_m: float, region: tuple[slice, slice])
     rows, cols = region
     out = np.empty((rows.stop - rows.start, cols.stop - cols.start), np.float32)
     samples = (holdout.starts, holdout.front_m, holdout.back_m, holdout.alpha)
-    by_rows(_transmittance, out.shape[0], out.size, *samples, np.float32(depth_m), rows.start, cols.start,
-            holdout.width, out)  # fmt: skip
+    by_rows(
+        _transmittance,
+        out.shape[0],
+        out.size,
+        *samples,
+        np.float32(depth_m),
+        rows.start,
+        cols.start,
+        holdout.width,
+        out,
+    )
     return out
 
 
@@ -92,9 +106,13 @@ def _over_held(front, held, back, uncovered, top, left, first, row0, row1):  # p
 
 
 def over_held(
-    front: np.ndarray, held: np.ndarray, back: np.ndarray, uncovered: np.ndarray, region: tuple[slice, slice],
+    front: np.ndarray,
+    held: np.ndarray,
+    back: np.ndarray,
+    uncovered: np.ndarray,
+    region: tuple[slice, slice],
     first: bool,
-) -> None:  # fmt: skip
+) -> None:
     """In place over ``region`` of ``back`` (H, W, 4): back ← back·(1 − front.a) + held·front (``first``: the
     layer is the result so far), and ``uncovered`` (H, W) ·= 1 − front.a. The layers in front of a sample still
     hide it by their own coverage; the holdout only scales what each layer brings."""

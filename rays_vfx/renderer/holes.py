@@ -195,8 +195,20 @@ def fill_thin_holes(
     if not thin.any():
         return layer, near_share, known
     bridged = np.empty_like(known)
-    by_rows(_bridge_rows, known.shape[0], known.size, layer, near_share, given, thin, reach_px, _AXES, layer,
-            near_share, bridged)  # fmt: skip
+    by_rows(
+        _bridge_rows,
+        known.shape[0],
+        known.size,
+        layer,
+        near_share,
+        given,
+        thin,
+        reach_px,
+        _AXES,
+        layer,
+        near_share,
+        bridged,
+    )
     return layer, near_share, bridged if known is given else np.maximum(bridged, known)
 
 

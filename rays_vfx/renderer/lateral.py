@@ -20,6 +20,11 @@ def scale_channels(image: np.ndarray, scales: Sequence[float], centre_px: tuple[
         if scale == 1.0:
             continue
         matrix = np.array([[scale, 0, cx * (1 - scale)], [0, scale, cy * (1 - scale)]], dtype=np.float64)
-        out[..., channel] = cv2.warpAffine(np.ascontiguousarray(image[..., channel]), matrix, (width, height),
-                                           flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
+        out[..., channel] = cv2.warpAffine(
+            np.ascontiguousarray(image[..., channel]),
+            matrix,
+            (width, height),
+            flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
     return out

@@ -39,9 +39,13 @@ REPEAT_FIT = 0.05
 
 
 def continue_texture(
-    layer: np.ndarray, near_share: np.ndarray, known: np.ndarray, coverage: np.ndarray, reach_px: int,
+    layer: np.ndarray,
+    near_share: np.ndarray,
+    known: np.ndarray,
+    coverage: np.ndarray,
+    reach_px: int,
     repeats: LayerRepeats,
-) -> None:  # fmt: skip
+) -> None:
     """Fill the unknown share of pixels of thin holes (at most 2·``reach_px`` wide) with the layer's own
     texture one repeat away, at the ``coverage`` expected of the layer there (1 inside it, a ramp where its
     silhouette lies under the hole, 0: not filled), where the layer repeats (statistics of patch offsets: He &
@@ -162,5 +166,7 @@ def window_around(mask: np.ndarray, margin: int) -> tuple[slice, slice]:
     """The rows and columns of ``mask``'s nonzero pixels, widened by ``margin`` within the array."""
     ys, xs = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
     height, width = mask.shape
-    return (slice(max(ys[0] - margin, 0), min(ys[-1] + margin + 1, height)),
-            slice(max(xs[0] - margin, 0), min(xs[-1] + margin + 1, width)))  # fmt: skip
+    return (
+        slice(max(ys[0] - margin, 0), min(ys[-1] + margin + 1, height)),
+        slice(max(xs[0] - margin, 0), min(xs[-1] + margin + 1, width)),
+    )

@@ -148,10 +148,28 @@ def trace(surfaces: Surfaces, rays: ApertureRays, pixels: np.ndarray, colourless
     defocus = (far + (order + 0.5) * width - rays.focus_diopters).astype(np.float32)
     nearest, farthest = _step_span(surfaces.starts, step)
     out = np.empty((pixels.size, 4), np.float32)
-    by_rows(_gather, pixels.size, pixels.size * rays.count, pixels.astype(np.int64), rays.intercepts_px,
-            rays.slopes_px, rays.weights, order, defocus, surfaces.shape, surfaces.starts, step, surfaces.alpha,
-            surfaces.rgba, nearest, farthest, colourless.astype(np.bool_), np.float32(OPAQUE_ALPHA),
-            np.int32(CONTINUING_STEPS), out)  # fmt: skip
+    by_rows(
+        _gather,
+        pixels.size,
+        pixels.size * rays.count,
+        pixels.astype(np.int64),
+        rays.intercepts_px,
+        rays.slopes_px,
+        rays.weights,
+        order,
+        defocus,
+        surfaces.shape,
+        surfaces.starts,
+        step,
+        surfaces.alpha,
+        surfaces.rgba,
+        nearest,
+        farthest,
+        colourless.astype(np.bool_),
+        np.float32(OPAQUE_ALPHA),
+        np.int32(CONTINUING_STEPS),
+        out,
+    )
     return out
 
 
@@ -178,8 +196,27 @@ def _step_span(starts: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.nda
     "(i8[::1], f4[:, ::1], f4[:, ::1], f4[:, ::1], i4[::1], f4[::1], UniTuple(i8, 2), i8[::1], i4[::1], f4[::1], "
     "f4[:, ::1], i4[::1], i4[::1], b1[::1], f4, i4, f4[:, ::1], i8, i8)"
 )
-def _gather(pixels, intercepts, slopes, weights, order, defocus, shape, starts, interval, alpha, rgba, nearest,
-            farthest, colourless, opaque, continuing, out, row0, row1):  # fmt: skip  # pragma: no cover - compiled
+def _gather(
+    pixels,
+    intercepts,
+    slopes,
+    weights,
+    order,
+    defocus,
+    shape,
+    starts,
+    interval,
+    alpha,
+    rgba,
+    nearest,
+    farthest,
+    colourless,
+    opaque,
+    continuing,
+    out,
+    row0,
+    row1,
+):  # pragma: no cover - compiled
     height, width = shape
     right, bottom = np.float32(width - 1), np.float32(height - 1)
     count = slopes.shape[0]

@@ -230,8 +230,9 @@ def over_moments(
     cells = grid_shape(*front.shape[:2])
     held, uncovered = (_NONE_2D, _NONE_2D) if held is None else (held, uncovered)
     pixels = front.shape[0] * front.shape[1]
-    by_rows(_over, cells[0], pixels, front, *front_moments, back, *back_moments, held, uncovered, rows.start,
-            cols.start)  # fmt: skip
+    by_rows(
+        _over, cells[0], pixels, front, *front_moments, back, *back_moments, held, uncovered, rows.start, cols.start
+    )
 
 
 @_jit_serial(
@@ -286,8 +287,20 @@ def under_moments(
     cells = grid_shape(*layer.shape[:2])
     held, uncovered = (_NONE_2D, _NONE_2D) if held is None else (held, uncovered)
     pixels = layer.shape[0] * layer.shape[1]
-    by_rows(_under, cells[0], pixels, layer, *layer_moments, out, transmit, *transmit_moments, held, uncovered,
-            rows.start, cols.start)  # fmt: skip
+    by_rows(
+        _under,
+        cells[0],
+        pixels,
+        layer,
+        *layer_moments,
+        out,
+        transmit,
+        *transmit_moments,
+        held,
+        uncovered,
+        rows.start,
+        cols.start,
+    )
 
 
 def attenuate_moments(moments: Moments, alpha: np.ndarray, region: tuple[slice, slice]) -> None:
@@ -297,8 +310,10 @@ def attenuate_moments(moments: Moments, alpha: np.ndarray, region: tuple[slice, 
     grid = MOMENT_GRID_PX
     # a window ends off the grid only at the frame's bottom and right edges: their edge is repeated there
     coverage = reduce_area(np.ascontiguousarray(alpha, dtype=np.float32), grid, (False, True, False, True))
-    cells = (slice(rows.start // grid, rows.start // grid + coverage.shape[0]),
-             slice(cols.start // grid, cols.start // grid + coverage.shape[1]))  # fmt: skip
+    cells = (
+        slice(rows.start // grid, rows.start // grid + coverage.shape[0]),
+        slice(cols.start // grid, cols.start // grid + coverage.shape[1]),
+    )
     passing = 1 - coverage
     for m in moments:
         m[cells] *= passing[..., None] if m.ndim == 3 else passing

@@ -54,7 +54,7 @@ def test_hammersley_points_are_stratified():
         ThinLens(50.0, 1.4, 2.0, 36.0),
         ThinLens(50.0, 2.0, 2.0, 36.0, blades=5, blade_rotation_deg=12.0),
         ThinLens(50.0, 1.8, 2.0, 36.0, blades=6, anamorphic_squeeze=2.0),
-    ],  # fmt: skip
+    ],
     ids=["round", "five-blade", "anamorphic"],
 )
 def test_thin_lens_rays_land_as_its_kernels_on_both_sides_of_focus(lens):
@@ -64,8 +64,12 @@ def test_thin_lens_rays_land_as_its_kernels_on_both_sides_of_focus(lens):
     assert kernel_distance(bank, rays) < 0.06
     # a wrong turn behind focus (the aperture not flipped) is caught where the aperture is not symmetric
     if lens.blades == 5:
-        flipped = type(rays)(rays.intercepts_px, np.abs(rays.slopes_px) * np.sign(rays.slopes_px[:, :1]),
-                             rays.weights, rays.focus_diopters)  # fmt: skip
+        flipped = type(rays)(
+            rays.intercepts_px,
+            np.abs(rays.slopes_px) * np.sign(rays.slopes_px[:, :1]),
+            rays.weights,
+            rays.focus_diopters,
+        )
         assert kernel_distance(bank, flipped) > 0.3
 
 

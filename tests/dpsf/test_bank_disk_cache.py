@@ -22,10 +22,24 @@ LENS = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3", 
 
 
 def _render(tmp_path: Path, target: str, budget_mb: str = "64", *extra: str) -> subprocess.CompletedProcess:
-    env = os.environ | {"RAYS_CACHE_DIR": str(tmp_path / "cache"), "RAYS_BANK_CACHE_MB": budget_mb,
-                        "RAYS_COMPILE_AHEAD": "0"}  # fmt: skip
-    command = [sys.executable, "-m", "rays_vfx", "render", str(tmp_path / "plate.exr"), "-o", str(tmp_path / target),
-               *LENS, "--cat-eye", "0.4", *extra]  # fmt: skip
+    env = os.environ | {
+        "RAYS_CACHE_DIR": str(tmp_path / "cache"),
+        "RAYS_BANK_CACHE_MB": budget_mb,
+        "RAYS_COMPILE_AHEAD": "0",
+    }
+    command = [
+        sys.executable,
+        "-m",
+        "rays_vfx",
+        "render",
+        str(tmp_path / "plate.exr"),
+        "-o",
+        str(tmp_path / target),
+        *LENS,
+        "--cat-eye",
+        "0.4",
+        *extra,
+    ]
     return subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
 
 
@@ -97,11 +111,22 @@ def test_the_folder_stays_within_its_budget_least_recently_used_first(tmp_path):
 
 
 def test_tasks_writing_at_once_leave_one_good_file_and_no_temporaries(tmp_path, plate):
-    env = os.environ | {"RAYS_CACHE_DIR": str(tmp_path / "cache"), "RAYS_BANK_CACHE_MB": "64",
-                        "RAYS_COMPILE_AHEAD": "0"}  # fmt: skip
+    env = os.environ | {
+        "RAYS_CACHE_DIR": str(tmp_path / "cache"),
+        "RAYS_BANK_CACHE_MB": "64",
+        "RAYS_COMPILE_AHEAD": "0",
+    }
     command = [sys.executable, "-m", "rays_vfx", "render", str(plate), *LENS]
-    tasks = [subprocess.Popen([*command, "-o", str(tmp_path / f"task{k}.exr")], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True) for k in range(4)]  # fmt: skip
+    tasks = [
+        subprocess.Popen(
+            [*command, "-o", str(tmp_path / f"task{k}.exr")],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for k in range(4)
+    ]
     assert [task.wait(timeout=300) for task in tasks] == [0, 0, 0, 0], [t.stderr.read() for t in tasks]
     (stored,) = _banks(tmp_path)
     assert sorted(p.name for p in (tmp_path / "cache" / "banks").iterdir()) == [stored.name]

@@ -132,16 +132,37 @@ def point_frame(write_exr, at: tuple[int, int], depth_m: float, size: tuple[int,
 def render_point(write_exr, tmp_path, at, depth_m, flags, name) -> np.ndarray:
     plate = point_frame(write_exr, at, depth_m)
     out = tmp_path / f"{name}.exr"
-    assert main(["render", str(plate), "-o", str(out), "--focal-length-mm", "50", "--fstop", "2",
-                 "--focus-distance-m", "3", "--sensor-width-mm", "12", *flags]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                str(plate),
+                "-o",
+                str(out),
+                "--focal-length-mm",
+                "50",
+                "--fstop",
+                "2",
+                "--focus-distance-m",
+                "3",
+                "--sensor-width-mm",
+                "12",
+                *flags,
+            ]
+        )
+        == 0
+    )
     (part,) = read_parts(out)
     return part.pixels[..., 0].astype(np.float64)
 
 
 def test_spherical_aberration_through_the_command_line(write_exr, tmp_path):
     sa = tmp_path / "sa.json"
-    sa.write_text(json.dumps({"ordering": "OSA/ANSI", "pupil_diameter_mm": 25, "wavelength_nm": 550,
-                              "coefficients": {"4,0": 8.0}}))  # fmt: skip
+    sa.write_text(
+        json.dumps(
+            {"ordering": "OSA/ANSI", "pupil_diameter_mm": 25, "wavelength_nm": 550, "coefficients": {"4,0": 8.0}}
+        )
+    )
     near = render_point(write_exr, tmp_path, (120, 180), 1.2, ["--lens-wavefront", str(sa)], "near")
     far = render_point(write_exr, tmp_path, (120, 180), 12.0, ["--lens-wavefront", str(sa)], "far")
     assert ring_to_centre(near) > 1.5 * ring_to_centre(far)
@@ -172,8 +193,15 @@ def test_a_usd_lens_carries_cat_eye_aperture_image_and_wavefront(tmp_path, write
     buf = oiio.ImageBuf(mask)
     buf.write(str(tmp_path / "iris.exr"))
     stage = Usd.Stage.CreateNew(str(tmp_path / "lens.usda"))
-    camera = author_camera(stage, "/World/Cam", focal_length_mm=50, horizontal_aperture_mm=36,
-                           vertical_aperture_mm=24, f_number=2.0, focus_distance_m=3.0)  # fmt: skip
+    camera = author_camera(
+        stage,
+        "/World/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=24,
+        f_number=2.0,
+        focus_distance_m=3.0,
+    )
     camera.ApplyAPI("RaysLensAPI")
     camera.GetAttribute("rays:lens:catEye").Set(0.4)
     camera.GetAttribute("rays:lens:bokehKernel").Set(Sdf.AssetPath("./iris.exr"))
@@ -196,8 +224,12 @@ def test_every_real_lens_parameter_reaches_the_kernels_and_the_camera_hash(tmp_p
     sa = tmp_path / "sa.json"
     sa.write_text(json.dumps({"ordering": "OSA/ANSI", "pupil_diameter_mm": 30, "coefficients": {"4,0": 2.0}}))
     oiio.ImageBuf(np.tri(16, dtype=np.float32)[..., None].repeat(3, axis=2)).write(str(tmp_path / "tri.png"))
-    changed = {"lens_wavefront": str(sa), "aperture_image": str(tmp_path / "tri.png"), "cat_eye": 0.5,
-               "lens_lca_d": 0.5}  # fmt: skip
+    changed = {
+        "lens_wavefront": str(sa),
+        "aperture_image": str(tmp_path / "tri.png"),
+        "cat_eye": 0.5,
+        "lens_lca_d": 0.5,
+    }
     assert set(changed) | {"lateral_ca", "lens_design"} == {p.name for p in params.REAL_LENS}  # design: its own test
     lateral = discover_nodes()["Camera"](lateral_ca=0.01)  # acts on the rendered frame, not the kernels
     assert lateral.compute({}, 1).optics.channel_scales() != (1.0, 1.0, 1.0)

@@ -35,8 +35,9 @@ def test_bad_names_fail_before_any_frame(options, message):
 
 
 def test_display_encoded_input_is_linearised_before_the_blur():
-    pipeline = ColorPipeline(ColorOptions(input_colorspace="sRGB Encoded Rec.709 (sRGB)"), file_colorspace=None,
-                             output_path="out.exr")  # fmt: skip
+    pipeline = ColorPipeline(
+        ColorOptions(input_colorspace="sRGB Encoded Rec.709 (sRGB)"), file_colorspace=None, output_path="out.exr"
+    )
     grey = np.full((2, 2, 4), 0.5, np.float32)
     grey[..., 3] = 1
     linear = pipeline.linearise(grey)
@@ -76,12 +77,18 @@ AP1 = (0.713, 0.293, 0.165, 0.830, 0.128, 0.044, 0.32168, 0.33767)
     [
         ({}, "Linear Rec.709 (sRGB)", "OpenEXR default"),
         ({"chromaticities": AP1}, "ACEScg", "chromaticities"),
-        ({"chromaticities": (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)}, "Linear Rec.709 (sRGB)",
-         "chromaticities"),
-        ({"oiio:ColorSpace": "ACEScg", "chromaticities": (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)},
-         "ACEScg", "colour tag"),
+        (
+            {"chromaticities": (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)},
+            "Linear Rec.709 (sRGB)",
+            "chromaticities",
+        ),
+        (
+            {"oiio:ColorSpace": "ACEScg", "chromaticities": (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)},
+            "ACEScg",
+            "colour tag",
+        ),
     ],
-)  # fmt: skip
+)
 def test_input_colourspace_rules_and_tags_written_back(tmp_path, capsys, attributes, expected, rule):
     from rays_vfx.io.exr import set_attribute
 

@@ -80,8 +80,22 @@ def test_render_reads_a_tiled_layered_deep_file_with_overrides(tmp_path):
     layered = write_deep(tmp_path / "layered.exr", 2, 2, SAMPLES, layer="beauty", tile_px=1)
     flags = ["--focal-length-mm", "50", "--fstop", "2", "--focus-distance-m", "2", "--sensor-width-mm", "0.1"]
     assert main(["render", str(bare), "-o", str(tmp_path / "a.exr"), *flags]) == 0
-    assert main(["render", str(layered), "-o", str(tmp_path / "b.exr"), "--rgba-layer", "beauty",
-                 "--depth-channel", "beauty.Z", *flags]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                str(layered),
+                "-o",
+                str(tmp_path / "b.exr"),
+                "--rgba-layer",
+                "beauty",
+                "--depth-channel",
+                "beauty.Z",
+                *flags,
+            ]
+        )
+        == 0
+    )
     from rays_vfx.io.exr import read_parts
 
     (a,), (b,) = read_parts(tmp_path / "a.exr"), read_parts(tmp_path / "b.exr")

@@ -28,8 +28,7 @@ def _write(path, *, compression, tile_px=None, window=((3, -2), (31, 34)), seed=
             for name, dtype in channels.items():
                 values = rng.random(counts[y, x]) * (1000 if dtype is np.uint32 else 1)
                 cells[name][y, x] = values.astype(dtype)
-    header = {"compression": compression, "type": OpenEXR.deepscanline, "dataWindow": window,
-              "displayWindow": window}  # fmt: skip
+    header = {"compression": compression, "type": OpenEXR.deepscanline, "dataWindow": window, "displayWindow": window}
     if tile_px:
         tiles = OpenEXR.TileDescription()
         tiles.xSize, tiles.ySize = tile_px
@@ -162,8 +161,14 @@ def test_mutated_files_of_every_layout_are_read_right_or_refused_in_one_error(tm
 
     from rays_vfx.io.deep import read_deep_views
 
-    good = _write(tmp_path / "good.exr", compression=compression, tile_px=(8, 8) if layout == "tiled" else None,
-                  most=3, window=((0, 0), (23, 17)), channels=WITH_ZBACK)  # fmt: skip
+    good = _write(
+        tmp_path / "good.exr",
+        compression=compression,
+        tile_px=(8, 8) if layout == "tiled" else None,
+        most=3,
+        window=((0, 0), (23, 17)),
+        channels=WITH_ZBACK,
+    )
     if layout == "multi-part":
         good = _multi_part(tmp_path / "good_multi.exr", good)
     data = good.read_bytes()

@@ -186,8 +186,20 @@ def test_overscan_blurs_per_display_width_and_keeps_both_windows(tmp_path):
     plain = write(tmp_path / "plain.exr", pixels, overscan=False)
     cropped = write(tmp_path / "cropped.exr", pixels[27:513, 48:912], overscan=False)
     assert main(["render", str(over), "-o", str(tmp_path / "over_dof.exr"), *lens]) == 0
-    assert main(["render", str(plain), "-o", str(tmp_path / "wide_dof.exr"), *lens,
-                 "--sensor-width-mm", str(36 * 960 / 864)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                str(plain),
+                "-o",
+                str(tmp_path / "wide_dof.exr"),
+                *lens,
+                "--sensor-width-mm",
+                str(36 * 960 / 864),
+            ]
+        )
+        == 0
+    )
     assert main(["render", str(cropped), "-o", str(tmp_path / "crop_dof.exr"), *lens]) == 0
     (result,), (wide,), (crop,) = (read_parts(tmp_path / f"{n}_dof.exr") for n in ("over", "wide", "crop"))
     spec = result.spec
@@ -206,8 +218,9 @@ def _header_and_pixels(path):
         spec = inp.spec()
         attributes = sorted((a.name, str(a.type), str(a.value)) for a in spec.extra_attribs)
         geometry = (spec.x, spec.y, spec.width, spec.height, spec.full_width, spec.full_height, spec.tile_width)
-        parts.append((geometry, spec.channelnames, [str(f) for f in spec.channelformats], attributes,
-                      inp.read_image(oiio.FLOAT)))  # fmt: skip
+        parts.append(
+            (geometry, spec.channelnames, [str(f) for f in spec.channelformats], attributes, inp.read_image(oiio.FLOAT))
+        )
         index += 1
     inp.close()
     return parts
@@ -234,8 +247,12 @@ def test_the_openexr_library_writes_what_openimageio_would(write_exr, tmp_path, 
         names = ("R", "G", "B", "A") if layout == "bare" else ("beauty.R", "beauty.G", "beauty.B", "beauty.A")
         source = write_exr("in.exr", _named(names, "Z" if layout == "bare" else "depth.Z"))
     frame = read_flat(source)
-    attributes = {"rays:fNumber": 1.4, "rays:planes": 7, "oiio:ColorSpace": "lin_rec709",
-                  "chromaticities": (0.64, 0.33, 0.3, 0.6, 0.15, 0.06, 0.3127, 0.329)}  # fmt: skip
+    attributes = {
+        "rays:fNumber": 1.4,
+        "rays:planes": 7,
+        "oiio:ColorSpace": "lin_rec709",
+        "chromaticities": (0.64, 0.33, 0.3, 0.6, 0.15, 0.06, 0.3127, 0.329),
+    }
     write_like([(frame, frame.rgba * 0.5, {})], tmp_path / "library.exr", attributes=attributes)
     written = []
     monkeypatch.setattr(exr, "_write_like_source", lambda *args: written.append(args) and False)

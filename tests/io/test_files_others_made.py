@@ -29,8 +29,10 @@ def _in_display(path: Path) -> np.ndarray:
     buffer = oiio.ImageBuf(str(path))
     spec = buffer.spec()
     out = np.zeros((spec.full_height, spec.full_width, spec.nchannels), np.float32)
-    out[spec.y - spec.full_y : spec.y - spec.full_y + spec.height, spec.x - spec.full_x : spec.x - spec.full_x
-        + spec.width] = buffer.get_pixels(oiio.FLOAT)  # fmt: skip
+    out[
+        spec.y - spec.full_y : spec.y - spec.full_y + spec.height,
+        spec.x - spec.full_x : spec.x - spec.full_x + spec.width,
+    ] = buffer.get_pixels(oiio.FLOAT)
     return out
 
 
@@ -63,8 +65,14 @@ def _point_samples(width: int, height: int, at: tuple[int, int]) -> list[list[tu
 def test_a_deep_frame_with_an_offset_data_window_blurs_a_point_as_the_whole_frame_does(tmp_path):
     display = (160, 90)
     write_deep(tmp_path / "whole.exr", 90, 160, _point_samples(160, 90, (70, 40)))
-    offset = write_deep(tmp_path / "offset.exr", 30, 50, _point_samples(50, 30, (10, 12)), data_origin_px=(60, 28),
-                        display_size_px=display)  # fmt: skip
+    offset = write_deep(
+        tmp_path / "offset.exr",
+        30,
+        50,
+        _point_samples(50, 30, (10, 12)),
+        data_origin_px=(60, 28),
+        display_size_px=display,
+    )
     assert read_deep(offset).film_window.width_px == 160
     lens = ["--focal-length-mm", "85", "--sensor-width-mm", "36", "--focus-distance-m", "5", "--fstop", "1"]
     for name in ("whole", "offset"):
@@ -90,8 +98,10 @@ def test_inverse_depth_renders_as_the_planar_depth_it_encodes(write_exr, tmp_pat
         write_exr(f"{name}.exr", rgbaz(rgba, z))
     lens = [*LENS, "--fstop", "2"]
     assert main(["render", str(tmp_path / "planar.exr"), "-o", str(tmp_path / "a.exr"), *lens]) == 0
-    assert main(["render", str(tmp_path / "inverse.exr"), "-o", str(tmp_path / "b.exr"), *lens,
-                 "--depth-kind", "inverse"]) == 0  # fmt: skip
+    assert (
+        main(["render", str(tmp_path / "inverse.exr"), "-o", str(tmp_path / "b.exr"), *lens, "--depth-kind", "inverse"])
+        == 0
+    )
     a, b = (oiio.ImageBuf(str(tmp_path / n)).get_pixels(oiio.FLOAT)[..., :4] for n in ("a.exr", "b.exr"))
     np.testing.assert_array_equal(a, b)
     capsys.readouterr()
@@ -124,7 +134,7 @@ STEREO_LENS = [
     "36",
     "--depth-unit-m",
     "0.1",
-]  # fmt: skip  (the Beachball depth is in tenths of its scene units)
+]  # (the Beachball depth is in tenths of its scene units)
 
 
 def _alone(tmp_path: Path, source: Path, prefix: str) -> Path:
@@ -154,8 +164,10 @@ def stereo(tmp_path_factory):
     """frame 1 rendered from the single-part and the multi-part Beachball."""
     folder = tmp_path_factory.mktemp("stereo")
     for layout in ("singlepart", "multipart"):
-        assert main(["render", str(SAMPLES / f"{layout}.0001.exr"), "-o", str(folder / f"{layout}.exr"),
-                     *STEREO_LENS]) == 0  # fmt: skip
+        assert (
+            main(["render", str(SAMPLES / f"{layout}.0001.exr"), "-o", str(folder / f"{layout}.exr"), *STEREO_LENS])
+            == 0
+        )
     return folder
 
 
@@ -191,9 +203,13 @@ def oiio_parts(path: Path) -> list[oiio.ImageSpec]:
 def test_the_output_keeps_the_inputs_parts_views_and_windows(stereo):
     for layout in ("singlepart", "multipart"):
         source, written = oiio_parts(SAMPLES / f"{layout}.0001.exr"), oiio_parts(stereo / f"{layout}.exr")
-        assert [(s.getattribute("name"), s.getattribute("view"), s.channelnames, s.x, s.y, s.width, s.height)
-                for s in source] == [(s.getattribute("name"), s.getattribute("view"), s.channelnames, s.x, s.y,
-                                      s.width, s.height) for s in written]  # fmt: skip
+        assert [
+            (s.getattribute("name"), s.getattribute("view"), s.channelnames, s.x, s.y, s.width, s.height)
+            for s in source
+        ] == [
+            (s.getattribute("name"), s.getattribute("view"), s.channelnames, s.x, s.y, s.width, s.height)
+            for s in written
+        ]
     assert list(oiio_parts(stereo / "singlepart.exr")[0].getattribute("multiView")) == ["right", "left"]
 
 
@@ -206,8 +222,17 @@ def test_views_selects_what_is_rendered_and_the_rest_passes_through(tmp_path):
 
 
 def test_an_unknown_view_is_named(tmp_path, capsys):
-    status = main(["render", str(SAMPLES / "multipart.0002.exr"), "-o", str(tmp_path / "o.exr"), *STEREO_LENS,
-                   "--views", "centre"])  # fmt: skip
+    status = main(
+        [
+            "render",
+            str(SAMPLES / "multipart.0002.exr"),
+            "-o",
+            str(tmp_path / "o.exr"),
+            *STEREO_LENS,
+            "--views",
+            "centre",
+        ]
+    )
     err = capsys.readouterr().err
     assert status == 2 and "'centre'" in err and "right, left" in err
 
@@ -231,8 +256,9 @@ def test_openexrs_damaged_files_are_refused_in_one_line(tmp_path, capsys, damage
     import time
 
     out = tmp_path / "o.exr"
-    args = ["info", str(damaged)] if command == "info" else ["render", str(damaged), "-o", str(out), *LENS,
-                                                               "--fstop", "2"]  # fmt: skip
+    args = (
+        ["info", str(damaged)] if command == "info" else ["render", str(damaged), "-o", str(out), *LENS, "--fstop", "2"]
+    )
     start = time.perf_counter()
     status = main(args)
     err = capsys.readouterr().err.strip()
@@ -253,14 +279,22 @@ def test_a_view_placeholder_writes_a_file_per_view_each_as_the_view_alone(stereo
         parts = oiio_parts(written)
         assert view in {spec.getattribute("view") for spec in parts} <= {view, None}  # that view's parts alone
         colour = next(spec.getattribute("name") for spec in parts if "R" in spec.channelnames)
-        np.testing.assert_array_equal(_channels(written, colour, "RGBA"),
-                                      _channels(stereo / "singlepart.exr", None, "RGBA", prefix))  # fmt: skip
+        np.testing.assert_array_equal(
+            _channels(written, colour, "RGBA"), _channels(stereo / "singlepart.exr", None, "RGBA", prefix)
+        )
     capsys.readouterr()
     assert main(args) == 0 and capsys.readouterr().out.count("up to date") == 1  # resumed: both views there
     (tmp_path / "dof.left.0001.exr").unlink()
     assert main(args) == 0 and (tmp_path / "dof.left.0001.exr").is_file()  # one view missing: rendered again
-    short = ["render", str(SAMPLES / "singlepart.0001.exr"), "-o", str(tmp_path / "v_%v.exr"), "--views", "left",
-             *STEREO_LENS]  # fmt: skip
+    short = [
+        "render",
+        str(SAMPLES / "singlepart.0001.exr"),
+        "-o",
+        str(tmp_path / "v_%v.exr"),
+        "--views",
+        "left",
+        *STEREO_LENS,
+    ]
     assert main(short) == 0 and (tmp_path / "v_l.exr").is_file() and not (tmp_path / "v_r.exr").exists()
 
 
@@ -306,8 +340,9 @@ def test_a_frame_carrying_its_lens_renders_with_no_lens_flags_and_says_where_eac
     f32 = lambda v: repr(float(np.float32(v)))  # noqa: E731 (the file holds float32)
     flags = ["--focal-length-mm", "50", "--fstop", f32(1.4), "--focus-distance-m", f32(1.2), "--sensor-width-mm", "30"]
     assert main(["render", str(frame), "-o", str(tmp_path / "flags.exr"), *flags]) == 0
-    np.testing.assert_array_equal(_channels(tmp_path / "own.exr", None, "RGBA"),
-                                  _channels(tmp_path / "flags.exr", None, "RGBA"))  # fmt: skip
+    np.testing.assert_array_equal(
+        _channels(tmp_path / "own.exr", None, "RGBA"), _channels(tmp_path / "flags.exr", None, "RGBA")
+    )
     assert main(["render", str(frame), "-o", str(tmp_path / "f4.exr"), "--fstop", "4"]) == 0  # a flag wins
     used = lens_in_header(header_of(tmp_path / "f4.exr"), "f4.exr")  # the output says the lens it used
     assert {k: v for k, (v, _) in used.items()} == pytest.approx(
@@ -384,8 +419,15 @@ def test_a_usd_shot_says_how_its_input_depth_is_written_and_a_flag_still_wins(tm
     planar = write_exr("planar.exr", rgbaz(rgba, depth))
     inverse = write_exr("inverse.exr", rgbaz(rgba, (1 / (depth * 100)).astype(np.float32)))  # 1/Z, Z in cm
     stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
-    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20.25,
-                  f_number=1.4, focus_distance_m=3)  # fmt: skip
+    author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20.25,
+        f_number=1.4,
+        focus_distance_m=3,
+    )
     shot = stage.DefinePrim("/Shot", "Scope")
     shot.ApplyAPI("RaysShotAPI")
     shot.GetAttribute("rays:shot:depthKind").Set("inverse")
@@ -396,9 +438,13 @@ def test_a_usd_shot_says_how_its_input_depth_is_written_and_a_flag_still_wins(tm
     assert main(["render", str(inverse), "-o", str(tmp_path / "from_shot.exr"), *usd]) == 0
     lens = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3", "--sensor-width-mm", "36", "-q"]
     assert main(["render", str(planar), "-o", str(tmp_path / "planar_out.exr"), *lens]) == 0
-    np.testing.assert_allclose(_channels(tmp_path / "from_shot.exr", None, "RGBA"),
-                               _channels(tmp_path / "planar_out.exr", None, "RGBA"), atol=2e-3)  # fmt: skip
+    np.testing.assert_allclose(
+        _channels(tmp_path / "from_shot.exr", None, "RGBA"),
+        _channels(tmp_path / "planar_out.exr", None, "RGBA"),
+        atol=2e-3,
+    )
     flags = ["--depth-kind", "planar", "--depth-unit-m", "1"]  # flags win over the shot
     assert main(["render", str(planar), "-o", str(tmp_path / "flags.exr"), *usd, *flags]) == 0
-    np.testing.assert_array_equal(_channels(tmp_path / "flags.exr", None, "RGBA"),
-                                  _channels(tmp_path / "planar_out.exr", None, "RGBA"))  # fmt: skip
+    np.testing.assert_array_equal(
+        _channels(tmp_path / "flags.exr", None, "RGBA"), _channels(tmp_path / "planar_out.exr", None, "RGBA")
+    )

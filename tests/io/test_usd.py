@@ -16,9 +16,15 @@ def camera_stage(path, *, meters_per_unit, focal_mm=50.0, aperture_mm=36.0, f_st
     """A stage with one camera authored in the stage's own units, as a DCC would export it."""
     stage = Usd.Stage.CreateNew(str(path))
     UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
-    author_camera(stage, "/World/Cam", focal_length_mm=focal_mm, horizontal_aperture_mm=aperture_mm,
-                  vertical_aperture_mm=aperture_mm * 9 / 16, f_number=f_stop,
-                  focus_distance_m=keys or focus_m)  # fmt: skip
+    author_camera(
+        stage,
+        "/World/Cam",
+        focal_length_mm=focal_mm,
+        horizontal_aperture_mm=aperture_mm,
+        vertical_aperture_mm=aperture_mm * 9 / 16,
+        f_number=f_stop,
+        focus_distance_m=keys or focus_m,
+    )
     stage.GetRootLayer().Save()
     return stage
 
@@ -87,8 +93,10 @@ def test_eye_and_lens_schemas_apply_and_read(tmp_path):
 
 def test_an_unregistered_schema_fails_loudly(tmp_path):
     path = tmp_path / "bogus.usda"
-    path.write_text('#usda 1.0\n( metersPerUnit = 1 )\ndef Camera "Cam" ( prepend apiSchemas = ["RaysEyeApiTypo"] )\n'
-                    "{\n    float focalLength = 0.5\n}\n")  # fmt: skip
+    path.write_text(
+        '#usda 1.0\n( metersPerUnit = 1 )\ndef Camera "Cam" ( prepend apiSchemas = ["RaysEyeApiTypo"] )\n'
+        "{\n    float focalLength = 0.5\n}\n"
+    )
     with pytest.raises(InputError, match="applies unregistered schema 'RaysEyeApiTypo'"):
         find_camera(open_stage(path))
 
@@ -112,7 +120,8 @@ def test_generated_schema_files_match_schema_usda(tmp_path):
     (tmp_path / "plugInfo.json").write_text((PLUGIN_DIR / "plugInfo.json").read_text())
     subprocess.run(
         [sys.executable, "-m", "pxr.Usd.usdGenSchema", str(PLUGIN_DIR / "schema.usda"), str(tmp_path)],
-        check=True, capture_output=True,
-    )  # fmt: skip
+        check=True,
+        capture_output=True,
+    )
     for name in ("plugInfo.json", "generatedSchema.usda"):
         assert filecmp.cmp(tmp_path / name, PLUGIN_DIR / name, shallow=False), f"{name} drifted from schema.usda"

@@ -29,8 +29,17 @@ def write(tmp_path, name, content):
 
 
 def test_json_tables_by_nm_ansi_and_noll_agree(tmp_path):
-    by_nm = write(tmp_path, "a.json", {"ordering": "OSA/ANSI", "pupil_diameter_mm": 6, "wavelength_nm": 555,
-                                        "units": "um", "coefficients": {"2,0": 0.3, "3,-1": 0.1}})  # fmt: skip
+    by_nm = write(
+        tmp_path,
+        "a.json",
+        {
+            "ordering": "OSA/ANSI",
+            "pupil_diameter_mm": 6,
+            "wavelength_nm": 555,
+            "units": "um",
+            "coefficients": {"2,0": 0.3, "3,-1": 0.1},
+        },
+    )
     by_j = write(
         tmp_path, "b.json", {"ordering": "OSA/ANSI", "pupil_diameter_mm": 6, "coefficients": {"4": 0.3, "7": 0.1}}
     )
@@ -58,8 +67,14 @@ def test_shack_hartmann_spots_are_fitted(tmp_path):
     sx, sy = truth.slope(x, y)
     focal_mm = 7.0
     lenslets = np.stack([x, y, sx * focal_mm, sy * focal_mm], axis=1).tolist()  # displacements in µm
-    entry = {"kind": "shack_hartmann", "pupil_diameter_mm": 6.0, "lenslet_pitch_mm": 0.3,
-             "lenslet_focal_length_mm": focal_mm, "max_order": 4, "lenslets": lenslets}  # fmt: skip
+    entry = {
+        "kind": "shack_hartmann",
+        "pupil_diameter_mm": 6.0,
+        "lenslet_pitch_mm": 0.3,
+        "lenslet_focal_length_mm": focal_mm,
+        "max_order": 4,
+        "lenslets": lenslets,
+    }
     path = write(tmp_path, "sh.json", entry)
     fitted, description = load_wavefront(path)
     for term, value in truth.coefficients_um.items():
@@ -83,7 +98,7 @@ def test_shack_hartmann_spots_are_fitted(tmp_path):
                 "lenslets": [[0, 0, 1, 1], [1, 0, 1, 1]],
             },
             "lenslets give",
-        ),  # fmt: skip
+        ),
         ("{not json", "not a JSON wavefront"),
     ],
 )

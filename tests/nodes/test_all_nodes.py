@@ -71,8 +71,11 @@ def test_hash_changes_with_every_plug(name, write_exr):
 
 def test_broken_plugins_are_logged_and_skipped(tmp_path, monkeypatch, caplog):
     manifest = tmp_path / "manifest.json"
-    manifest.write_text(json.dumps({"nodes": {"Broken": "no_such_module:Node", "NotANode": "json:dumps",
-                                              "Extra": "rays_vfx.nodes.read:Read"}}))  # fmt: skip
+    manifest.write_text(
+        json.dumps(
+            {"nodes": {"Broken": "no_such_module:Node", "NotANode": "json:dumps", "Extra": "rays_vfx.nodes.read:Read"}}
+        )
+    )
     monkeypatch.setenv("RAYS_NODE_MANIFESTS", f"{manifest}:{tmp_path / 'missing.json'}")
     with caplog.at_level(logging.WARNING, logger="rays_vfx.nodes"):
         found = discover_nodes()
@@ -91,11 +94,14 @@ def test_a_graph_renders_like_the_command_line(write_exr, tmp_path, capsys):
             "lens": {"type": "Camera", "params": {"focal_length_mm": 50, "f_number": 1.4, "focus_distance_m": 3}},
             "bank": {"type": "DPSFBank", "inputs": {"optics": "lens", "plate": "read"}},
             "defocus": {"type": "Defocus", "inputs": {"plate": "read", "bank": "bank", "optics": "lens"}},
-            "write": {"type": "Write", "params": {"path": "graph.####.exr"},
-                      "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"}},
+            "write": {
+                "type": "Write",
+                "params": {"path": "graph.####.exr"},
+                "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"},
+            },
         },
         "outputs": ["write"],
-    }  # fmt: skip
+    }
     (tmp_path / "graph.json").write_text(json.dumps(graph))
     assert main(["run", str(tmp_path / "graph.json"), "--frames", "1-2"]) == 0
     assert "graph.0002.exr: " in capsys.readouterr().out
@@ -121,11 +127,14 @@ def test_a_graph_flattens_a_deep_frame_like_the_command_line(tmp_path):
             "lens": {"type": "Camera", "params": {"focal_length_mm": 50, "f_number": 1.4, "focus_distance_m": 3}},
             "bank": {"type": "DPSFBank", "inputs": {"optics": "lens", "plate": "read"}},
             "defocus": {"type": "Defocus", "inputs": {"plate": "read", "bank": "bank", "optics": "lens"}},
-            "write": {"type": "Write", "params": {"path": str(tmp_path / "graph.exr")},
-                      "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"}},
+            "write": {
+                "type": "Write",
+                "params": {"path": str(tmp_path / "graph.exr")},
+                "inputs": {"image": "defocus", "plate": "read", "optics": "lens", "bank": "bank"},
+            },
         },
         "outputs": ["write"],
-    }  # fmt: skip
+    }
     (tmp_path / "graph.json").write_text(json.dumps(graph))
     assert main(["run", str(tmp_path / "graph.json")]) == 0
     flags = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3"]

@@ -92,8 +92,17 @@ PITCH = pixel_pitch_rad(46.0, WIDTH)
 
 
 def _kernel(eye: str, rx: str | None, diopters: float, **kwargs) -> np.ndarray:
-    view = eye_view(eye, fov_deg=46.0, focus_distance_m=math.inf, pupil_mm=5.0, wavelengths_nm="555",
-                    no_lca=True, no_sce=True, rx=rx, **kwargs)  # fmt: skip
+    view = eye_view(
+        eye,
+        fov_deg=46.0,
+        focus_distance_m=math.inf,
+        pupil_mm=5.0,
+        wavelengths_nm="555",
+        no_lca=True,
+        no_sce=True,
+        rx=rx,
+        **kwargs,
+    )
     (kernel,) = eye_bank(view.eye, np.array([diopters]), PITCH, view.wavelengths_nm, method="ray").kernels
     return kernel
 
@@ -117,10 +126,20 @@ def test_a_myope_wearing_its_own_correction_sees_a_distant_point_with_only_its_h
     naked = rms_diameter(_kernel("myope_3d", None, 0.0), PITCH)
     assert naked == pytest.approx(5e-3 * 3.0, rel=0.05)  # −3 D: a distant point blurred by pupil × 3 D
     corrected = _kernel("myope_3d", ocular, 0.0, vertex_mm=0.0)
-    higher_order = Wavefront({t: c for t, c in wavefront.coefficients_um.items() if t[0] != 2},
-                             wavefront.pupil_diameter_mm, wavefront.wavelength_nm)  # fmt: skip
-    view = eye_view("aberration_free", fov_deg=46.0, focus_distance_m=math.inf, pupil_mm=5.0, wavelengths_nm="555",
-                    no_lca=True, no_sce=True)  # fmt: skip
+    higher_order = Wavefront(
+        {t: c for t, c in wavefront.coefficients_um.items() if t[0] != 2},
+        wavefront.pupil_diameter_mm,
+        wavefront.wavelength_nm,
+    )
+    view = eye_view(
+        "aberration_free",
+        fov_deg=46.0,
+        focus_distance_m=math.inf,
+        pupil_mm=5.0,
+        wavelengths_nm="555",
+        no_lca=True,
+        no_sce=True,
+    )
     import dataclasses
 
     alone = dataclasses.replace(view.eye, wavefront=higher_order)

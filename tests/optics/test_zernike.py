@@ -25,11 +25,30 @@ def disc_grid(samples: int = 801):
 def test_index_conversions_match_the_standard_tables():
     # ANSI Z80.28 Table 1 and Noll 1976 Table 1
     assert [nm_from_ansi(j) for j in range(10)] == [
-        (0, 0), (1, -1), (1, 1), (2, -2), (2, 0), (2, 2), (3, -3), (3, -1), (3, 1), (3, 3)
-    ]  # fmt: skip
+        (0, 0),
+        (1, -1),
+        (1, 1),
+        (2, -2),
+        (2, 0),
+        (2, 2),
+        (3, -3),
+        (3, -1),
+        (3, 1),
+        (3, 3),
+    ]
     assert [nm_from_noll(j) for j in range(1, 12)] == [
-        (0, 0), (1, 1), (1, -1), (2, 0), (2, -2), (2, 2), (3, -1), (3, 1), (3, -3), (3, 3), (4, 0)
-    ]  # fmt: skip
+        (0, 0),
+        (1, 1),
+        (1, -1),
+        (2, 0),
+        (2, -2),
+        (2, 2),
+        (3, -1),
+        (3, 1),
+        (3, -3),
+        (3, 3),
+        (4, 0),
+    ]
     for j in range(200):
         assert ansi_from_nm(*nm_from_ansi(j)) == j
         assert noll_from_nm(*nm_from_noll(j + 1)) == j + 1

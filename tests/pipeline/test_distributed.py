@@ -25,16 +25,24 @@ def rack_focus_stage(folder) -> str:
     from rays_vfx.io.usd.author import author_camera
 
     stage = Usd.Stage.CreateNew(str(folder / "rack.usda"))
-    author_camera(stage, "/World/Cam", focal_length_mm=50.0, horizontal_aperture_mm=36.0, vertical_aperture_mm=20.25,
-                  f_number=1.4, focus_distance_m={f: 1.5 + 0.2 * (f - 1001) for f in FRAMES})  # fmt: skip
+    author_camera(
+        stage,
+        "/World/Cam",
+        focal_length_mm=50.0,
+        horizontal_aperture_mm=36.0,
+        vertical_aperture_mm=20.25,
+        f_number=1.4,
+        focus_distance_m={f: 1.5 + 0.2 * (f - 1001) for f in FRAMES},
+    )
     stage.GetRootLayer().Save()
     return str(folder / "rack.usda")
 
 
 @pytest.fixture(scope="module")
 def cluster():
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as local:  # fmt: skip
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as local:
         yield local
 
 
@@ -72,8 +80,22 @@ def test_frames_once_and_identical_with_a_worker_killed_mid_job(cluster, write_e
 def test_command_line_local_workers_and_resume(write_exr, tmp_path, capsys):
     rgba, depth = card_scene(160, 90)
     still = write_exr("still.exr", rgbaz(rgba, depth))
-    args = ["render", str(still), "-o", str(tmp_path / "o.####.exr"), "--frames", "1-4", "--workers", "2",
-            "--focal-length-mm", "50", "--fstop", "2", "--focus-distance-m", "3"]  # fmt: skip
+    args = [
+        "render",
+        str(still),
+        "-o",
+        str(tmp_path / "o.####.exr"),
+        "--frames",
+        "1-4",
+        "--workers",
+        "2",
+        "--focal-length-mm",
+        "50",
+        "--fstop",
+        "2",
+        "--focus-distance-m",
+        "3",
+    ]
     assert main(args) == 0
     assert capsys.readouterr().out.count(": rendered") == 4
     assert main(args) == 0

@@ -33,7 +33,7 @@ def _rack_stage(folder: Path, frames: range) -> Path:
         f_number=1.4,
         focus_distance_m={f: 1.5 + 2.0 * (f - frames[0]) / len(frames) for f in frames},
     )
-    stage.GetRootLayer().Save()  # fmt: skip
+    stage.GetRootLayer().Save()
     return folder / "rack.usda"
 
 
@@ -57,8 +57,21 @@ def _inputs(kind: str, folder: Path, write_exr) -> tuple[list[str], str]:
     if kind == "flat":
         return [str(plate), *LENS, "--anamorphic-squeeze", "1.5", "--blades", "6"], "out.exr"
     if kind == "eye":
-        return [str(plate), "--eye", "keratoconus", "--pupil-mm", "4", "--fov-deg", "46", "--focus-distance-m", "2",
-                "--method", "wave", "--wavelengths-nm", "450,550,610"], "out.exr"  # fmt: skip
+        return [
+            str(plate),
+            "--eye",
+            "keratoconus",
+            "--pupil-mm",
+            "4",
+            "--fov-deg",
+            "46",
+            "--focus-distance-m",
+            "2",
+            "--method",
+            "wave",
+            "--wavelengths-nm",
+            "450,550,610",
+        ], "out.exr"
     if kind == "png":
         return [str(plate), *LENS, "--view", "ACES 2.0 - SDR 100 nits (Rec.709)"], "out.png"
     usd = _rack_stage(folder, range(1001, 1004))
@@ -83,10 +96,24 @@ def test_every_lens_parameter_reaches_the_kernels_and_the_hash():
     from rays_vfx.pipeline.node import discover_nodes
 
     camera = discover_nodes()["Camera"]
-    base = dict(focal_length_mm=50.0, f_number=1.4, focus_distance_m=3.0, sensor_width_mm=36.0, blades=6,
-                blade_rotation_deg=0.0, anamorphic_squeeze=1.0)  # fmt: skip
-    changed = dict(focal_length_mm=85.0, f_number=2.0, focus_distance_m=2.0, sensor_width_mm=24.0, blades=5,
-                   blade_rotation_deg=20.0, anamorphic_squeeze=2.0)  # fmt: skip
+    base = dict(
+        focal_length_mm=50.0,
+        f_number=1.4,
+        focus_distance_m=3.0,
+        sensor_width_mm=36.0,
+        blades=6,
+        blade_rotation_deg=0.0,
+        anamorphic_squeeze=1.0,
+    )
+    changed = dict(
+        focal_length_mm=85.0,
+        f_number=2.0,
+        focus_distance_m=2.0,
+        sensor_width_mm=24.0,
+        blades=5,
+        blade_rotation_deg=20.0,
+        anamorphic_squeeze=2.0,
+    )
     assert set(base) == {p.name for p in params.LENS}  # a new lens parameter must join this test
     from rays_vfx.optics.lens import ThinLens
 
@@ -103,12 +130,32 @@ def test_every_eye_parameter_reaches_the_kernels_and_the_hash():
     from rays_vfx.pipeline.node import discover_nodes
 
     eye = discover_nodes()["Eye"]
-    base = dict(eye="myope_3d", pupil_mm=4.0, focus_distance_m=2.0, fov_deg=20.0, method="ray",
-                wavelengths_nm="450,550,610", plane_step_d=0.25, no_lca=False, no_sce=False, rx="-1.00 DS",
-                vertex_mm=12.0)  # fmt: skip
-    changed = dict(eye="astigmatic", pupil_mm=3.0, focus_distance_m=1.0, fov_deg=30.0, method="wave",
-                   wavelengths_nm="500,600", plane_step_d=0.5, no_lca=True, no_sce=True, rx="-2.00 -1.00 x 90",
-                   vertex_mm=0.0)  # fmt: skip
+    base = dict(
+        eye="myope_3d",
+        pupil_mm=4.0,
+        focus_distance_m=2.0,
+        fov_deg=20.0,
+        method="ray",
+        wavelengths_nm="450,550,610",
+        plane_step_d=0.25,
+        no_lca=False,
+        no_sce=False,
+        rx="-1.00 DS",
+        vertex_mm=12.0,
+    )
+    changed = dict(
+        eye="astigmatic",
+        pupil_mm=3.0,
+        focus_distance_m=1.0,
+        fov_deg=30.0,
+        method="wave",
+        wavelengths_nm="500,600",
+        plane_step_d=0.5,
+        no_lca=True,
+        no_sce=True,
+        rx="-2.00 -1.00 x 90",
+        vertex_mm=0.0,
+    )
     assert {p.name for p in params.EYE} <= set(base) | {"fov_deg"}
     planes = np.array([0.0, 0.5, 1.0])
 
@@ -126,9 +173,16 @@ def test_every_eye_parameter_reaches_the_kernels_and_the_hash():
 
 @pytest.mark.parametrize(
     ("flag", "value"),
-    [("--coc-step-px", "3"), ("--max-planes", "3"), ("--depth-unit-m", "2"), ("--depth-kind", "distance"),
-     ("--no-fill", None), ("--aovs", "passthrough"), ("--input-colorspace", "ACEScg")],
-)  # fmt: skip
+    [
+        ("--coc-step-px", "3"),
+        ("--max-planes", "3"),
+        ("--depth-unit-m", "2"),
+        ("--depth-kind", "distance"),
+        ("--no-fill", None),
+        ("--aovs", "passthrough"),
+        ("--input-colorspace", "ACEScg"),
+    ],
+)
 def test_every_render_parameter_reaches_the_pixels_and_the_hash(flag, value, tmp_path, write_exr):
     rgba, depth = card_scene(96, 54)
     plate = write_exr("plate.exr", rgbaz(rgba, depth) | {"diffuse.R": rgba[..., 0] * 0.5})
@@ -162,8 +216,22 @@ def test_an_anamorphic_lens_blurs_a_point_squeeze_times_taller_than_wide(tmp_pat
         rgba[100, 100], depth[100, 100] = (1, 1, 1, 1), 1.5
         path = write_exr("point.exr", rgbaz(rgba, depth))
         out = tmp_path / f"s{squeeze}.exr"
-        assert main(["render", str(path), "-o", str(out), *LENS, "--sensor-width-mm", "4",
-                     "--anamorphic-squeeze", str(squeeze)]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "render",
+                    str(path),
+                    "-o",
+                    str(out),
+                    *LENS,
+                    "--sensor-width-mm",
+                    "4",
+                    "--anamorphic-squeeze",
+                    str(squeeze),
+                ]
+            )
+            == 0
+        )
         (part,) = read_parts(out)
         image = part.pixels[..., 0].astype(np.float64)
         y, x = np.indices(image.shape)
@@ -192,8 +260,17 @@ def test_memory_stays_flat_over_a_40_frame_graph_run(tmp_path, write_exr):
     usd = _rack_stage(tmp_path, range(1, 41))
 
     def peak_kib(frames: str) -> int:
-        args = ["-q", "render", "--usd", str(usd), str(plate), "-o", str(tmp_path / frames / "f.####.exr"),
-                "--frames", frames]  # fmt: skip
+        args = [
+            "-q",
+            "render",
+            "--usd",
+            str(usd),
+            str(plate),
+            "-o",
+            str(tmp_path / frames / "f.####.exr"),
+            "--frames",
+            frames,
+        ]
         result = subprocess.run([sys.executable, "-c", PEAK, *args], capture_output=True, text=True, check=True)
         return int(result.stdout.split()[-1])
 
@@ -271,7 +348,27 @@ def test_no_declared_default_is_restated_in_code():
             expected = declared.default if declared.kind is not str or "," not in str(declared.default) else None
             if expected is not None:
                 assert authored == pytest.approx(expected) if declared.kind is float else authored == expected, (
-                    declared.usd, authored, expected)  # fmt: skip
+                    declared.usd,
+                    authored,
+                    expected,
+                )
+
+
+def test_every_usd_attribute_of_a_declared_parameter_is_documented_by_its_declaration():
+    """The schema's documentation of a declared attribute is the declaration's (``Param.usd_doc``, written by
+    tools/schema_docs.py; the generated files follow schema.usda, tests/io/test_usd.py checks): every declared
+    parameter a schema carries, eye, lens and shot alike."""
+    from pxr import Sdf
+
+    from rays_vfx.usd_schemas import PLUGIN_DIR
+
+    declared = {p.usd: p for p in params.ALL if p.usd}
+    for name in ("schema.usda",):
+        layer = Sdf.Layer.FindOrOpen(str(PLUGIN_DIR / name))
+        found = {a.name: a.documentation for prim in layer.rootPrims for a in prim.attributes if a.name in declared}
+        assert len(found) >= 20, sorted(found)
+        for attribute, documentation in found.items():
+            assert documentation == declared[attribute].usd_doc(), (name, attribute)
 
 
 def test_every_node_plug_of_a_declared_parameter_is_the_declaration():

@@ -48,8 +48,15 @@ def rack_focus_shot(tmp_path, write_exr):
     stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
     UsdGeom.SetStageMetersPerUnit(stage, 0.01)
     keys = {1001 + i: 1 / ((1 - i / 4) / NEAR_M + (i / 4) / FAR_M) for i in range(5)}  # linear in diopters
-    author_camera(stage, "/World/Cam", focal_length_mm=100.0, horizontal_aperture_mm=37.7,
-                  vertical_aperture_mm=21.2, f_number=2.8, focus_distance_m=keys)  # fmt: skip
+    author_camera(
+        stage,
+        "/World/Cam",
+        focal_length_mm=100.0,
+        horizontal_aperture_mm=37.7,
+        vertical_aperture_mm=21.2,
+        f_number=2.8,
+        focus_distance_m=keys,
+    )
     shot = stage.DefinePrim("/Shot", "Scope")
     shot.ApplyAPI("RaysShotAPI")
     shot.GetAttribute("rays:shot:input").Set("scene.exr")
@@ -96,8 +103,15 @@ def test_zero_f_stop_passes_frames_through(tmp_path, write_exr, capsys):
     rgba, depth = card_scene(64, 36, cards=CARDS, highlights=0)
     still = write_exr("scene.exr", rgbaz(rgba, depth))
     stage = Usd.Stage.CreateNew(str(tmp_path / "pinhole.usda"))
-    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20,
-                  f_number=0.0, focus_distance_m=3.0)  # fmt: skip
+    author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20,
+        f_number=0.0,
+        focus_distance_m=3.0,
+    )
     stage.GetRootLayer().Save()
     out = tmp_path / "o.exr"
     assert main(["render", "--usd", str(tmp_path / "pinhole.usda"), str(still), "-o", str(out), "--frames", "1"]) == 0
@@ -146,8 +160,15 @@ def test_a_shot_sublayering_its_camera_from_an_asset_folder_renders(tmp_path, wr
     assets = tmp_path / "assets"
     assets.mkdir()
     camera_stage = Usd.Stage.CreateNew(str(assets / "cam.usda"))
-    author_camera(camera_stage, "/World/Cam", focal_length_mm=50, horizontal_aperture_mm=36,
-                  vertical_aperture_mm=20.25, f_number=2, focus_distance_m={1: 2.0, 3: 4.0})  # fmt: skip
+    author_camera(
+        camera_stage,
+        "/World/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20.25,
+        f_number=2,
+        focus_distance_m={1: 2.0, 3: 4.0},
+    )
     camera_stage.GetRootLayer().Save()
     shot_dir = tmp_path / "shots" / "sq010" / "sh0010"
     shot_dir.mkdir(parents=True)
@@ -157,8 +178,23 @@ def test_a_shot_sublayering_its_camera_from_an_asset_folder_renders(tmp_path, wr
     layer.subLayerPaths.append("../../../assets/cam.usda")
     layer.Save()
     out = tmp_path / "out" / "f.####.exr"
-    assert main(["render", "--usd", str(shot_dir / "shot.usda"), str(tmp_path / "plate.exr"), "-o", str(out),
-                 "--frames", "1-3", "--fstop", "4"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                "--usd",
+                str(shot_dir / "shot.usda"),
+                str(tmp_path / "plate.exr"),
+                "-o",
+                str(out),
+                "--frames",
+                "1-3",
+                "--fstop",
+                "4",
+            ]
+        )
+        == 0
+    )
     (part,) = read_parts(frame_path(str(out), 2))
     assert part.spec.getattribute("rays:usdStage") == str((shot_dir / "shot.usda").resolve())
     assert part.spec.getattribute("rays:usdCamera") == "/World/Cam"
@@ -176,15 +212,54 @@ def test_a_sequence_logged_to_a_file_has_one_plain_line_per_frame(tmp_path, writ
     plate = write_exr("plate.exr", rgbaz(rgba, depth))
     log = tmp_path / "farm.log"
     with open(log, "wb") as stream:
-        code = subprocess.run([sys.executable, "-m", "rays_vfx", "render", str(plate), "-o",
-                               str(tmp_path / "o.####.exr"), "--frames", "1-3", "--focal-length-mm", "50", "--fstop",
-                               "2", "--focus-distance-m", "3"], stdout=stream, stderr=stream).returncode  # fmt: skip
+        code = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "rays_vfx",
+                "render",
+                str(plate),
+                "-o",
+                str(tmp_path / "o.####.exr"),
+                "--frames",
+                "1-3",
+                "--focal-length-mm",
+                "50",
+                "--fstop",
+                "2",
+                "--focus-distance-m",
+                "3",
+            ],
+            stdout=stream,
+            stderr=stream,
+        ).returncode
     text = log.read_bytes()
     assert code == 0 and b"\r" not in text and b"\x1b" not in text
     assert text.decode().count("planes,") == 3
-    assert subprocess.run([sys.executable, "-m", "rays_vfx", "-q", "render", str(plate), "-o",
-                           str(tmp_path / "q.####.exr"), "--frames", "1-3", "--focal-length-mm", "50", "--fstop", "2",
-                           "--focus-distance-m", "3"], capture_output=True).stdout == b""  # fmt: skip
+    assert (
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "rays_vfx",
+                "-q",
+                "render",
+                str(plate),
+                "-o",
+                str(tmp_path / "q.####.exr"),
+                "--frames",
+                "1-3",
+                "--focal-length-mm",
+                "50",
+                "--fstop",
+                "2",
+                "--focus-distance-m",
+                "3",
+            ],
+            capture_output=True,
+        ).stdout
+        == b""
+    )
 
 
 def test_help_is_quick_shows_examples_and_exit_codes():

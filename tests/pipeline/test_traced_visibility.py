@@ -32,8 +32,25 @@ def _header(path: Path, key: str):
 def traced_frame(tmp_path_factory):
     folder = tmp_path_factory.mktemp("traced")
     out = folder / "traced.exr"
-    assert main(["render", str(DEEP), "-o", str(out), *LENS, "--visibility", "traced", "--trace-rays", "64",
-                 "--save-graph", str(folder / "graph.json"), "-q"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                str(DEEP),
+                "-o",
+                str(out),
+                *LENS,
+                "--visibility",
+                "traced",
+                "--trace-rays",
+                "64",
+                "--save-graph",
+                str(folder / "graph.json"),
+                "-q",
+            ]
+        )
+        == 0
+    )
     return folder, out
 
 
@@ -56,8 +73,15 @@ def test_a_saved_graph_and_the_python_api_give_the_same_frame(traced_frame, tmp_
     (tmp_path / "graph.json").write_text(graph)
     assert main(["run", str(tmp_path / "graph.json"), "-q"]) == 0
     np.testing.assert_array_equal(_pixels(again), _pixels(out))
-    arrays = rays_vfx.defocus(read_deep(DEEP), focal_length_mm=50, fstop=1.4, focus_distance_m=3,
-                              sensor_width_mm=36, visibility="traced", trace_rays=64)  # fmt: skip
+    arrays = rays_vfx.defocus(
+        read_deep(DEEP),
+        focal_length_mm=50,
+        fstop=1.4,
+        focus_distance_m=3,
+        sensor_width_mm=36,
+        visibility="traced",
+        trace_rays=64,
+    )
     np.testing.assert_allclose(arrays, _pixels(out)[..., :4], rtol=1e-3, atol=2e-3)  # (the file is half floats)
 
 
@@ -67,8 +91,15 @@ def test_a_usd_shot_asks_for_traced_visibility_and_a_flag_still_wins(tmp_path):
     from rays_vfx.io.usd.author import author_camera
 
     stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
-    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20.25,
-                  f_number=1.4, focus_distance_m=3)  # fmt: skip
+    author_camera(
+        stage,
+        "/Cam",
+        focal_length_mm=50,
+        horizontal_aperture_mm=36,
+        vertical_aperture_mm=20.25,
+        f_number=1.4,
+        focus_distance_m=3,
+    )
     shot = stage.DefinePrim("/Shot", "Scope")
     shot.ApplyAPI("RaysShotAPI")
     assert shot.GetAttribute("rays:shot:visibility").Get() == "fast"  # the schema's default is the declaration's
@@ -96,7 +127,7 @@ def test_a_usd_shot_asks_for_traced_visibility_and_a_flag_still_wins(tmp_path):
         (["--holdout", str(DEEP)], "holdout"),
         (["--trace-rays", "8"], "--trace-rays"),
         (["--visibility", "exact"], "--visibility"),
-    ],  # fmt: skip
+    ],
     ids=["flat", "holdout", "few-rays", "unknown"],
 )
 def test_what_traced_visibility_cannot_take_is_refused_by_name(tmp_path, capsys, extra, named):

@@ -19,13 +19,28 @@ PAIR = ["--eye", "right=myope_3d", "--eye", "left=aberration_free", "--rx", "lef
 @pytest.fixture(scope="module")
 def pair(tmp_path_factory):
     folder = tmp_path_factory.mktemp("pair")
-    assert main(["render", str(STEREO), "-o", str(folder / "pair.exr"), *EYES, *PAIR, "-q",
-                 "--save-graph", str(folder / "pair.json")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                str(STEREO),
+                "-o",
+                str(folder / "pair.exr"),
+                *EYES,
+                *PAIR,
+                "-q",
+                "--save-graph",
+                str(folder / "pair.json"),
+            ]
+        )
+        == 0
+    )
     return folder
 
 
-@pytest.mark.parametrize(("prefix", "eye"), [("", ["--eye", "myope_3d"]),
-                                             ("left.", ["--eye", "aberration_free", "--rx", "+1.50 DS"])])  # fmt: skip
+@pytest.mark.parametrize(
+    ("prefix", "eye"), [("", ["--eye", "myope_3d"]), ("left.", ["--eye", "aberration_free", "--rx", "+1.50 DS"])]
+)
 def test_each_view_through_its_own_eye_equals_that_view_alone_with_that_eye(pair, tmp_path, prefix, eye):
     alone = _alone(tmp_path, STEREO, prefix)
     assert main(["render", str(alone), "-o", str(tmp_path / "alone.exr"), *EYES, *eye, "-q"]) == 0
@@ -57,8 +72,9 @@ def test_a_bare_eye_serves_the_views_not_named(tmp_path):
     bare = ["--eye", "myope_3d", "--rx", "left=-3.00 DS"]
     assert main(["render", str(STEREO), "-o", str(tmp_path / "bare.exr"), *EYES, *bare, "-q"]) == 0
     assert main(["render", str(STEREO), "-o", str(tmp_path / "one.exr"), *EYES, "--eye", "myope_3d", "-q"]) == 0
-    np.testing.assert_array_equal(_channels(tmp_path / "bare.exr", None, "RGBA"),
-                                  _channels(tmp_path / "one.exr", None, "RGBA"))  # fmt: skip
+    np.testing.assert_array_equal(
+        _channels(tmp_path / "bare.exr", None, "RGBA"), _channels(tmp_path / "one.exr", None, "RGBA")
+    )
     corrected, naked = (_channels(tmp_path / name, None, "RGBA", "left.") for name in ("bare.exr", "one.exr"))
     assert not np.array_equal(corrected, naked)
 
@@ -99,8 +115,9 @@ def test_a_usd_shot_naming_two_eyes_gives_each_view_the_eye_of_its_side(tmp_path
         alone = tmp_path / f"{view}.exr"
         assert main(["render", str(stage), "-o", str(alone), "--eye-prim", prim, "--views", view, "-q"]) == 0
         prefix = "" if view == "right" else "left."
-        np.testing.assert_array_equal(_channels(tmp_path / "pair.exr", None, "RGBA", prefix),
-                                      _channels(alone, None, "RGBA", prefix))  # fmt: skip
+        np.testing.assert_array_equal(
+            _channels(tmp_path / "pair.exr", None, "RGBA", prefix), _channels(alone, None, "RGBA", prefix)
+        )
     spec = oiio.ImageInput.open(str(tmp_path / "pair.exr")).spec()
     assert "add +1.50" in spec.getattribute("rays:view:left") and "add" not in spec.getattribute("rays:view:right")
 
@@ -112,8 +129,15 @@ def test_a_stereo_rig_of_two_cameras_each_carrying_its_eye_and_prescription(tmp_
 
     stage = Usd.Stage.CreateNew(str(tmp_path / "rig.usda"))
     for name, side, rx in (("Left", "OS", "+1.50 DS"), ("Right", "OD", "-0.50 -0.75 x 90")):
-        camera = author_camera(stage, f"/Rig/{name}", focal_length_mm=35, horizontal_aperture_mm=36,
-                               vertical_aperture_mm=27.4, f_number=0, focus_distance_m=2)  # fmt: skip
+        camera = author_camera(
+            stage,
+            f"/Rig/{name}",
+            focal_length_mm=35,
+            horizontal_aperture_mm=36,
+            vertical_aperture_mm=27.4,
+            f_number=0,
+            focus_distance_m=2,
+        )
         camera.ApplyAPI("RaysEyeAPI")
         camera.GetAttribute("rays:eye:preset").Set("aberration_free")
         camera.GetAttribute("rays:eye:pupilDiameterMm").Set(4.0)
@@ -130,7 +154,9 @@ def test_a_stereo_rig_of_two_cameras_each_carrying_its_eye_and_prescription(tmp_
     for view, prefix, prim in (("left", "left.", "/Rig/Left"), ("right", "", "/Rig/Right")):
         alone = ["--camera", prim, "--eye-prim", prim, "--views", view]
         assert main(["render", str(STEREO), "-o", str(tmp_path / f"{view}.exr"), *usd, *alone]) == 0
-        np.testing.assert_array_equal(_channels(tmp_path / "pair.exr", None, "RGBA", prefix),
-                                      _channels(tmp_path / f"{view}.exr", None, "RGBA", prefix))  # fmt: skip
+        np.testing.assert_array_equal(
+            _channels(tmp_path / "pair.exr", None, "RGBA", prefix),
+            _channels(tmp_path / f"{view}.exr", None, "RGBA", prefix),
+        )
     spec = oiio.ImageInput.open(str(tmp_path / "pair.exr")).spec()
     assert "+1.50 DS" in spec.getattribute("rays:view:left") and "-0.75 x 90" in spec.getattribute("rays:view:right")

@@ -56,8 +56,15 @@ def test_hidden_background_revealed_by_blur_matches_a_full_scene_scatter(tmp_pat
     lens = ThinLens(50.0, 2.0, 2.0, 36.0 * width / 160 * 0.5)
     y, x = np.mgrid[0:height, 0:width] / 8.0
     ones = np.ones((height, width, 1))
-    wall = np.concatenate([0.5 + 0.4 * np.sin(x + 0.3 * y)[..., None], 0.5 + 0.4 * np.cos(0.7 * y)[..., None],
-                           (0.4 + 0.3 * np.sin(x * y / 6))[..., None], ones], -1)  # fmt: skip
+    wall = np.concatenate(
+        [
+            0.5 + 0.4 * np.sin(x + 0.3 * y)[..., None],
+            0.5 + 0.4 * np.cos(0.7 * y)[..., None],
+            (0.4 + 0.3 * np.sin(x * y / 6))[..., None],
+            ones,
+        ],
+        -1,
+    )
     card = np.concatenate([0.9 * ones, 0.2 * ones, 0.1 * ones, ones], -1)
     full = np.ones((height, width), bool)
     near = np.zeros_like(full)
@@ -160,8 +167,7 @@ def test_a_tilted_floor_across_interval_boundaries_hides_what_it_hides(monkeypat
     samples = np.concatenate([rgba.reshape(n, 4), behind, behind * 0.5 + 0.5])
     z = np.concatenate([depth.ravel(), depth.ravel() + 0.05, np.full(n, 12.0, np.float32)])
     deep = DeepFrame(Path("floor.exr"), height, width, pixel, samples, z, z)
-    bank = bank_for(np.concatenate([depth.ravel(), [12.0]]).reshape(1, -1), ThinLens(85.0, 1.2, 3.0, 36.0),
-                    width=width)  # fmt: skip
+    bank = bank_for(np.concatenate([depth.ravel(), [12.0]]).reshape(1, -1), ThinLens(85.0, 1.2, 3.0, 36.0), width=width)
     assert len(bank.diopters) >= 10  # blur radius 3.6 px at 1.5 m, 2.7 px at 12 m
     flat = defocus(rgba, depth, bank)
     inner = (slice(8, -8), slice(8, -8))

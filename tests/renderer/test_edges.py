@@ -66,8 +66,9 @@ def test_the_split_is_linear_so_aovs_follow_the_beauty():
     aov = rgba.copy()
     aov[..., :3] *= 0.5  # a pass half the beauty, over the beauty's coverage (as AOV stacks are defocused)
     beauty = defocus(rgba, depth, bank, split=split)
-    np.testing.assert_allclose(defocus(aov, depth, bank, split=split)[..., :3], 0.5 * beauty[..., :3], rtol=1e-5,
-                               atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        defocus(aov, depth, bank, split=split)[..., :3], 0.5 * beauty[..., :3], rtol=1e-5, atol=1e-6
+    )
     near, far = split.fragments(rgba)
     near2, far2 = split.fragments(3 * rgba)
     np.testing.assert_allclose(near2, 3 * near, rtol=1e-6)

@@ -40,8 +40,9 @@ def _card(depth_m: float, alpha: float = 1.0, box=(slice(30, 70), slice(20, 50))
     yy, xx = np.mgrid[rows, cols]
     pixel = (yy * W + xx).ravel()
     n = pixel.size
-    return holdout_from_samples(pixel, np.full(n, alpha, np.float32), np.full(n, depth_m, np.float32),
-                                np.full(n, depth_m, np.float32), H, W)  # fmt: skip
+    return holdout_from_samples(
+        pixel, np.full(n, alpha, np.float32), np.full(n, depth_m, np.float32), np.full(n, depth_m, np.float32), H, W
+    )
 
 
 def _deep(rgba, depth) -> DeepFrame:
@@ -84,8 +85,9 @@ def test_a_half_transparent_card_in_front_of_everything_halves_the_frame(render)
 
 def test_a_volume_holds_out_by_the_share_in_front_of_each_depth():
     pixel = np.array([0])
-    holdout = holdout_from_samples(pixel, np.array([0.75], np.float32), np.array([1.0], np.float32),
-                                   np.array([3.0], np.float32), 1, 1)  # fmt: skip
+    holdout = holdout_from_samples(
+        pixel, np.array([0.75], np.float32), np.array([1.0], np.float32), np.array([3.0], np.float32), 1, 1
+    )
     whole = (slice(0, 1), slice(0, 1))
     assert transmittance(holdout, 0.9, whole)[0, 0] == 1.0
     assert transmittance(holdout, 2.0, whole)[0, 0] == pytest.approx(0.25**0.5, rel=1e-6)  # half of it in front
@@ -126,8 +128,10 @@ def test_a_graph_refuses_an_input_its_node_does_not_take():
     from rays_vfx.errors import InputError
     from rays_vfx.pipeline.graph import build_graph
 
-    spec = {"read": {"type": "Read", "params": {"path": "in.exr"}},
-            "colour": {"type": "ColorTransform", "inputs": {"plate": "read", "holdout": "read"}}}  # fmt: skip
+    spec = {
+        "read": {"type": "Read", "params": {"path": "in.exr"}},
+        "colour": {"type": "ColorTransform", "inputs": {"plate": "read", "holdout": "read"}},
+    }
     with pytest.raises(InputError, match="has no input"):
         build_graph(spec, ["colour"])
 
@@ -142,8 +146,20 @@ def test_an_element_out_of_frame_holds_out_nothing_and_an_empty_plate_is_refused
     write_deep(tmp_path / "gone.exr", H, W, [[]] * (H * W))  # the element has left the frame: no samples
     lens = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "2", "-q"]
     assert main(["render", str(tmp_path / "plate.exr"), "-o", str(tmp_path / "plain.exr"), *lens]) == 0
-    assert main(["render", str(tmp_path / "plate.exr"), "-o", str(tmp_path / "held.exr"), *lens,
-                 "--holdout", str(tmp_path / "gone.exr")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                str(tmp_path / "plate.exr"),
+                "-o",
+                str(tmp_path / "held.exr"),
+                *lens,
+                "--holdout",
+                str(tmp_path / "gone.exr"),
+            ]
+        )
+        == 0
+    )
     (plain,), (held,) = read_parts(tmp_path / "plain.exr"), read_parts(tmp_path / "held.exr")
     np.testing.assert_array_equal(held.pixels, plain.pixels)
     capsys.readouterr()

@@ -240,8 +240,14 @@ def test_compiling_ahead_fills_a_fresh_cache_with_what_frames_then_call(tmp_path
     declared, with the argument types a frame's first calls then look up (a flat frame at three focus
     distances, a deep one with a holdout): no pass compiles again."""
     env = dict(os.environ, RAYS_CACHE_DIR=str(tmp_path))
-    done = subprocess.run([sys.executable, "-c", COMPILE_AHEAD_CHECK], cwd=Path(__file__).parents[2], env=env,
-                          capture_output=True, text=True, timeout=900)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-c", COMPILE_AHEAD_CHECK],
+        cwd=Path(__file__).parents[2],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     assert int(done.stdout.split()[-1]) >= 20  # passes loaded from the cache
 

@@ -44,7 +44,7 @@ SCENES = {
         (_card(slice(None), slice(38, 46), [0.05, 0.05, 0.05, 1.0]), 1.2),
         (_card(slice(14, 50), slice(38, 66), [0.9, 0.8, 0.2, 1.0]), 2.5),
         (_wall(), 8.0),
-    ],  # fmt: skip
+    ],
 }
 
 
@@ -61,8 +61,10 @@ def test_traced_visibility_matches_a_ray_tracer_where_the_per_interval_blur_does
     layers = SCENES[scene]
     truth = ray_traced(layers, LENS, WIDTH, 2048)
     inner = (slice(12, -12), slice(12, -12), slice(0, 3))
-    errors = {v: float(np.sqrt(((_render(layers, RenderSettings(visibility=v, trace_rays=1024)) - truth)[inner] ** 2)
-                               .mean())) for v in ("fast", "traced")}  # fmt: skip
+    errors = {
+        v: float(np.sqrt(((_render(layers, RenderSettings(visibility=v, trace_rays=1024)) - truth)[inner] ** 2).mean()))
+        for v in ("fast", "traced")
+    }
     assert errors["traced"] < 0.5 * errors["fast"] and errors["traced"] < 0.004, errors
 
 
@@ -144,10 +146,15 @@ def test_a_ray_crossing_a_tilted_surface_does_not_slip_through_it(monkeypatch):
     bank = bank_for(np.array([[depth.min(), depth.max(), 40.0]], np.float32), LENS, width=WIDTH)
     # a near-edge mark so that the frame is traced: a dark post at 1 m down the middle
     post = np.flatnonzero(np.arange(HEIGHT * WIDTH) % WIDTH == 48)
-    deep = DeepFrame(deep.path, HEIGHT, WIDTH, np.concatenate([deep.pixel, post]),
-                     np.concatenate([deep.rgba, np.tile([0.0, 0.0, 0.0, 1.0], (post.size, 1))]).astype(np.float32),
-                     np.concatenate([deep.z, np.full(post.size, 0.9, np.float32)]),
-                     np.concatenate([deep.zback, np.full(post.size, 0.9, np.float32)]))  # fmt: skip
+    deep = DeepFrame(
+        deep.path,
+        HEIGHT,
+        WIDTH,
+        np.concatenate([deep.pixel, post]),
+        np.concatenate([deep.rgba, np.tile([0.0, 0.0, 0.0, 1.0], (post.size, 1))]).astype(np.float32),
+        np.concatenate([deep.z, np.full(post.size, 0.9, np.float32)]),
+        np.concatenate([deep.zback, np.full(post.size, 0.9, np.float32)]),
+    )
     settings = RenderSettings(visibility="traced", highlights=False)
     out = defocus_deep(deep, bank, settings)
     fast = defocus_deep(deep, bank, RenderSettings(highlights=False))

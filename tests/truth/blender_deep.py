@@ -42,8 +42,13 @@ def main() -> None:
     objects = bs.render_objects(scene, args.outdir, samples=args.pinhole_samples)
     meta = {k: spec[k] for k in ("focal_length_mm", "f_number", "focus_distance_m")}
     meta.update({k: spec[k] for k in ("blades", "blade_rotation_deg") if k in spec})
-    meta.update(sensor_width_mm=bs.SENSOR_WIDTH_MM, width=args.width, height=args.height, samples=args.samples,
-                objects=[obj.name for obj in objects])  # fmt: skip
+    meta.update(
+        sensor_width_mm=bs.SENSOR_WIDTH_MM,
+        width=args.width,
+        height=args.height,
+        samples=args.samples,
+        objects=[obj.name for obj in objects],
+    )
     (args.outdir / "deep_scene.json").write_text(json.dumps(meta, indent=2))
 
 

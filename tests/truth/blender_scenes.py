@@ -193,9 +193,11 @@ def _emission_material(name: str, texture: str, strength: float = 1.0) -> bpy.ty
         tex.inputs["Detail"].default_value = 8.0 if texture == "fine" else 4.0
         links.new(coords.outputs["Generated"], tex.inputs["Vector"])
         ramp = nodes.new("ShaderNodeValToRGB")
-        low, high = {"noise": ((0.05, 0.07, 0.12, 1), (0.8, 0.7, 0.55, 1)),
-                     "noise2": ((0.4, 0.1, 0.05, 1), (1.0, 0.7, 0.2, 1)),
-                     "fine": ((0.02, 0.1, 0.05, 1), (0.95, 0.95, 0.85, 1))}[texture]  # fmt: skip
+        low, high = {
+            "noise": ((0.05, 0.07, 0.12, 1), (0.8, 0.7, 0.55, 1)),
+            "noise2": ((0.4, 0.1, 0.05, 1), (1.0, 0.7, 0.2, 1)),
+            "fine": ((0.02, 0.1, 0.05, 1), (0.95, 0.95, 0.85, 1)),
+        }[texture]
         ramp.color_ramp.elements[0].color, ramp.color_ramp.elements[1].color = low, high
         links.new(tex.outputs["Fac"], ramp.inputs["Fac"])
         links.new(ramp.outputs["Color"], emission.inputs["Color"])
@@ -410,9 +412,12 @@ def rack_focus(outdir: Path, width: int, height: int, samples: int) -> dict:
         camera.dof.keyframe_insert("focus_distance", frame=frame)
     scene.frame_start, scene.frame_end = 1, max(RACK_KEYS_M)
     bpy.ops.wm.usd_export(
-        filepath=str(outdir / "rack.usda"), export_animation=True, export_meshes=False, export_materials=False,
+        filepath=str(outdir / "rack.usda"),
+        export_animation=True,
+        export_meshes=False,
+        export_materials=False,
         export_lights=False,
-    )  # fmt: skip
+    )
     scene.frame_set(1)
     render(scene, outdir / "rack.pinhole.exr", samples=64, dof=False)
     render_depth(scene, outdir / "rack.depth.exr", samples=16)

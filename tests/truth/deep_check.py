@@ -77,8 +77,12 @@ def main() -> None:
     parser.add_argument("raw", type=Path, help="blender_deep.py's output folder")
     args = parser.parse_args()
     meta = json.loads((args.raw / "deep_scene.json").read_text())
-    flags = {"--focal-length-mm": "focal_length_mm", "--fstop": "f_number", "--focus-distance-m": "focus_distance_m",
-             "--sensor-width-mm": "sensor_width_mm"}  # fmt: skip
+    flags = {
+        "--focal-length-mm": "focal_length_mm",
+        "--fstop": "f_number",
+        "--focus-distance-m": "focus_distance_m",
+        "--sensor-width-mm": "sensor_width_mm",
+    }
     flags |= {"--blades": "blades", "--blade-rotation-deg": "blade_rotation_deg"}
     lens = [item for flag, key in flags.items() if key in meta for item in (flag, str(meta[key]))]
     composite = write_deep_scene(args.raw, len(meta["objects"]), args.raw / "scene.deep.exr")
@@ -86,8 +90,19 @@ def main() -> None:
     depth = _pixels(args.raw / "depth.exr")[..., 0]
     write_rgba_z(args.raw / "scene.flat.exr", pinhole, np.where(depth > 0, depth, np.inf).astype(np.float32), {})
     for kind in ("deep", "flat"):
-        assert rays_vfx(["render", str(args.raw / f"scene.{kind}.exr"), "-o", str(args.raw / f"out.{kind}.exr"),
-                         "--overwrite", *lens]) == 0  # fmt: skip
+        assert (
+            rays_vfx(
+                [
+                    "render",
+                    str(args.raw / f"scene.{kind}.exr"),
+                    "-o",
+                    str(args.raw / f"out.{kind}.exr"),
+                    "--overwrite",
+                    *lens,
+                ]
+            )
+            == 0
+        )
     truth = _pixels(args.raw / "truth.exr")[..., :4]
     edges = occlusion_edge_mask(np.where(depth > 0, depth, np.inf), within_px=12)
     print(f"{meta['width']}x{meta['height']}, {meta['samples']} spp truth, objects: {', '.join(meta['objects'])}")

@@ -80,12 +80,18 @@ def pack_rack(raw: Path, out: Path, meta: dict) -> dict:
     depth = _read(raw / "rack.depth.exr")[..., 0]
     height, width = depth.shape
     names = tuple(f"ViewLayer.Combined.{c}" for c in "RGBA") + ("ViewLayer.Depth.Z",)
-    write_parts(out / "rack.input.exr", [_spec(width, height, names, (oiio.HALF,) * 4 + (oiio.FLOAT,))],
-                [np.concatenate([pinhole[..., :4], depth[..., None]], axis=-1)])  # fmt: skip
+    write_parts(
+        out / "rack.input.exr",
+        [_spec(width, height, names, (oiio.HALF,) * 4 + (oiio.FLOAT,))],
+        [np.concatenate([pinhole[..., :4], depth[..., None]], axis=-1)],
+    )
     for frame in meta["frames"]:
         truth = _read(raw / f"rack.truth.{frame:04d}.exr")
-        write_parts(out / f"rack.truth.{frame:04d}.exr", [_spec(width, height, ("R", "G", "B"), (oiio.HALF,) * 3)],
-                    [truth[..., :3]])  # fmt: skip
+        write_parts(
+            out / f"rack.truth.{frame:04d}.exr",
+            [_spec(width, height, ("R", "G", "B"), (oiio.HALF,) * 3)],
+            [truth[..., :3]],
+        )
     (out / "rack.usda").write_text((raw / "rack.usda").read_text())
     return meta
 
@@ -103,9 +109,22 @@ def pack_deep(bpy_python: str, raw: Path, out: Path, scene: str, size: tuple[int
     from deep_check import write_deep_scene
 
     folder = raw / f"deep_{scene}"
-    subprocess.run([bpy_python, str(Path(__file__).parent / "blender_deep.py"), str(folder), "--scene", scene,
-                    "--width", str(size[0]), "--height", str(size[1]), "--samples", str(samples)],
-                   check=True)  # fmt: skip
+    subprocess.run(
+        [
+            bpy_python,
+            str(Path(__file__).parent / "blender_deep.py"),
+            str(folder),
+            "--scene",
+            scene,
+            "--width",
+            str(size[0]),
+            "--height",
+            str(size[1]),
+            "--samples",
+            str(samples),
+        ],
+        check=True,
+    )
     objects = json.loads((folder / "deep_scene.json").read_text())["objects"]
     composite = write_deep_scene(folder, len(objects), out / f"{scene}.deep.exr")
     agreement = psnr_srgb(composite, _read(folder / "pinhole.exr"))
@@ -150,8 +169,19 @@ def main() -> None:
 
 def _render_scenes(bpy_python: str, raw: Path, size: tuple[int, int], samples: int, scenes: str, rack: bool) -> None:
     """blender_scenes.py for ``scenes`` (comma-separated; and the rack focus) into ``raw``."""
-    command = [bpy_python, str(Path(__file__).parent / "blender_scenes.py"), str(raw), "--width", str(size[0]),
-               "--height", str(size[1]), "--samples", str(samples), "--scenes", scenes]  # fmt: skip
+    command = [
+        bpy_python,
+        str(Path(__file__).parent / "blender_scenes.py"),
+        str(raw),
+        "--width",
+        str(size[0]),
+        "--height",
+        str(size[1]),
+        "--samples",
+        str(samples),
+        "--scenes",
+        scenes,
+    ]
     subprocess.run(command + (["--rack-focus"] if rack else []), check=True)
 
 

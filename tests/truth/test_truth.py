@@ -31,14 +31,34 @@ SCENES = json.loads((DATA / "scenes.json").read_text())
 #: on the same flat input: 22.4 / 21.2, 33.9 / 27.5, 24.1 / 22.3, 42.0 / 41.2, 34.6 / 30.6, 33.0 / 27.4,
 #: 33.8 / 28.5.
 FLOORS_DB = {
-    "flat": {"fence": (34.1, 32.8), "hidden_light": (36.2, 36.1), "lattice": (38.2, 37.0), "near_focus": (45.8, 43.1),
-             "occluder": (43.2, 41.3), "silhouette": (42.3, 36.7), "textured_edge": (42.9, 40.4)},
-    "deep": {"fence": (44.0, 42.8), "hidden_light": (36.7, 40.2), "lattice": (43.5, 44.2), "near_focus": (46.4, 44.4),
-             "occluder": (45.6, 48.9), "silhouette": (45.8, 40.9), "textured_edge": (45.4, 51.8)},
-    "traced": {"fence": (45.0, 43.7), "hidden_light": (37.7, 44.5), "lattice": (44.9, 45.5),
-               "near_focus": (46.4, 44.5), "occluder": (45.2, 46.9), "silhouette": (47.6, 42.9),
-               "textured_edge": (45.4, 51.7)},
-}  # fmt: skip
+    "flat": {
+        "fence": (34.1, 32.8),
+        "hidden_light": (36.2, 36.1),
+        "lattice": (38.2, 37.0),
+        "near_focus": (45.8, 43.1),
+        "occluder": (43.2, 41.3),
+        "silhouette": (42.3, 36.7),
+        "textured_edge": (42.9, 40.4),
+    },
+    "deep": {
+        "fence": (44.0, 42.8),
+        "hidden_light": (36.7, 40.2),
+        "lattice": (43.5, 44.2),
+        "near_focus": (46.4, 44.4),
+        "occluder": (45.6, 48.9),
+        "silhouette": (45.8, 40.9),
+        "textured_edge": (45.4, 51.8),
+    },
+    "traced": {
+        "fence": (45.0, 43.7),
+        "hidden_light": (37.7, 44.5),
+        "lattice": (44.9, 45.5),
+        "near_focus": (46.4, 44.5),
+        "occluder": (45.2, 46.9),
+        "silhouette": (47.6, 42.9),
+        "textured_edge": (45.4, 51.7),
+    },
+}
 #: How far ahead of Blender's Defocus node rays_vfx must stay on flat input (dB), overall and at edges.
 LEAD_OVER_BLENDER_DB = {"fence": (3.0, 3.0), "hidden_light": (3.0, 3.0), "lattice": (3.0, 3.0),
                         "near_focus": (1.0, 1.0), "occluder": (3.0, 3.0), "silhouette": (3.0, 3.0),
@@ -57,8 +77,14 @@ def _image(path: Path) -> np.ndarray:
 
 
 def _lens(meta: dict) -> ThinLens:
-    return ThinLens(meta["focal_length_mm"], meta["f_number"], meta["focus_distance_m"], meta["sensor_width_mm"],
-                    meta.get("blades", 0), meta.get("blade_rotation_deg", 0.0))  # fmt: skip
+    return ThinLens(
+        meta["focal_length_mm"],
+        meta["f_number"],
+        meta["focus_distance_m"],
+        meta["sensor_width_mm"],
+        meta.get("blades", 0),
+        meta.get("blade_rotation_deg", 0.0),
+    )
 
 
 @functools.cache
@@ -135,8 +161,21 @@ def test_rack_focus_from_blenders_own_usd_export(tmp_path):
 
     frames = ",".join(str(f) for f in RACK["frames"])
     out = tmp_path / "rack.####.exr"
-    assert main(["render", "--usd", str(DATA / "rack.usda"), str(DATA / "rack.input.exr"), "-o", str(out),
-                 "--frames", frames]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "render",
+                "--usd",
+                str(DATA / "rack.usda"),
+                str(DATA / "rack.input.exr"),
+                "-o",
+                str(out),
+                "--frames",
+                frames,
+            ]
+        )
+        == 0
+    )
     still = read_flat(DATA / "rack.input.exr")
     assert still.layout.depth.name == "ViewLayer.Depth.Z"
     edges = occlusion_edge_mask(depth_to_metres(still.depth_raw, still.rgba[..., 3], unit_m=1, path=still.path))
@@ -168,8 +207,10 @@ def test_where_the_fast_path_departs_from_the_traced_one(scene, tmp_path):
     if abs(rms - FAST_DEPARTURE[scene]) > 0.25 * FAST_DEPARTURE[scene]:
         path = tmp_path / f"{scene}.departure.exr"
         write_parts(path, [oiio.ImageSpec(*difference.shape[::-1], 1, oiio.FLOAT)], [difference[..., None]])
-        pytest.fail(f"{scene}: the fast path departs from the traced one by {rms:.5f} RMS, recorded "
-                    f"{FAST_DEPARTURE[scene]:.5f}; the map: {path}")  # fmt: skip
+        pytest.fail(
+            f"{scene}: the fast path departs from the traced one by {rms:.5f} RMS, recorded "
+            f"{FAST_DEPARTURE[scene]:.5f}; the map: {path}"
+        )
 
 
 def test_a_light_wholly_behind_a_card_does_not_show_through_it():

@@ -53,8 +53,11 @@ class FolderRule:
 
     @classmethod
     def for_stage(cls, root_layer: Path, allowed_roots: str | None) -> FolderRule:
-        return cls(root_layer.resolve().parent, tuple(_roots(allowed_roots)),
-                   tuple(_roots(os.environ.get("RAYS_USD_ALLOWED_ROOTS"))))  # fmt: skip
+        return cls(
+            root_layer.resolve().parent,
+            tuple(_roots(allowed_roots)),
+            tuple(_roots(os.environ.get("RAYS_USD_ALLOWED_ROOTS"))),
+        )
 
     def check(self, written: str, lexical: Path, what: str) -> Path:
         """The real file an asset path ``written`` (as authored) that resolved to ``lexical`` (absolute, links
@@ -92,8 +95,10 @@ def _resolve_asset(layer: Sdf.Layer, asset: str, variables: dict, where: str) ->
     if Sdf.VariableExpression.IsExpression(asset):
         result = Sdf.VariableExpression(asset).Evaluate(variables)
         if result.errors or not isinstance(result.value, str):
-            raise InputError(f"{where}: layer {layer.identifier} has an asset path expression {asset!r} that does "
-                             f"not evaluate to a path ({'; '.join(result.errors) or result.value!r})")  # fmt: skip
+            raise InputError(
+                f"{where}: layer {layer.identifier} has an asset path expression {asset!r} that does "
+                f"not evaluate to a path ({'; '.join(result.errors) or result.value!r})"
+            )
         asset, written = result.value, ""
     if _is_url(asset):
         raise InputError(f"{where}: layer {layer.identifier} refers to {asset!r}: URLs and schemes are not read")

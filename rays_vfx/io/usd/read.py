@@ -166,8 +166,16 @@ def _checked(
     except (TypeError, ValueError):
         raise InputError(f"{where}: {prim.GetPath()}.{name} = {raw!r}: expected a number") from None
     at = "default" if time.IsDefault() else f"time {time.GetValue():g}"
-    return declaration.check(value if declaration.kind is float else raw,
-                             f"{where}: {prim.GetPath()}.{name} = {raw!r} at {at}, i.e. {declared}")  # fmt: skip
+    return declaration.check(
+        value if declaration.kind is float else raw,
+        f"{where}: {prim.GetPath()}.{name} = {raw!r} at {at}, i.e. {declared}",
+    )
+
+
+def _token(prim: Usd.Prim, declared: str, time: Usd.TimeCode, where: str) -> str:
+    """The text the USD attribute of parameter ``declared`` holds, checked against its declaration."""
+    name = params.param(declared).usd
+    return params.check(declared, str(_get(prim, name, time, where)), f"{where}: {prim.GetPath()}.{name}")
 
 
 def camera_sample(prim: Usd.Prim, time_code: float) -> CameraSample:
@@ -181,8 +189,9 @@ def camera_sample(prim: Usd.Prim, time_code: float) -> CameraSample:
     h_aperture = _checked(prim, "sensor_width_mm", time, where, tenths_to_mm)
     v_aperture = _checked(prim, "sensor_width_mm", time, where, tenths_to_mm, attribute="verticalAperture")
     if float(_get(prim, "fStop", time, where)) == params.PINHOLE_F_STOP:  # the lens's aperture is not used
-        return CameraSample(str(prim.GetPath()), time_code, focal, h_aperture, v_aperture, params.PINHOLE_F_STOP,
-                            math.inf)  # fmt: skip
+        return CameraSample(
+            str(prim.GetPath()), time_code, focal, h_aperture, v_aperture, params.PINHOLE_F_STOP, math.inf
+        )
     f_stop = _checked(prim, "f_number", time, where)
     focus = _checked(prim, "focus_distance_m", time, where, mpu)
     extras: dict[str, float] = {}
@@ -202,7 +211,7 @@ def _lens_extras(prim: Usd.Prim, time: Usd.TimeCode, where: str) -> dict:
         **{
             name: _asset(prim, params.param(name).usd, time, where)
             for name in ("aperture_image", "lens_wavefront", "lens_design")
-        },  # fmt: skip
+        },
     }
 
 
@@ -252,8 +261,9 @@ def eye_at(prim: Usd.Prim, time_code: float) -> tuple[Eye, tuple[float, ...], st
     )
     raw = _get(prim, "rays:eye:wavelengthsNm", time, where)
     wavelengths = params.wavelengths(list(raw), f"{where}: {prim.GetPath()}.rays:eye:wavelengthsNm = {list(raw)}")
-    method = params.check("method", str(_get(prim, "rays:eye:method", time, where)),
-                          f"{where}: {prim.GetPath()}.rays:eye:method")  # fmt: skip
+    method = params.check(
+        "method", str(_get(prim, "rays:eye:method", time, where)), f"{where}: {prim.GetPath()}.rays:eye:method"
+    )
     return eye, wavelengths, method, description
 
 
@@ -327,16 +337,8 @@ def shot_settings(prim: Usd.Prim) -> ShotSettings:
         output_colorspace=str(_get(prim, "rays:shot:outputColorspace", time, where)),
         eyes=targets("rays:shot:eye"),
         cameras=targets("rays:shot:camera"),
-        depth_kind=params.check(
-            "depth_kind",
-            str(_get(prim, "rays:shot:depthKind", time, where)),
-            f"{where}: {prim.GetPath()}.rays:shot:depthKind",
-        ),
-        depth_unit_m=_checked(prim, "depth_unit_m", time, where, attribute="rays:shot:depthUnitM"),
-        visibility=params.check(
-            "visibility",
-            str(_get(prim, "rays:shot:visibility", time, where)),
-            f"{where}: {prim.GetPath()}.rays:shot:visibility",
-        ),  # fmt: skip
-        trace_rays=_checked(prim, "trace_rays", time, where, attribute="rays:shot:traceRays"),
+        depth_kind=_token(prim, "depth_kind", time, where),
+        depth_unit_m=_checked(prim, "depth_unit_m", time, where),
+        visibility=_token(prim, "visibility", time, where),
+        trace_rays=_checked(prim, "trace_rays", time, where),
     )
