@@ -8,14 +8,14 @@ each ray meets first, the deep samples read as a layered depth image (Lee, Eisem
 Rendering with Multiview Synthesis", SIGGRAPH Asia 2009; "Real-time lens blur effects and focus control",
 SIGGRAPH 2010), here with the bank's own rays.
 
-Rays. A ray-optics bank's kernel at inverse depth D is where the aperture's rays land: ray j from a point at
-pixel q lands at q + o_j(D). Through a thin lens o_j(D) = o_j*·(D − D_f)/(D* − D_f): the aperture (its blades,
-squeeze, aperture image) scaled by the defocus and turned by 180° behind focus, so the rays are samples of one
-kernel, the widest (at D*), drawn by inverse transform of its 2-D distribution at stratified (Hammersley) points:
-every ray carries the same weight, times each colour channel's share of its tap where the channels' kernels
-differ. Pixel x then sees, through ray j, the surface at x − o_j(D) that lies at D: the ray is marched from the
-nearest interval of the bank to the farthest, reading at each the samples of the pixel it crosses there, front to
-back, their alpha honoured (a volumetric sample is already cut into slices no thicker than an interval).
+Rays (:mod:`rays_vfx.dpsf.aperture_rays`): ray j from a point at pixel q and inverse depth D lands at
+q + a_j + b_j·(D − D_f); through a thin lens a_j = 0 and the rays are the aperture (its blades, squeeze, aperture
+image) scaled by the defocus, drawn from the bank's widest kernel; through an eye or a real lens they are the
+ray-optics method's own pupil rays, bent by the wavefront. Pixel x then sees, through ray j, the surface at
+x − a_j − b_j·(D − D_f) that lies at D: the ray is marched from the frame's nearest samples to its farthest, in
+steps over which no ray moves more than :data:`STEP_PX`, reading at each the samples of the pixel it crosses
+whose mean inverse depth falls in the step, front to back, their alpha honoured (a volumetric sample is already
+cut into slices no thicker than an interval).
 
 Highlights whose light is traced apart (:class:`~rays_vfx.renderer.highlights.HighlightRays`, which trace the
 same rays from the light's side) give the rays their coverage only, so a point light is neither sampled by a
@@ -112,10 +112,10 @@ def traced_region(surfaces: Surfaces, bank: DpsfBank, middles: np.ndarray, gap_i
         return weight
     # each edge pixel's disc of its own radius: by buckets of radius (each bucket's largest), a distance map each
     edges = reach > 0
-    levels = np.unique(np.ceil(np.log2(np.maximum(reach[edges], 1)) * 2) / 2)
-    for level in levels:
+    bucket = np.where(edges, np.ceil(np.log2(np.maximum(reach, 1)) * 2) / 2, -1)  # radius buckets, √2 apart
+    for level in np.unique(bucket[edges]):
         top = float(2**level)
-        members = edges & (np.ceil(np.log2(np.maximum(reach, 1)) * 2) / 2 == level)
+        members = bucket == level
         distance = ndimage.distance_transform_edt(~members)
         np.maximum(weight, np.clip((top + 1 + FEATHER_PX - distance) / FEATHER_PX, 0, 1), out=weight)
     return weight
