@@ -165,7 +165,7 @@ def test_a_ray_crossing_a_tilted_surface_does_not_slip_through_it(monkeypatch):
     assert (defocus_deep(deep, bank, settings) - fast)[inner].max() > 0.03  # without the rule, rays slip through
 
 
-def test_more_rays_than_the_declared_most_are_refused_by_the_declaration():
+def test_fewer_rays_than_the_declared_least_are_refused_by_the_declaration():
     from rays_vfx import params
     from rays_vfx.errors import InputError
 
