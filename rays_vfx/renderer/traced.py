@@ -32,7 +32,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from rays_vfx.compute.passes import _ONE, _ZERO, _jit_serial
 from rays_vfx.compute.threads import by_rows
@@ -110,6 +109,8 @@ def traced_region(surfaces: Surfaces, bank: DpsfBank, middles: np.ndarray, gap_i
     weight = np.zeros((height, width), np.float32)
     if not reach.any():
         return weight
+    from scipy import ndimage  # (imported by traced frames only: 0.2 s)
+
     # each edge pixel's disc of its own radius: by buckets of radius (each bucket's largest), a distance map each
     edges = reach > 0
     bucket = np.where(edges, np.ceil(np.log2(np.maximum(reach, 1)) * 2) / 2, -1)  # radius buckets, √2 apart
