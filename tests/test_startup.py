@@ -14,8 +14,8 @@ from rays_vfx.io.exr import write_rgba_z
 from rays_vfx.io.synthetic import card_scene
 
 #: Libraries that cost a tenth of a second or more to import, and what uses them.
-HEAVY = ("numpy", "numba", "scipy", "cv2", "OpenImageIO", "PyOpenColorIO", "pxr", "dask", "distributed",
-         "matplotlib", "tqdm")  # fmt: skip
+HEAVY = ("numpy", "numba", "scipy", "scipy.ndimage", "cv2", "OpenImageIO", "PyOpenColorIO", "pxr", "dask",
+         "distributed", "matplotlib", "tqdm")  # fmt: skip
 LENS = ["--focal-length-mm", "50", "--fstop", "2", "--focus-distance-m", "3", "--sensor-width-mm", "36"]
 
 
@@ -51,7 +51,7 @@ def test_info_of_a_flat_frame_reads_and_describes_it_and_no_more(plate):
 def test_a_plain_render_loads_the_renderer_but_no_scheduler_stage_reader_plots_or_bars(plate):
     loaded = _imported("render", str(plate / "plate.exr"), "-o", str(plate / "out.exr"), *LENS)
     assert {"numpy", "numba", "OpenImageIO", "PyOpenColorIO"} <= loaded
-    assert loaded.isdisjoint({"pxr", "dask", "distributed", "matplotlib", "tqdm"}), loaded
+    assert loaded.isdisjoint({"pxr", "dask", "distributed", "matplotlib", "tqdm", "scipy.ndimage"}), loaded
 
 
 def test_what_is_used_is_loaded(plate):
