@@ -25,8 +25,8 @@ SCENES = json.loads((DATA / "scenes.json").read_text())
 #: PSNR floors (dB, overall / edges) per scene and input: measured 2026-12-22 less 1 dB (flat: fence 35.2 / 33.9,
 #: hidden_light 37.3 / 37.2, lattice 39.3 / 38.0, near_focus 46.8 / 44.1, occluder 44.2 / 42.3, silhouette 43.3 /
 #: 37.7, textured_edge 43.9 / 41.4; deep: 45.0 / 43.8, 37.8 / 41.2, 44.5 / 45.2, 47.6 / 45.8, 46.6 / 49.9,
-#: 46.8 / 41.9, 46.4 / 52.8; deep traced: 46.0 / 44.7, 38.7 / 45.6, 46.0 / 46.6, 47.5 / 45.5, 46.2 / 48.0,
-#: 48.6 / 43.9, 46.5 / 52.8). hidden_light's overall figure is held down by its bottom rows, where the truth sees
+#: 46.8 / 41.9, 46.4 / 52.8; deep traced: 46.0 / 44.7, 38.7 / 45.6, 46.0 / 46.6, 47.6 / 45.8, 46.2 / 48.0,
+#: 48.5 / 43.9, 46.5 / 52.8). hidden_light's overall figure is held down by its bottom rows, where the truth sees
 #: the floor going on below the frame (half its error in the last three rows, in every mode). Blender's Defocus
 #: on the same flat input: 22.4 / 21.2, 33.9 / 27.5, 24.1 / 22.3, 42.0 / 41.2, 34.6 / 30.6, 33.0 / 27.4,
 #: 33.8 / 28.5.
