@@ -60,3 +60,22 @@ def lens_graph(source, target, *, usd: str | None = None, **lens):
 
     optics = {"usd": usd, "camera": "/World/Cam"} if usd else lens
     return render_graph(input=str(source), output=str(target), optics_node="Camera", optics=optics)
+
+
+def shot_stage(path: Path, settings: Mapping[str, object]) -> Path:
+    """A USD shot at ``path``: a 50 mm f/1.4 camera focused at 3 m (36 × 20.25 mm film) and a RaysShotAPI prim
+    naming it, with the shot attributes ``settings`` ("rays:shot:…" → value) authored. Returns the stage's path."""
+    from pxr import Sdf, Usd
+
+    from rays_vfx.io.usd.author import author_camera
+
+    stage = Usd.Stage.CreateNew(str(path))
+    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20.25,
+                  f_number=1.4, focus_distance_m=3)  # fmt: skip
+    shot = stage.DefinePrim("/Shot", "Scope")
+    shot.ApplyAPI("RaysShotAPI")
+    for name, value in settings.items():
+        shot.GetAttribute(name).Set(value)
+    shot.GetRelationship("rays:shot:camera").SetTargets([Sdf.Path("/Cam")])
+    stage.GetRootLayer().Save()
+    return path

@@ -82,6 +82,14 @@ class DpsfBank:
             radii.append(int(half * min(tall, wide) / max(tall, wide)))  # a round kernel keeps its radius
         return tuple(radii)
 
+    @functools.cached_property
+    def radius_px_per_diopter(self) -> float:
+        """Blur radius (px) per diopter of defocus: the widest kernel's radius over its distance from focus (0
+        where every plane is at focus)."""
+        defocus = np.abs(self.diopters - self.focus_diopters)
+        widest = int(np.argmax(defocus))
+        return self.radius_px(widest) / float(defocus[widest]) if defocus[widest] > 0 else 0.0
+
     @property
     def max_radius_px(self) -> int:
         return max(self.radius_px(i) for i in range(len(self.kernels)))

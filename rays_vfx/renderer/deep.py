@@ -266,15 +266,7 @@ def traced_near_edges(
     ``rays`` (:mod:`rays_vfx.renderer.traced`; None: nothing is blurred) where an edge makes visibility uncertain,
     in place; the ``lit`` intervals' highlights are traced apart. Logs the rays a pixel and the share traced."""
     start = time.perf_counter()
-    occluders = samples.occluders
-    surfaces = Surfaces(
-        occluders.shape,
-        occluders.starts,
-        occluders.interval,
-        occluders.alpha,
-        samples.group_rgba,
-        samples.group_diopters,
-    )
+    surfaces = Surfaces(samples.occluders, samples.group_rgba, samples.group_diopters)
     planes = np.array(interval_planes(bank))
     middles = 0.5 * (bank.diopters[planes[:, 0]] + bank.diopters[planes[:, 1]])
     gap = max(2, round(edge_gap_diopters(bank) / max(bank.step_diopters, 1e-12)))
@@ -370,9 +362,7 @@ def _known(present, nearer, seen, farthest, interval: int, empty_reach: int, lay
 def continuing_empty_intervals(bank: DpsfBank) -> int:
     """:data:`CONTINUING_EMPTY_PX` in plane steps of ``bank`` (at least one): the blur radius's change per step
     estimated as the widest kernel's radius over its distance from focus in steps."""
-    steps = np.abs(bank.diopters - bank.focus_diopters) / max(bank.step_diopters, 1e-12)
-    widest = int(np.argmax(steps))
-    step_px = bank.radius_px(widest) / steps[widest] if steps[widest] > 0 else 0.0
+    step_px = bank.radius_px_per_diopter * bank.step_diopters
     return min(max(1, round(CONTINUING_EMPTY_PX / step_px)), len(bank.diopters)) if step_px > 0 else 1
 
 

@@ -37,7 +37,7 @@ from rays_vfx.compute.passes import _ONE, _ZERO, _jit_serial
 from rays_vfx.compute.threads import by_rows
 from rays_vfx.dpsf.aperture_rays import ApertureRays
 from rays_vfx.dpsf.bank import DpsfBank
-from rays_vfx.renderer.highlights import HIGHLIGHT_LEVEL
+from rays_vfx.renderer.highlights import HIGHLIGHT_LEVEL, Occluders
 
 #: The traced region's edge ramps into the fast path's over this many pixels.
 FEATHER_PX = 3.0
@@ -60,26 +60,36 @@ _PASS_MIN = np.float32(1e-4)
 
 @dataclass(frozen=True)
 class Surfaces:
-    """A deep frame's samples grouped per (pixel, interval), front to back within each pixel (row-major):
-    pixel p's groups are [``starts[p]``, ``starts[p + 1]``), each with its ``interval``, coverage ``alpha``,
+    """A deep frame's samples grouped per (pixel, interval), front to back within each pixel: the ``occluders``
+    (each group's interval and coverage, pixel p's groups [starts[p], starts[p + 1])) with each group's
     premultiplied ``rgba`` (its samples composited front to back) and mean inverse depth ``diopters``."""
 
-    shape: tuple[int, int]
-    starts: np.ndarray
-    interval: np.ndarray
-    alpha: np.ndarray
+    occluders: Occluders
     rgba: np.ndarray
     diopters: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.occluders.shape
+
+    @property
+    def starts(self) -> np.ndarray:
+        return self.occluders.starts
+
+    @property
+    def interval(self) -> np.ndarray:
+        return self.occluders.interval
+
+    @property
+    def alpha(self) -> np.ndarray:
+        return self.occluders.alpha
 
 
 def blur_radius_px(bank: DpsfBank, diopters: np.ndarray) -> np.ndarray:
     """Blur radius (px) at ``diopters``: the widest kernel's radius scaled by the defocus (at least each
     kernel's own radius at focus, for optics whose kernel is not a point there)."""
-    defocus = np.abs(bank.diopters - bank.focus_diopters)
-    widest = int(np.argmax(defocus))
-    per_diopter = bank.radius_px(widest) / defocus[widest] if defocus[widest] > 0 else 0.0
     floor = min(bank.radius_px(i) for i in range(len(bank.diopters)))
-    return np.maximum(np.abs(np.asarray(diopters) - bank.focus_diopters) * per_diopter, floor)
+    return np.maximum(np.abs(np.asarray(diopters) - bank.focus_diopters) * bank.radius_px_per_diopter, floor)
 
 
 def traced_region(surfaces: Surfaces, bank: DpsfBank, middles: np.ndarray, gap_intervals: int) -> np.ndarray:

@@ -409,31 +409,13 @@ def test_a_multi_part_deep_stereo_file_renders_each_part_as_that_view_alone(tmp_
 
 
 def test_a_usd_shot_says_how_its_input_depth_is_written_and_a_flag_still_wins(tmp_path, write_exr):
-    from pxr import Sdf, Usd
-
     from rays_vfx.io.synthetic import card_scene
-    from rays_vfx.io.usd.author import author_camera
-    from tests.conftest import rgbaz
+    from tests.conftest import rgbaz, shot_stage
 
     rgba, depth = card_scene(160, 90)
     planar = write_exr("planar.exr", rgbaz(rgba, depth))
     inverse = write_exr("inverse.exr", rgbaz(rgba, (1 / (depth * 100)).astype(np.float32)))  # 1/Z, Z in cm
-    stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
-    author_camera(
-        stage,
-        "/Cam",
-        focal_length_mm=50,
-        horizontal_aperture_mm=36,
-        vertical_aperture_mm=20.25,
-        f_number=1.4,
-        focus_distance_m=3,
-    )
-    shot = stage.DefinePrim("/Shot", "Scope")
-    shot.ApplyAPI("RaysShotAPI")
-    shot.GetAttribute("rays:shot:depthKind").Set("inverse")
-    shot.GetAttribute("rays:shot:depthUnitM").Set(0.01)
-    shot.GetRelationship("rays:shot:camera").SetTargets([Sdf.Path("/Cam")])
-    stage.GetRootLayer().Save()
+    shot_stage(tmp_path / "shot.usda", {"rays:shot:depthKind": "inverse", "rays:shot:depthUnitM": 0.01})
     usd = ["--usd", str(tmp_path / "shot.usda"), "--frames", "1", "-q"]
     assert main(["render", str(inverse), "-o", str(tmp_path / "from_shot.exr"), *usd]) == 0
     lens = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3", "--sensor-width-mm", "36", "-q"]

@@ -86,27 +86,13 @@ def test_a_saved_graph_and_the_python_api_give_the_same_frame(traced_frame, tmp_
 
 
 def test_a_usd_shot_asks_for_traced_visibility_and_a_flag_still_wins(tmp_path):
-    from pxr import Sdf, Usd
+    from pxr import Usd
 
-    from rays_vfx.io.usd.author import author_camera
+    from tests.conftest import shot_stage
 
-    stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
-    author_camera(
-        stage,
-        "/Cam",
-        focal_length_mm=50,
-        horizontal_aperture_mm=36,
-        vertical_aperture_mm=20.25,
-        f_number=1.4,
-        focus_distance_m=3,
-    )
-    shot = stage.DefinePrim("/Shot", "Scope")
-    shot.ApplyAPI("RaysShotAPI")
-    assert shot.GetAttribute("rays:shot:visibility").Get() == "fast"  # the schema's default is the declaration's
-    shot.GetAttribute("rays:shot:visibility").Set("traced")
-    shot.GetAttribute("rays:shot:traceRays").Set(64)
-    shot.GetRelationship("rays:shot:camera").SetTargets([Sdf.Path("/Cam")])
-    stage.GetRootLayer().Save()
+    plain = Usd.Stage.Open(str(shot_stage(tmp_path / "plain.usda", {})))
+    assert plain.GetPrimAtPath("/Shot").GetAttribute("rays:shot:visibility").Get() == "fast"  # the declared default
+    shot_stage(tmp_path / "shot.usda", {"rays:shot:visibility": "traced", "rays:shot:traceRays": 64})
     usd = ["--usd", str(tmp_path / "shot.usda"), "--frames", "1", "-q"]
     assert main(["render", str(DEEP), "-o", str(tmp_path / "shot.exr"), *usd]) == 0
     assert _header(tmp_path / "shot.exr", "rays:traceRays") == "64"
@@ -115,9 +101,8 @@ def test_a_usd_shot_asks_for_traced_visibility_and_a_flag_still_wins(tmp_path):
     np.testing.assert_array_equal(_pixels(tmp_path / "shot.exr"), _pixels(tmp_path / "flags.exr"))
     assert main(["render", str(DEEP), "-o", str(tmp_path / "flag.exr"), *usd, "--visibility", "fast"]) == 0
     assert _header(tmp_path / "flag.exr", "rays:visibility") is None
-    shot.GetAttribute("rays:shot:traceRays").Set(4)
-    stage.GetRootLayer().Save()
-    assert main(["render", str(DEEP), "-o", str(tmp_path / "bad.exr"), *usd]) == 2  # below the declared 16
+    few = shot_stage(tmp_path / "few.usda", {"rays:shot:visibility": "traced", "rays:shot:traceRays": 4})
+    assert main(["render", str(DEEP), "-o", str(tmp_path / "bad.exr"), "--usd", str(few), "--frames", "1"]) == 2
 
 
 @pytest.mark.parametrize(
