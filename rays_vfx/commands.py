@@ -50,6 +50,8 @@ def preload(command: str) -> None:
     start = time.perf_counter()
     for module in _PRELOAD.get(command, ()):
         importlib.import_module(module)
+    if command in ("render", "run"):
+        importlib.import_module("rays_vfx.compute.passes").load_compiled_code()
     _IMPORTED_S.append(time.perf_counter() - start)
 
 
@@ -431,9 +433,11 @@ def execute(
 
 
 def _breakdown(stopwatch) -> str:
-    """Imports, the compiled passes (loaded from the cache or compiled), then each stage's seconds."""
-    compiled = sys.modules.get("rays_vfx.compute.passes")
-    passes = f"compiled passes {compiled.COMPILER_TIME.seconds:.2f} s, " if compiled is not None else ""
+    """Imports, the compiled passes (the native module, numba's loaded from its cache or compiled), then each
+    stage's seconds."""
+    native, jit = sys.modules.get("rays_vfx.compute.native"), sys.modules.get("rays_vfx.compute.jit")
+    passes = f"native passes {sum(native.LOADED_S):.3f} s, " if native is not None and native.LOADED_S else ""
+    passes += f"compiled passes {jit.COMPILER_TIME.seconds:.2f} s, " if jit is not None else ""
     imports = f"imports {sum(_IMPORTED_S):.2f} s, " if _IMPORTED_S else ""
     return f"{imports}{passes}{stopwatch.line()}"
 

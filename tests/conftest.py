@@ -17,6 +17,9 @@ PartSpec = Mapping[str, np.ndarray]
 # Tests count the banks they build: none is read back from an earlier run's disk cache (tests/dpsf/
 # test_bank_disk_cache.py turns it on in folders of its own).
 os.environ["RAYS_BANK_CACHE_MB"] = "0"
+# Passes run numba's JIT code, not a native module a render built in the background meanwhile (tests/renderer/
+# test_native.py builds one in a folder of its own and holds its frames to the JIT's, bit for bit).
+os.environ["RAYS_NATIVE"] = "0"
 
 
 def exr_spec(name: str | None, channels: PartSpec) -> oiio.ImageSpec:

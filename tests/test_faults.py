@@ -166,7 +166,7 @@ def test_a_stop_while_numba_compiles_is_raised_as_the_compiler_is_left(monkeypat
     pass without code: exit 70 instead of 130. It waits for the compiler, and is raised as that is left."""
     from numba.core.compiler_lock import global_compiler_lock
 
-    from rays_vfx.compute import passes as compiled
+    from rays_vfx.compute import jit as compiled
     from rays_vfx.pipeline import stop
 
     monkeypatch.setattr(stop, "_STOPPED", [])

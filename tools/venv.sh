@@ -23,3 +23,6 @@ if [ ! -f "$stamp" ]; then
   find .venv -maxdepth 1 -name '.installed-*' ! -name ".installed-$hash*" -delete  # stamps of older pins
   touch "$stamp"
 fi
+# Byte-compile the package (an editable install is not, and with PYTHONDONTWRITEBYTECODE set every command would
+# compile its modules afresh: 0.1 s of each start-up). Up-to-date files are skipped.
+.venv/bin/python -m compileall -q rays_vfx nodes >/dev/null

@@ -11,6 +11,7 @@ pass a frame calls when that was last checked (9 ms to find). This module import
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import os
@@ -19,8 +20,8 @@ import sys
 from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parents[1]
-#: The sources whose compiled passes a frame calls (a change to any of them names a new marker).
-_SOURCES = ("compute", "renderer")
+#: The sources of every compiled pass (a change to any of them names a new marker and a new native module).
+SOURCES = ("compute", "renderer", "io/deep.py", "io/deep_decode.py")
 #: The process started by :func:`start_early` until :func:`rays_vfx.compute.passes.compiling_ahead` adopts it.
 _EARLY: list[subprocess.Popen] = []
 
@@ -39,14 +40,21 @@ def cache_folder() -> Path:
     return user_cache_folder() / "numba"
 
 
-def frame_passes_marker() -> Path:
-    """The file whose presence says the cache holds every pass a frame calls, for this code and numba."""
+@functools.cache
+def code_digest() -> str:
+    """A digest of the passes' sources (:data:`SOURCES`), the numba installation and the Python version: what
+    compiled code was compiled from (numba is not imported)."""
     numba = Path(importlib.util.find_spec("numba").origin)  # type: ignore[arg-type,union-attr] (not imported)
     digest = hashlib.sha1(f"{numba} {numba.stat().st_mtime_ns} {sys.version}".encode())  # (an upgrade rewrites it)
-    for name in _SOURCES:
+    for name in SOURCES:
         for path in sorted((_PACKAGE / name).rglob("*.py")) if (_PACKAGE / name).is_dir() else [_PACKAGE / name]:
             digest.update(path.read_bytes())
-    return cache_folder() / f"frame-passes-{digest.hexdigest()[:16]}"
+    return digest.hexdigest()[:16]
+
+
+def frame_passes_marker() -> Path:
+    """The file whose presence says the cache holds every pass a frame calls, for this code and numba."""
+    return cache_folder() / f"frame-passes-{code_digest()}"
 
 
 def enabled() -> bool:
@@ -74,8 +82,9 @@ def start_early() -> subprocess.Popen | None:
     return _EARLY[-1]
 
 
-def spawn_compiler(command: str, *args: str) -> subprocess.Popen:
-    """A second Python process running ``command`` (with ``args``) that imports this package as this one does."""
+def spawn_compiler(command: str, *args: str, detached: bool = False) -> subprocess.Popen:
+    """A second Python process running ``command`` (with ``args``) that imports this package as this one does;
+    ``detached``, in a session of its own (a stop sent to this command's process group does not reach it)."""
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(_PACKAGE.parent), os.environ.get("PYTHONPATH")]))
     )
@@ -85,6 +94,7 @@ def spawn_compiler(command: str, *args: str) -> subprocess.Popen:
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        start_new_session=detached,
     )
 
 

@@ -21,7 +21,7 @@ import OpenEXR
 import OpenImageIO as oiio
 
 from rays_vfx import params
-from rays_vfx.compute.passes import _jit_serial
+from rays_vfx.compute.passes import compiled_pass
 from rays_vfx.errors import InputError, MissingFileError
 from rays_vfx.io.deep_decode import NotDecoded, read_deep_samples
 from rays_vfx.io.exr import FilmWindow, film_window, library_error
@@ -252,7 +252,7 @@ def _read_part(
     return DeepFrame(path, height, width, pixel, rgba, z, zback_out, channels, tuple(names), film_window(spec))
 
 
-@_jit_serial(
+@compiled_pass(
     "(i8[::1], f4[::1], f4[::1], f4[::1], f4[::1], f4[::1], f4[::1], f4, f4, f4, f4, i8[::1], f4[:, ::1], f4[::1], "
     "f4[::1])"
 )

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rays_vfx.compute.passes import _jit_serial
+from rays_vfx.compute.passes import compiled_pass
 from rays_vfx.errors import InputError
 
 _MAGIC = 20000630
@@ -262,7 +262,7 @@ def _unpack(packed: bytes, most: int, compression: int) -> np.ndarray:
     return out
 
 
-@_jit_serial("(Array(i1, 1, 'C', readonly=True), u1[::1])")
+@compiled_pass("(Array(i1, 1, 'C', readonly=True), u1[::1])")
 def _unrle(packed, out):  # pragma: no cover - compiled
     """OpenEXR's run-length decoding (ImfRle.cpp): a count byte c < 0 is followed by −c literal bytes, c ≥ 0 by
     one byte repeated c + 1 times. Returns the bytes written, or len(out) where they would not fit (damage)."""
@@ -288,7 +288,7 @@ def _unrle(packed, out):  # pragma: no cover - compiled
     return written
 
 
-@_jit_serial("(Array(u1, 1, 'C', readonly=True), u1[::1])")
+@compiled_pass("(Array(u1, 1, 'C', readonly=True), u1[::1])")
 def _undo_zip(packed, out):  # pragma: no cover - compiled
     size = packed.size
     half = (size + 1) // 2  # the first half holds the even bytes, the second the odd ones

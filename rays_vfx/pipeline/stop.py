@@ -2,7 +2,7 @@
 removed on the way out. The command line installs the handler (:func:`install`); commands and executors call
 :func:`check` where a library may have swallowed the interrupt; :func:`held` keeps both signals pending while a
 block runs (imports that cannot be interrupted cleanly). While numba compiles on the main thread a stop waits
-for the compiler to be left (:func:`rays_vfx.compute.passes.defer_stop`). This module imports nothing of rays_vfx.
+for the compiler to be left (:func:`rays_vfx.compute.jit.defer_stop`). This module imports nothing of rays_vfx.
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ def install() -> None:
 
 def _stop(signum: int, _frame) -> None:
     _STOPPED.append(signum)
-    compiled = sys.modules.get("rays_vfx.compute.passes")  # (not imported: nothing compiles)
-    if compiled is not None and compiled.defer_stop(signum):
+    defer = getattr(sys.modules.get("rays_vfx.compute.jit"), "defer_stop", None)  # (not imported: nothing compiles)
+    if defer is not None and defer(signum):
         return
     raise KeyboardInterrupt(f"signal {signum}")
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from rays_vfx.compute.cache import ByteCache
 from rays_vfx.compute.fft import next_smooth_size
-from rays_vfx.compute.passes import _ZERO, _jit_serial
+from rays_vfx.compute.passes import _ZERO, compiled_pass
 from rays_vfx.compute.threads import by_rows, threads
 from rays_vfx.renderer.opencv import cv2
 
@@ -182,7 +182,7 @@ def convolve_direct(
     return np.ascontiguousarray(total).reshape(height, width, channels)
 
 
-@_jit_serial("(f4[:, :, ::1], i8, b1, b1, b1, b1, f4[:, :, ::1], i8, i8)")
+@compiled_pass("(f4[:, :, ::1], i8, b1, b1, b1, b1, f4[:, :, ::1], i8, i8)")
 def _pad_planar(layer, radius, top, bottom, left, right, out, row0, row1):  # pragma: no cover - compiled
     height, width, channels = layer.shape
     padded_width = out.shape[2]
@@ -218,7 +218,7 @@ def pad_planar(
     return out
 
 
-@_jit_serial("(c8[:, :, ::1], c8[:, :, ::1], c8[:, :, ::1], i8, i8)")
+@compiled_pass("(c8[:, :, ::1], c8[:, :, ::1], c8[:, :, ::1], i8, i8)")
 def _multiply_add(total, spectrum, kernel, row0, row1):  # pragma: no cover - compiled
     channels, rows, cols = spectrum.shape
     kernel_channels = kernel.shape[0]

@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rays_vfx.compute.passes import EPS, _jit_serial
+from rays_vfx.compute.passes import EPS, compiled_pass
 from rays_vfx.compute.threads import by_rows, side_by_side
 from rays_vfx.dpsf.aperture_rays import ApertureRays, aperture_rays
 from rays_vfx.dpsf.bank import DpsfBank
@@ -87,7 +87,7 @@ def slice_volumes(deep: DeepFrame, step_diopters: float) -> tuple[np.ndarray, np
     return pixel, rgba, depth
 
 
-@_jit_serial("(f4[::1], f4[::1], f4, i8, i8[::1])")
+@compiled_pass("(f4[::1], f4[::1], f4, i8, i8[::1])")
 def _slice_counts(z, zback, step, most, counts):  # pragma: no cover - compiled
     for j in range(z.size):
         if zback[j] > z[j]:
@@ -97,7 +97,7 @@ def _slice_counts(z, zback, step, most, counts):  # pragma: no cover - compiled
             counts[j] = 1
 
 
-@_jit_serial("(i8[::1], f4[:, ::1], f4[::1], f4[::1], i8[::1], i8[::1], i8[::1], f4[:, ::1], f4[::1])")
+@compiled_pass("(i8[::1], f4[:, ::1], f4[::1], f4[::1], i8[::1], i8[::1], i8[::1], f4[:, ::1], f4[::1])")
 def _slice_fill(pixel, rgba, z, zback, counts, offsets, out_pixel, out_rgba, out_depth):  # pragma: no cover
     for j in range(z.size):
         base, k = offsets[j], counts[j]
@@ -135,7 +135,7 @@ def _window(pixel: np.ndarray, height: int, width: int, margin: int) -> tuple[sl
     return window((slice(top, bottom + 1), slice(left, right + 1)), margin, height, width)
 
 
-@_jit_serial("(i8[::1], i8)")
+@compiled_pass("(i8[::1], i8)")
 def _box(pixel, width):  # pragma: no cover - compiled
     top, bottom, left, right = pixel[0] // width, pixel[-1] // width, width, 0  # pixels are in row-major order
     for p in pixel:
@@ -293,7 +293,7 @@ def traced_near_edges(
     )
 
 
-@_jit_serial(
+@compiled_pass(
     "(b1[:, ::1], f4[:, ::1], i4[:, ::1], i4[:, ::1], i4, i4, i4, f4[:, :, ::1], f4[:, ::1], i8, i8, "
     "f4[:, ::1], i8, i8)",
 )
@@ -366,7 +366,7 @@ def continuing_empty_intervals(bank: DpsfBank) -> int:
     return min(max(1, round(CONTINUING_EMPTY_PX / step_px)), len(bank.diopters)) if step_px > 0 else 1
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8, f4[:, ::1], f4[:, ::1], i8, i8)")
+@compiled_pass("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8, f4[:, ::1], f4[:, ::1], i8, i8)")
 def _under_kernel(blurred, out, transmittance, top, left, held, uncovered, row0, row1):  # pragma: no cover
     scaled = held.shape[0] > 0
     for y in range(row0, row1):
@@ -461,7 +461,7 @@ def sort_samples(pixel, depth, index, fraction, rgba, count: int, height: int, w
     )
 
 
-@_jit_serial(
+@compiled_pass(
     "(i8[::1], f4[::1], i4[::1], f4[::1], f4[:, ::1], i8, i8[::1], i8[::1], f4[::1], f4[:, ::1], f8[::1], i4[::1], "
     "i8[::1], i4[::1], f4[::1], f4[:, ::1], f4[::1], i8[:, ::1])"
 )
@@ -561,7 +561,7 @@ def _sort_kernel(
     return groups
 
 
-@_jit_serial("(i8[::1], f4[:, ::1], f4[::1], i8, i8, i8, f4[:, :, ::1], f4[:, ::1], b1[:, ::1])")
+@compiled_pass("(i8[::1], f4[:, ::1], f4[::1], i8, i8, i8, f4[:, :, ::1], f4[:, ::1], b1[:, ::1])")
 def _accumulate_kernel(where, values, fraction, top, left, width, layer, near, present):  # pragma: no cover
     for m in range(where.size):
         y = where[m] // width - top

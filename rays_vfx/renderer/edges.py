@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rays_vfx.compute.passes import _jit_serial
+from rays_vfx.compute.passes import compiled_pass
 from rays_vfx.renderer.opencv import cv2
 from rays_vfx.renderer.planes import inverse_depth
 
@@ -130,7 +130,7 @@ def _mean(around: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return (around * weight).sum(axis=1) / np.maximum(weight.sum(axis=1), 1.0)
 
 
-@_jit_serial(
+@compiled_pass(
     "(f4[:, :, ::1], f4[:, ::1], f4[:, ::1], i8[::1], f4[:, ::1], i4[::1], f4[::1], i8, i8, i8, i8, i8, i8)",
 )
 def _add(layer, near_share, known, pixels, values, index, fraction, interval, top, left, width, first, stop):  # noqa: E501  # pragma: no cover

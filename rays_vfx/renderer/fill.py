@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rays_vfx.compute.passes import _ONE, _QUARTER, _ZERO, EPS, _jit_serial
+from rays_vfx.compute.passes import _ONE, _QUARTER, _ZERO, EPS, compiled_pass
 from rays_vfx.compute.threads import by_rows
 
 
@@ -34,7 +34,7 @@ def pull_push_fill(values: list[np.ndarray], known: np.ndarray) -> list[np.ndarr
     return [e.reshape(shape) for e, shape in zip(estimate, shapes, strict=True)]
 
 
-@_jit_serial("(f4[:, ::1], f4[:, ::1], f4[:, ::1], i8, i8)")
+@compiled_pass("(f4[:, ::1], f4[:, ::1], f4[:, ::1], i8, i8)")
 def _pull_known_rows(known, coarse, gain, first, stop):  # pragma: no cover - compiled
     height, width = known.shape
     for y in range(first, stop):
@@ -51,7 +51,7 @@ def _pull_known_rows(known, coarse, gain, first, stop):  # pragma: no cover - co
             coarse[y, x] = mean * g
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8)")
+@compiled_pass("(f4[:, :, ::1], f4[:, ::1], f4[:, :, ::1], i8, i8)")
 def _pull_values_rows(values, gain, coarse, first, stop):  # pragma: no cover - compiled
     height, width, channels = values.shape
     for y in range(first, stop):
@@ -67,7 +67,7 @@ def _pull_values_rows(values, gain, coarse, first, stop):  # pragma: no cover - 
                 coarse[y, x, c] = (top + bottom * row_weight) * scale
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8)")
+@compiled_pass("(f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8)")
 def _push_rows(coarse, values, known, first, stop):  # pragma: no cover - compiled
     width, channels = values.shape[1:]
     last_y, coarse_width = coarse.shape[0] - 1, coarse.shape[1]

@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rays_vfx.compute.passes import _ONE, _ZERO, EPS, _jit_serial
+from rays_vfx.compute.passes import _ONE, _ZERO, EPS, compiled_pass
 from rays_vfx.compute.threads import by_rows
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.renderer.convolve import Edges, SpectrumCache, convolve_fft, rgba_kernel
@@ -94,7 +94,7 @@ def add_highlights(
     out += convolve_fft(dense, kernels, keys, edges, cache)
 
 
-@_jit_serial("(f4[:, :, ::1], f4, f4[:, ::1])")
+@compiled_pass("(f4[:, :, ::1], f4, f4[:, ::1])")
 def _share(rgba, level, share):  # pragma: no cover - compiled
     count = 0
     for y in range(rgba.shape[0]):
@@ -109,7 +109,7 @@ def _share(rgba, level, share):  # pragma: no cover - compiled
     return count
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, ::1])")
+@compiled_pass("(f4[:, :, ::1], f4[:, ::1])")
 def _count(layer, share):  # pragma: no cover - compiled
     count = 0
     for y in range(layer.shape[0]):
@@ -119,7 +119,7 @@ def _count(layer, share):  # pragma: no cover - compiled
     return count
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, ::1], f4[:, ::1], i8[::1], f4[:, ::1], f4[:, ::1])")
+@compiled_pass("(f4[:, :, ::1], f4[:, ::1], f4[:, ::1], i8[::1], f4[:, ::1], f4[:, ::1])")
 def _take(layer, near_share, share, pixels, far, near):  # pragma: no cover - compiled
     n = 0
     width = layer.shape[1]
@@ -139,14 +139,14 @@ def _take(layer, near_share, share, pixels, far, near):  # pragma: no cover - co
             n += 1
 
 
-@_jit_serial("(f4[:, :, ::1], i8[::1], i8[::1], f4[:, ::1], f4[:, :, ::1])")
+@compiled_pass("(f4[:, :, ::1], i8[::1], i8[::1], f4[:, ::1], f4[:, :, ::1])")
 def _scatter(out, rows, cols, values, kernel):  # pragma: no cover - compiled
     every_tap = np.ones(kernel.shape[-2:], np.float32)
     for n in range(rows.size):
         scatter_weighted(out, rows[n], cols[n], values[n], kernel, every_tap)
 
 
-@_jit_serial()
+@compiled_pass()
 def scatter_weighted(out, row, col, value, kernel, weight):  # pragma: no cover - compiled
     """out += kernel · weight · value around (row, col), for a planar (4, k, k) kernel and (k, k) tap weights."""
     height, width = out.shape[:2]
@@ -270,7 +270,7 @@ class HighlightRays:
                     _scatter_passed(out, rows[part], cols[part], np.ascontiguousarray(values[part]), kernel, passed)
 
 
-@_jit_serial(
+@compiled_pass(
     "(i8[::1], i8[::1], f4[:, :, ::1], f4[::1], i4[::1], UniTuple(i8, 2), i8[::1], i4[::1], f4[::1], "
     "i8[:, ::1], f4[:, :, ::1], i8, i8)",
 )
@@ -301,7 +301,7 @@ def _trace(rows, cols, kernel, ratios, nearer, shape, starts, interval, alpha, b
                 passed[n, ky, kx] = through if through >= np.float32(1e-4) else _ZERO
 
 
-@_jit_serial("(f4[:, :, ::1], i8[::1], i8[::1], f4[:, ::1], f4[:, :, ::1], f4[:, :, ::1])")
+@compiled_pass("(f4[:, :, ::1], i8[::1], i8[::1], f4[:, ::1], f4[:, :, ::1], f4[:, :, ::1])")
 def _scatter_passed(out, rows, cols, values, kernel, passed):  # pragma: no cover - compiled
     for n in range(rows.size):
         scatter_weighted(out, rows[n], cols[n], values[n], kernel, passed[n])

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rays_vfx.compute.passes import _ONE, _ZERO, _jit_serial
+from rays_vfx.compute.passes import _ONE, _ZERO, compiled_pass
 from rays_vfx.compute.threads import by_rows
 
 
@@ -49,7 +49,7 @@ def holdout_from_samples(
     )
 
 
-@_jit_serial("(i8[::1], f4[::1], f4[::1], f4[::1], f4, i8, i8, i8, f4[:, ::1], i8, i8)")
+@compiled_pass("(i8[::1], f4[::1], f4[::1], f4[::1], f4, i8, i8, i8, f4[:, ::1], i8, i8)")
 def _transmittance(
     starts, front, back, alpha, depth_m, top, left, width, out, row0, row1
 ):  # pragma: no cover - compiled
@@ -94,7 +94,7 @@ def interval_depth_m(plane_diopters: np.ndarray, lo: int, hi: int) -> float:
     return 1.0 / middle if middle > 0 else float("inf")
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8, b1, i8, i8)")
+@compiled_pass("(f4[:, :, ::1], f4[:, ::1], f4[:, :, ::1], f4[:, ::1], i8, i8, b1, i8, i8)")
 def _over_held(front, held, back, uncovered, top, left, first, row0, row1):  # pragma: no cover - compiled
     for y in range(row0, row1):
         for x in range(front.shape[1]):
@@ -120,7 +120,7 @@ def over_held(
     by_rows(_over_held, front.shape[0], held.size, front, held, back, uncovered, rows.start, cols.start, first)
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, ::1], i8, i8)")
+@compiled_pass("(f4[:, :, ::1], f4[:, ::1], i8, i8)")
 def _normalise(image, uncovered, row0, row1):  # pragma: no cover - compiled
     for y in range(row0, row1):
         for x in range(image.shape[1]):

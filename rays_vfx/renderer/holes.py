@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rays_vfx.compute.passes import _ONE, _ZERO, _jit_serial
+from rays_vfx.compute.passes import _ONE, _ZERO, compiled_pass
 from rays_vfx.compute.threads import by_rows
 from rays_vfx.renderer.opencv import cv2
 from rays_vfx.renderer.texture import (
@@ -44,7 +44,7 @@ TEXTURE_MIN_PX = 256
 TEXTURE_BUDGET_PX = 1_000_000
 
 
-@_jit_serial()
+@compiled_pass()
 def _steps_to_known(layer, known, y, x, dy, dx, most):  # pragma: no cover - compiled
     """Steps from (y, x) along (dy, dx) to the first fully known pixel: positive if the layer is present there,
     negative if it is known absent, 0 if there is none within ``most`` steps or the frame's edge comes first."""
@@ -58,13 +58,13 @@ def _steps_to_known(layer, known, y, x, dy, dx, most):  # pragma: no cover - com
     return 0
 
 
-@_jit_serial()
+@compiled_pass()
 def _steps_to_present(layer, known, y, x, dy, dx, most):  # pragma: no cover - compiled
     """Steps from (y, x) along (dy, dx) to the first fully known pixel, if the layer is present there (else 0)."""
     return max(_steps_to_known(layer, known, y, x, dy, dx, most), 0)
 
 
-@_jit_serial(
+@compiled_pass(
     "(f4[:, :, ::1], f4[:, ::1], f4[:, ::1], u1[:, ::1], i8, i8[:, ::1], f4[:, :, ::1], f4[:, ::1], "
     "f4[:, ::1], i8, i8)",
 )
@@ -96,7 +96,7 @@ def _bridge_rows(layer, near, known, thin, reach, axes, out_layer, out_near, out
             out_known[y, x] = _ONE
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, ::1], u1[:, ::1], i8, i8[:, ::1], f4[:, ::1], i8, i8)")
+@compiled_pass("(f4[:, :, ::1], f4[:, ::1], u1[:, ::1], i8, i8[:, ::1], f4[:, ::1], i8, i8)")
 def _surround_rows(layer, known, thin, reach, axes, out, row0, row1):  # pragma: no cover - compiled
     """How much of each ``thin`` pixel the layer is expected to cover, from the first fully known pixels both ways
     along the one of ``axes`` that crosses the hole soonest (holes at most 2·reach wide): 1 where the layer is

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from rays_vfx.compute.passes import _ONE, _ZERO, EPS, _jit_serial
+from rays_vfx.compute.passes import _ONE, _ZERO, EPS, compiled_pass
 from rays_vfx.compute.threads import by_rows
 
 
-@_jit_serial("(i4[:, ::1], i8, i8[:, ::1], i8[:, ::1], i8, i8)")
+@compiled_pass("(i4[:, ::1], i8, i8[:, ::1], i8[:, ::1], i8, i8)")
 def _row_extents(index, count, first, last, row0, row1):  # pragma: no cover - compiled
     height, width = index.shape
     for y in range(row0, row1):
@@ -40,7 +40,7 @@ def interval_boxes(index: np.ndarray, count: int) -> list[tuple[slice, slice] | 
     return boxes
 
 
-@_jit_serial(
+@compiled_pass(
     "(f4[:, :, ::1], i4[:, ::1], f4[:, ::1], i8, i8, i8, b1, f4[:, :, ::1], f4[:, ::1], f4[:, ::1], i8, i8)",
     "(f4[:, :, :], i4[:, ::1], f4[:, ::1], i8, i8, i8, b1, f4[:, :, ::1], f4[:, ::1], f4[:, ::1], i8, i8)",
 )
@@ -108,7 +108,7 @@ def extract_interval(
     return layer, near_share, known if fill and unknown else None
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, ::1], i8, i8, f4[:, :, ::1], f4[:, :, ::1], i8, i8)")
+@compiled_pass("(f4[:, :, ::1], f4[:, ::1], i8, i8, f4[:, :, ::1], f4[:, :, ::1], i8, i8)")
 def _split(layer, near_share, top, left, far, near, row0, row1):  # pragma: no cover - compiled
     height, width = near_share.shape
     for out_y in range(row0, row1):
@@ -137,7 +137,7 @@ def split_layer(
     return far, near
 
 
-@_jit_serial("(f4[:, :, ::1], f4[:, :, ::1], i8, i8, i8, i8)")
+@compiled_pass("(f4[:, :, ::1], f4[:, :, ::1], i8, i8, i8, i8)")
 def _over(front, back, top, left, row0, row1):  # pragma: no cover - compiled
     height, width = front.shape[:2]
     for y in range(row0, row1):
@@ -154,7 +154,7 @@ def over_in_place(front: np.ndarray, back: np.ndarray, region: tuple[slice, slic
     by_rows(_over, front.shape[0], front.shape[0] * front.shape[1], front, back, rows.start, cols.start)
 
 
-@_jit_serial("(f4[:, :, ::1], i8, i8)")
+@compiled_pass("(f4[:, :, ::1], i8, i8)")
 def _normalise(image, row0, row1):  # pragma: no cover - compiled
     height, width = image.shape[:2]
     for y in range(row0, row1):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rays_vfx.compute.passes import _ZERO, _jit_serial
+from rays_vfx.compute.passes import _ZERO, compiled_pass
 from rays_vfx.compute.threads import by_rows
 from rays_vfx.errors import InputError
 
@@ -51,7 +51,7 @@ def assign_intervals(diopters: np.ndarray, plane_diopters: np.ndarray) -> tuple[
     return assign_positions(diopters, planes[0], planes[1] - planes[0], len(planes), SNAP_STEPS)
 
 
-@_jit_serial("(f4[::1], f4, f4, i8, f4, i4[::1], f4[::1], i8, i8)")
+@compiled_pass("(f4[::1], f4, f4, i8, f4, i4[::1], f4[::1], i8, i8)")
 def _assign(diopters, first, step, planes, snap, index, fraction, row0, row1):  # pragma: no cover - compiled
     last = planes - 1
     for j in range(row0, row1):

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rays_vfx.compute.passes import _ONE, _ZERO, _jit_serial
+from rays_vfx.compute.passes import _ONE, _ZERO, compiled_pass
 from rays_vfx.compute.threads import by_rows
 from rays_vfx.dpsf.aperture_rays import ApertureRays
 from rays_vfx.dpsf.bank import DpsfBank
@@ -132,7 +132,7 @@ def traced_region(surfaces: Surfaces, bank: DpsfBank, middles: np.ndarray, gap_i
     return weight
 
 
-@_jit_serial("(i8[::1], i4[::1], f4[::1], f4, i4[::1], i4[::1])")
+@compiled_pass("(i8[::1], i4[::1], f4[::1], f4, i4[::1], i4[::1])")
 def _surface_intervals(starts, interval, alpha, least, visible, front):  # pragma: no cover - compiled
     for p in range(front.size):
         through = np.float32(1.0)
@@ -203,7 +203,7 @@ def _step_span(starts: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.nda
     return nearest, farthest
 
 
-@_jit_serial(
+@compiled_pass(
     "(i8[::1], f4[:, ::1], f4[:, ::1], f4[:, ::1], i4[::1], f4[::1], UniTuple(i8, 2), i8[::1], i4[::1], f4[::1], "
     "f4[:, ::1], i4[::1], i4[::1], b1[::1], f4, i4, f4[:, ::1], i8, i8)"
 )
@@ -283,7 +283,7 @@ def _gather(
         out[m, 0], out[m, 1], out[m, 2], out[m, 3] = r_sum * inverse, g_sum * inverse, b_sum * inverse, a_sum * inverse
 
 
-@_jit_serial()
+@compiled_pass()
 def _continues(starts, interval, pixel, near, reach):  # pragma: no cover - compiled
     """Whether ``pixel`` holds a surface up to ``reach`` steps farther than step ``near`` (not at it: a surface
     facing the camera has no side to block a ray with)."""

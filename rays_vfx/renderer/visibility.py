@@ -30,7 +30,7 @@ from collections.abc import Hashable
 
 import numpy as np
 
-from rays_vfx.compute.passes import _ONE, _ZERO, _jit_serial
+from rays_vfx.compute.passes import _ONE, _ZERO, compiled_pass
 from rays_vfx.compute.threads import by_rows
 from rays_vfx.dpsf.bank import DpsfBank
 from rays_vfx.renderer.convolve import (
@@ -164,7 +164,7 @@ def frame_moments(height: int, width: int, channels: int) -> Moments:
     return np.zeros(shape, np.float32), np.zeros(shape, np.float32)
 
 
-@_jit_serial(
+@compiled_pass(
     "(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], "
     "f4[:, ::1], f4[:, ::1], i8, i8, i8, i8)",
 )
@@ -235,7 +235,7 @@ def over_moments(
     )
 
 
-@_jit_serial(
+@compiled_pass(
     "(f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, :, ::1], f4[:, ::1], f4[:, ::1], f4[:, ::1], "
     "f4[:, ::1], f4[:, ::1], i8, i8, i8, i8)",
 )

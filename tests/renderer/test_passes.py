@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from rays_vfx.compute import jit, threads
 from rays_vfx.compute import passes as compiled
-from rays_vfx.compute import threads
 from rays_vfx.renderer import convolve, fill, layers, resample
 from rays_vfx.renderer import planes as plane_passes
 
@@ -171,7 +171,7 @@ def test_compiles_without_a_writable_cache(monkeypatch, tmp_path):
     def add_one(x):
         return x + 1
 
-    function = compiled._compiler(parallel=False)()(add_one)
+    function = jit.dispatcher(add_one)
     assert function(np.float32(1)) == 2 and function._cache.__class__.__name__ == "NullCache"
 
 
@@ -181,19 +181,20 @@ def test_compiled_passes_are_cached_in_the_users_cache_folder_not_the_package(mo
     def add_two(x):
         return x + 2
 
-    function = compiled._compiler(parallel=False)()(add_two)
+    function = jit.dispatcher(add_two)
     assert function(np.float32(1)) == 3
     assert list((tmp_path / "numba").rglob("*.nbi"))
-    assert compiled.cache_folder() == tmp_path / "numba"
+    assert jit.cache_folder() == tmp_path / "numba"
     monkeypatch.delenv("RAYS_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert compiled.cache_folder() == tmp_path / "xdg" / "rays_vfx" / "numba"
+    assert jit.cache_folder() == tmp_path / "xdg" / "rays_vfx" / "numba"
 
 
 COMPILE_AHEAD_CHECK = """
 from pathlib import Path
 
 import numpy as np
+from rays_vfx.compute import jit
 from rays_vfx.compute import passes as compiled
 from rays_vfx.io.deep import DeepFrame
 from rays_vfx.optics.lens import ThinLens
