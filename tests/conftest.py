@@ -19,7 +19,7 @@ PartSpec = Mapping[str, np.ndarray]
 os.environ["RAYS_BANK_CACHE_MB"] = "0"
 # Passes run numba's JIT code, not a native module a render built in the background meanwhile (tests/renderer/
 # test_native.py builds one in a folder of its own and holds its frames to the JIT's, bit for bit).
-os.environ["RAYS_NATIVE"] = "0"
+os.environ.setdefault("RAYS_NATIVE", "0")
 
 
 def exr_spec(name: str | None, channels: PartSpec) -> oiio.ImageSpec:

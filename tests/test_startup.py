@@ -24,7 +24,10 @@ def _imported(*argv: str) -> set[str]:
         f"import sys, json; from rays_vfx.cli import main; code = main({list(argv)!r}); "
         f"print(json.dumps([code, [m for m in {HEAVY!r} if m in sys.modules]]))"
     )
-    env = os.environ | {"RAYS_COMPILE_AHEAD": "0"}
+    env = os.environ | {
+        "RAYS_COMPILE_AHEAD": "0",
+        "RAYS_NATIVE": "0",
+    }  # (numba's JIT: with the native module, no numba)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     code, modules = json.loads(done.stdout.strip().splitlines()[-1])
     assert code == 0, done.stderr

@@ -4,7 +4,7 @@ without numba.
 
 A warm one-frame task otherwise spends most of its start-up in numba: importing it (0.2 s), its typing and
 lowering registries, loaded with the first cached pass (0.2 s, scipy.linalg among them), and the cached passes
-themselves (0.1-0.3 s). The module loads in under a millisecond (docs/performance.md has the figures).
+themselves (0.1-0.3 s). The module loads in 1-3 ms, its checksum checked (docs/performance.md has the figures).
 
 * **Same code.** Each declared signature of each pass (:data:`rays_vfx.compute.passes.PASSES`) is exported with the
   return type numba's JIT infers for it; the passes it calls are compiled in. The exported functions release the
@@ -49,6 +49,8 @@ LOG = logging.getLogger("rays_vfx")
 
 #: A build older than this (seconds) without a module is taken for dead, and may be started again.
 BUILD_STALE_S = 900
+#: Native modules kept in the folder (for other versions of the code, other CPUs sharing it), the newest.
+MODULES_KEPT = 8
 #: Seconds this process spent loading the native module (for the debug log's breakdown), once loaded.
 LOADED_S: list[float] = []
 _LOADING = threading.Lock()
@@ -76,16 +78,14 @@ def _cpu() -> str:
 
 
 def module_name() -> str:
-    """The native module's name for this code, numba, numpy, Python and CPU."""
-    identity = f"{precompile.code_digest()} {np.__version__} {sys.implementation.cache_tag} {_cpu()}"
+    """The native module's name for this code, numba, numpy, Python and CPU (and numba's CPU settings)."""
+    target = [os.environ.get(name, "") for name in ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES")]  # (the JIT's too)
+    identity = f"{precompile.code_digest()} {np.__version__} {sys.implementation.cache_tag} {_cpu()} {target}"
     return f"rays_passes_{hashlib.sha1(identity.encode()).hexdigest()[:16]}"
 
 
 def _manifest(name: str) -> Path:
     return native_folder() / f"{name}.json"
-
-
-# --- using it -------------------------------------------------------------------------------------------------
 
 
 def argument_types(args: Sequence[object]) -> tuple:
@@ -159,9 +159,6 @@ def _as_key(tag: object) -> object:
     return tuple(map(_as_key, tag))
 
 
-# --- building it ------------------------------------------------------------------------------------------------
-
-
 def _tag(numba_type) -> object:
     """A numba argument type as JSON: an array {"array": [dtype, ndim, layout, writable]}, a tuple ["tuple", ...],
     a scalar its dtype."""
@@ -177,23 +174,29 @@ def _tag(numba_type) -> object:
 
 
 @contextmanager
-def _releasing_the_gil() -> Iterator[None]:
-    """numba.pycc's exported wrappers hold the GIL; its compiler flags are made to release it, as ``nogil`` does
-    for the JIT (numba.core.compiler.Flags.release_gil), while the module compiles."""
+def _compiling_as_the_jit_does() -> Iterator[None]:
+    """numba.pycc compiled as numba's JIT compiles, while the module builds: its exported wrappers release the GIL,
+    as ``nogil`` makes the JIT's (numba.core.compiler.Flags.release_gil; pycc's hold it), and its code is for this
+    CPU's model and features, the JIT's target (pycc gives the model alone, whose features a virtual machine may
+    not have: illegal instructions)."""
     import numba.pycc.compiler as pycc_compiler
+    from numba.core.codegen import AOTCPUCodegen
 
-    original = pycc_compiler.Flags
+    flags = pycc_compiler.Flags
 
-    class GilReleasingFlags(original):
+    class GilReleasingFlags(flags):
         def __init__(self, *args, **kwargs) -> None:
             super().__init__(*args, **kwargs)
             self.release_gil = True
 
+    features = AOTCPUCodegen._customize_tm_features
     pycc_compiler.Flags = GilReleasingFlags
+    AOTCPUCodegen._customize_tm_features = AOTCPUCodegen._get_host_cpu_features
     try:
         yield
     finally:
-        pycc_compiler.Flags = original
+        pycc_compiler.Flags = flags
+        AOTCPUCodegen._customize_tm_features = features
 
 
 def build() -> Path:
@@ -201,8 +204,6 @@ def build() -> Path:
     declared signature of every pass, compiled for this CPU. Written to a temporary folder and renamed, the
     manifest last, so a process that finds the manifest finds the module whole."""
     import warnings
-
-    from llvmlite import binding
 
     from rays_vfx.compute import passes
 
@@ -216,7 +217,7 @@ def build() -> Path:
     with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as scratch:
         module = CC(name)
         module.output_dir = scratch
-        module.target_cpu = binding.get_host_cpu_name()
+        module.target_cpu = "host"  # (numba's name for this CPU, $NUMBA_CPU_NAME honoured, as its JIT does)
         exports: dict[str, list] = {}
         for compiled in passes.PASSES:
             for index, arguments in enumerate(compiled.signatures()):
@@ -225,7 +226,7 @@ def build() -> Path:
                 export = f"{compiled.function.__module__.replace('.', '_')}__{compiled.function.__name__}__{index}"
                 module.export(export, signature)(compiled.function)
                 exports.setdefault(compiled.name, []).append([export, list(map(_tag, arguments))])
-        with _releasing_the_gil():
+        with _compiling_as_the_jit_does():
             module.compile()
         built = next(Path(scratch).glob(f"{name}.*"))
         digest = hashlib.sha256(built.read_bytes()).hexdigest()
@@ -233,7 +234,18 @@ def build() -> Path:
         manifest = Path(scratch) / "manifest.json"
         manifest.write_text(json.dumps({"file": built.name, "sha256": digest, "passes": exports}))
         os.replace(manifest, _manifest(name))
+    _prune(folder)
     return _manifest(name)
+
+
+def _prune(folder: Path) -> None:
+    """Keep the :data:`MODULES_KEPT` newest modules in ``folder`` (other versions', other CPUs' sharing it)."""
+    manifests = sorted(folder.glob("rays_passes_*.json"), key=lambda path: path.stat().st_mtime, reverse=True)
+    for manifest in manifests[MODULES_KEPT:]:
+        for path in folder.glob(f"{manifest.stem}.*"):
+            if path != manifest:
+                path.unlink(missing_ok=True)
+        manifest.unlink(missing_ok=True)  # (last: a module is whole while its manifest is there)
 
 
 def _build_marker(name: str) -> Path:

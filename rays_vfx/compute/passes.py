@@ -92,7 +92,7 @@ class CompiledPass:
 
 #: Every compiled pass that declares its argument types, in the order their modules define them.
 PASSES: list[CompiledPass] = []
-_MAKING = threading.Lock()
+_MAKING = threading.RLock()  # (a pass typed inside another pass's compile makes its dispatcher there)
 
 
 def compiled_pass(*argument_types: str) -> Callable[[Callable], CompiledPass]:

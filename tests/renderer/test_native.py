@@ -230,3 +230,21 @@ def test_a_failed_build_leaves_the_marker_saying_why(tmp_path, monkeypatch):
     native._build_or_mark()
     marker = tmp_path / "native" / f"{native.module_name()}.building"
     assert marker.read_text() == "failed: RuntimeError: no C compiler\n"
+
+
+def test_a_build_keeps_the_newest_modules_only(tmp_path):
+    folder = tmp_path / "native"
+    folder.mkdir()
+    for age in range(native.MODULES_KEPT + 3):
+        for suffix in (".json", ".cpython-311-x86_64-linux-gnu.so", ".building"):
+            path = folder / f"rays_passes_{age:016x}{suffix}"
+            path.write_text("")
+            os.utime(path, (time.time() - 60 * age,) * 2)
+    (folder / "unrelated.txt").write_text("")
+    native._prune(folder)
+    kept = sorted(p.name for p in folder.iterdir())
+    assert kept == sorted(
+        ["unrelated.txt"]
+        + [f"rays_passes_{age:016x}{suffix}" for age in range(native.MODULES_KEPT) for suffix in
+           (".json", ".cpython-311-x86_64-linux-gnu.so", ".building")]
+    )  # fmt: skip
