@@ -53,9 +53,14 @@ class ColorOptions:
 
 def load_config(name: str | None) -> tuple[OCIO.Config, str]:
     """The OCIO config named, or $OCIO, or the built-in studio config; with the name it was found by."""
-    source = name or os.environ.get("OCIO") or BUILTIN_CONFIG
+    return _config(name or os.environ.get("OCIO") or BUILTIN_CONFIG, "" if name else " ($OCIO)")
+
+
+@functools.lru_cache(maxsize=16)
+def _config(source: str, origin: str) -> tuple[OCIO.Config, str]:
+    """The config at ``source``, loaded once a process (a job's colour pipeline and its hash both ask for it:
+    20-40 ms a load); ``origin`` says where the name came from, for the error."""
     if not source.startswith("ocio://") and not Path(source).is_file():
-        origin = "" if name else " ($OCIO)"
         raise MissingFileError(f"OCIO config {source!r}{origin}: no such file")
     try:
         return OCIO.Config.CreateFromFile(source), source
@@ -104,7 +109,6 @@ class ColorPipeline:
         chromaticities: tuple[float, ...] | None = None,
     ) -> None:
         self.config, self.config_name = load_config(options.config)
-        self.config_id = self.config.getCacheID()
         role = self.config.getColorSpace(OCIO.ROLE_SCENE_LINEAR)
         if role is None:
             raise InputError(f"OCIO config {self.config_name!r} has no scene_linear role")

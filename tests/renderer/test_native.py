@@ -34,9 +34,13 @@ def built(tmp_path_factory) -> dict[str, str]:
     (folder / "numba").symlink_to(suite_cache, target_is_directory=True)
     env = dict(os.environ, RAYS_CACHE_DIR=str(folder), RAYS_NATIVE="1", RAYS_COMPILE_AHEAD="0")
     done = subprocess.run(
-        [sys.executable, "-m", "rays_vfx.compute.native"], env=env, cwd=ROOT, capture_output=True, text=True,
+        [sys.executable, "-m", "rays_vfx.compute.native"],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
         timeout=900,
-    )  # fmt: skip
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     manifest = Path(done.stdout.strip().splitlines()[-1])
     assert manifest.parent == folder / "native" and manifest.stem.startswith("rays_passes_")
@@ -90,9 +94,13 @@ def test_a_render_with_the_native_module_imports_no_numba(built, tmp_path):
     )
     for native_on, loaded in (("1", "False False"), ("0", "True True")):  # the check can fail: numba's JIT loads it
         done = subprocess.run(
-            [sys.executable, "-c", code], env=built | {"RAYS_NATIVE": native_on}, cwd=ROOT, capture_output=True,
-            text=True, timeout=300,
-        )  # fmt: skip
+            [sys.executable, "-c", code],
+            env=built | {"RAYS_NATIVE": native_on},
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert done.stdout.splitlines()[-1].split() == ["0", *loaded.split()], done.stderr[-2000:]
 
 
@@ -245,6 +253,9 @@ def test_a_build_keeps_the_newest_modules_only(tmp_path):
     kept = sorted(p.name for p in folder.iterdir())
     assert kept == sorted(
         ["unrelated.txt"]
-        + [f"rays_passes_{age:016x}{suffix}" for age in range(native.MODULES_KEPT) for suffix in
-           (".json", ".cpython-311-x86_64-linux-gnu.so", ".building")]
-    )  # fmt: skip
+        + [
+            f"rays_passes_{age:016x}{suffix}"
+            for age in range(native.MODULES_KEPT)
+            for suffix in (".json", ".cpython-311-x86_64-linux-gnu.so", ".building")
+        ]
+    )
