@@ -33,6 +33,7 @@ import json
 import logging
 import os
 import platform
+import shutil
 import sys
 import tempfile
 import threading
@@ -239,7 +240,11 @@ def build() -> Path:
 
 
 def _prune(folder: Path) -> None:
-    """Keep the :data:`MODULES_KEPT` newest modules in ``folder`` (other versions', other CPUs' sharing it)."""
+    """Keep the :data:`MODULES_KEPT` newest modules in ``folder`` (other versions', other CPUs' sharing it), and
+    remove what builds that were killed left."""
+    for scratch in folder.glob(".build-*"):
+        if time.time() - scratch.stat().st_mtime > BUILD_STALE_S:
+            shutil.rmtree(scratch, ignore_errors=True)
     manifests = sorted(folder.glob("rays_passes_*.json"), key=lambda path: path.stat().st_mtime, reverse=True)
     for manifest in manifests[MODULES_KEPT:]:
         for path in folder.glob(f"{manifest.stem}.*"):

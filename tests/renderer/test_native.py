@@ -249,10 +249,13 @@ def test_a_build_keeps_the_newest_modules_only(tmp_path):
             path.write_text("")
             os.utime(path, (time.time() - 60 * age,) * 2)
     (folder / "unrelated.txt").write_text("")
+    for name, age in ((".build-killed", native.BUILD_STALE_S + 1), (".build-running", 1)):
+        (folder / name).mkdir()
+        os.utime(folder / name, (time.time() - age,) * 2)
     native._prune(folder)
     kept = sorted(p.name for p in folder.iterdir())
     assert kept == sorted(
-        ["unrelated.txt"]
+        [".build-running", "unrelated.txt"]
         + [
             f"rays_passes_{age:016x}{suffix}"
             for age in range(native.MODULES_KEPT)
