@@ -297,6 +297,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _main(argv)
     except KeyboardInterrupt:
+        stop.stopped()
         print("rays-vfx: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
 

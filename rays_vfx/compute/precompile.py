@@ -5,7 +5,7 @@ shares that work (:func:`rays_vfx.compute.passes.compiling_ahead`). Started as t
 first frame, that process is about 0.9 s further on when the frame begins (960×540: the first frame waits
 3.04 s more than a warm one, 3.24 s when the process starts with the frame; medians of four interleaved
 pairs). Whether to start it is decided without importing numba: a marker in the cache folder, named for the
-numba installation, the Python version and the bytes of the renderer's source, says that the cache held every
+numba installation, the Python version and the bytes of the passes' sources, says that the cache held every
 pass a frame calls when that was last checked (9 ms to find). This module imports nothing heavy.
 """
 

@@ -33,6 +33,18 @@ def _stop(signum: int, _frame) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def stopped() -> None:
+    """The stop is being reported and the process ends: a further stop signal, or one numba's compiler held back
+    (:func:`rays_vfx.compute.jit.defer_stop`), must not raise again as it does (a KeyboardInterrupt that escapes
+    the command ends it by SIGINT, not with its exit code)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    deferred = getattr(sys.modules.get("rays_vfx.compute.jit"), "_DEFERRED_STOPS", None)
+    if deferred is not None:
+        deferred.clear()
+
+
 def check() -> None:
     """Raise KeyboardInterrupt if a stop signal arrived and something swallowed it."""
     if _STOPPED:
