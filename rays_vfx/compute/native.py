@@ -19,7 +19,7 @@ themselves (0.1-0.3 s). The module loads in 1-3 ms, its checksum checked (docs/p
   checksum, checked before it is loaded (a damaged library can crash the process that loads it).
 * **Built in the background.** The first render on a machine compiles the JIT's cache; a later one whose cache is
   warm starts :func:`build` in a process of its own, at the lowest priority and left running when the command
-  ends (about 20 s of one core). ``python -m rays_vfx.compute.native`` builds it at once (a farm machine image's
+  ends (20-30 s of one core). ``python -m rays_vfx.compute.native`` builds it at once (a farm machine image's
   last step). Where it cannot be built (no C compiler, no setuptools) a marker says so, and numba's JIT serves.
 * ``$RAYS_NATIVE=0`` neither loads nor builds it.
 """
