@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 from rays_vfx import __version__, params
-from rays_vfx.compute import precompile
 from rays_vfx.errors import RaysError
 from rays_vfx.pipeline import stop
 
@@ -312,6 +311,8 @@ def _main(argv: Sequence[str] | None) -> int:
         return int(done.code or 0)
     _configure_logging(args.quiet, args.verbose)
     if args.command in _RENDERING:  # on a fresh cache, a second process compiles a frame's passes from now on
+        from rays_vfx.compute import precompile  # (subprocess, hashlib: not for info or --help)
+
         precompile.start_early()
     try:
         with stop.held():  # a stop during the imports waits here for them (pxr's cannot be interrupted cleanly)
@@ -339,7 +340,9 @@ def _main(argv: Sequence[str] | None) -> int:
         )
         return EXIT_INTERNAL
     finally:
-        precompile.stop_early()
+        precompile = sys.modules.get("rays_vfx.compute.precompile")
+        if precompile is not None:
+            precompile.stop_early()
     return 0
 
 
