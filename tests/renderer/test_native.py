@@ -28,6 +28,8 @@ ROOT = Path(__file__).parents[2]
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> dict[str, str]:
     """An environment whose cache folder holds a native module (numba's cache shared with the suite's)."""
+    if not any(shutil.which(compiler) for compiler in ("cc", "gcc", "clang")):
+        pytest.skip("no C compiler: the native module cannot be built here (numba's JIT serves)")
     folder = tmp_path_factory.mktemp("native_cache")
     suite_cache = precompile.cache_folder()
     suite_cache.mkdir(parents=True, exist_ok=True)
