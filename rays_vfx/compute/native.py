@@ -128,11 +128,12 @@ def functions() -> dict[str, dict[tuple, Callable]]:
 def _load(name: str) -> dict[str, dict[tuple, Callable]]:
     try:
         manifest = json.loads(_manifest(name).read_text())
-    except (OSError, ValueError):
+        path = native_folder() / manifest["file"]
+        expected, exports = manifest["sha256"], manifest["passes"]
+    except (OSError, ValueError, KeyError, TypeError):  # none yet, or not one this code wrote
         return {}
-    path = native_folder() / manifest["file"]
     try:
-        intact = hashlib.sha256(path.read_bytes()).hexdigest() == manifest["sha256"]
+        intact = hashlib.sha256(path.read_bytes()).hexdigest() == expected
     except OSError:
         intact = False
     if not intact:  # (removed or damaged since it was built: loading a cut library can crash the process)
@@ -146,8 +147,8 @@ def _load(name: str) -> dict[str, dict[tuple, Callable]]:
         LOG.debug(f"native passes not loaded ({error}); numba compiles them")
         return {}
     return {
-        pass_name: {_as_key(types): getattr(module, export) for export, types in exports}
-        for pass_name, exports in manifest["passes"].items()
+        pass_name: {_as_key(types): getattr(module, export) for export, types in by_pass}
+        for pass_name, by_pass in exports.items()
     }
 
 

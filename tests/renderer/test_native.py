@@ -183,6 +183,8 @@ def test_a_damaged_module_is_not_loaded_and_numba_serves(built, tmp_path, monkey
     assert "native passes not loaded" in caplog.text
     (tmp_path / "native" / manifest["file"]).unlink()
     assert native._load(name) == {}
+    (tmp_path / "native" / f"{name}.json").write_text(json.dumps({"file": manifest["file"]}))  # no checksum
+    assert native._load(name) == {}
 
 
 def test_the_name_is_new_for_another_cpu_or_other_code(monkeypatch):
