@@ -65,16 +65,26 @@ def lens_graph(source, target, *, usd: str | None = None, **lens):
     return render_graph(input=str(source), output=str(target), optics_node="Camera", optics=optics)
 
 
-def shot_stage(path: Path, settings: Mapping[str, object]) -> Path:
-    """A USD shot at ``path``: a 50 mm f/1.4 camera focused at 3 m (36 × 20.25 mm film) and a RaysShotAPI prim
-    naming it, with the shot attributes ``settings`` ("rays:shot:…" → value) authored. Returns the stage's path."""
-    from pxr import Sdf, Usd
+def camera_stage(path: Path, prim_path: str = "/Cam", **camera):
+    """A new USD stage at ``path`` (not yet saved) holding a UsdGeom.Camera at ``prim_path``: 50 mm f/2 focused at
+    3 m on 36 × 20 mm film, unless ``camera`` (rays_vfx.io.usd.author.author_camera's keywords) says otherwise."""
+    from pxr import Usd
 
     from rays_vfx.io.usd.author import author_camera
 
     stage = Usd.Stage.CreateNew(str(path))
-    author_camera(stage, "/Cam", focal_length_mm=50, horizontal_aperture_mm=36, vertical_aperture_mm=20.25,
-                  f_number=1.4, focus_distance_m=3)  # fmt: skip
+    lens = {"focal_length_mm": 50, "horizontal_aperture_mm": 36, "vertical_aperture_mm": 20, "f_number": 2,
+            "focus_distance_m": 3} | camera  # fmt: skip
+    author_camera(stage, prim_path, **lens)
+    return stage
+
+
+def shot_stage(path: Path, settings: Mapping[str, object]) -> Path:
+    """A USD shot at ``path``: a 50 mm f/1.4 camera focused at 3 m (36 × 20.25 mm film) and a RaysShotAPI prim
+    naming it, with the shot attributes ``settings`` ("rays:shot:…" → value) authored. Returns the stage's path."""
+    from pxr import Sdf
+
+    stage = camera_stage(path, vertical_aperture_mm=20.25, f_number=1.4)
     shot = stage.DefinePrim("/Shot", "Scope")
     shot.ApplyAPI("RaysShotAPI")
     for name, value in settings.items():

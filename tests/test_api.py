@@ -19,6 +19,7 @@ import rays_vfx
 from rays_vfx.cli import main
 from rays_vfx.io.deep import read_deep, write_deep
 from rays_vfx.io.exr import read_parts, write_rgba_z
+from tests.conftest import camera_stage
 
 ROOT = Path(__file__).resolve().parents[1]
 H, W = 90, 140
@@ -126,16 +127,12 @@ def test_a_deep_frame_and_a_holdout_are_the_command_line_to_the_bit(tmp_path):
 
 
 def test_a_usd_shot_renders_and_reports(tmp_path):
-    from pxr import Usd
-
-    from rays_vfx.io.usd.author import author_camera
 
     rgba, depth = _frame()
     source = _write(tmp_path / "plate.exr", rgba[..., :4], depth, ("R", "G", "B", "A", "Z"))
-    stage = Usd.Stage.CreateNew(str(tmp_path / "rack.usda"))
-    author_camera(
-        stage,
-        "/World/Cam",
+    stage = camera_stage(
+        tmp_path / "rack.usda",
+        prim_path="/World/Cam",
         focal_length_mm=50.0,
         horizontal_aperture_mm=36.0,
         vertical_aperture_mm=20.25,

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from pxr import Sdf, Usd
+from pxr import Sdf
 
 from rays_vfx.cli import main
 from rays_vfx.errors import InputError
@@ -23,8 +23,7 @@ from rays_vfx.io.exr import read_parts
 from rays_vfx.io.paths import temporary_path
 from rays_vfx.io.sequence import frames_on_disk
 from rays_vfx.io.synthetic import card_scene
-from rays_vfx.io.usd.author import author_camera
-from tests.conftest import rgbaz
+from tests.conftest import camera_stage, rgbaz
 from tests.test_red_team import LENS, TIME_LIMIT_S, lens_stage, refused, snapshot
 
 
@@ -86,16 +85,7 @@ def linked_stage(tmp_path):
     outside, shot = tmp_path / "outside", tmp_path / "shot"
     outside.mkdir()
     shot.mkdir()
-    stage = Usd.Stage.CreateNew(str(outside / "evil.usda"))
-    author_camera(
-        stage,
-        "/Cam",
-        focal_length_mm=50,
-        horizontal_aperture_mm=36,
-        vertical_aperture_mm=20,
-        f_number=2,
-        focus_distance_m=3,
-    )
+    stage = camera_stage(outside / "evil.usda")
     stage.GetRootLayer().Save()
     (shot / "link_evil.usda").symlink_to(outside / "evil.usda")
     (shot / "linked").symlink_to(outside, target_is_directory=True)
@@ -127,16 +117,7 @@ def test_an_explicit_relative_path_still_reaches_its_assets_folder(plate, tmp_pa
     assets, shot = tmp_path / "assets", tmp_path / "seq" / "shot"
     assets.mkdir()
     shot.mkdir(parents=True)
-    stage = Usd.Stage.CreateNew(str(assets / "cam.usda"))
-    author_camera(
-        stage,
-        "/Cam",
-        focal_length_mm=50,
-        horizontal_aperture_mm=36,
-        vertical_aperture_mm=20,
-        f_number=2,
-        focus_distance_m=3,
-    )
+    stage = camera_stage(assets / "cam.usda")
     stage.GetRootLayer().Save()
     layer = Sdf.Layer.CreateNew(str(shot / "shot.usda"))
     layer.subLayerPaths.append("../../assets/cam.usda")
@@ -415,16 +396,7 @@ def test_any_json_document_to_any_reader_is_a_result_or_one_line(plate, tmp_path
 
 
 def _graph_with_overrides(folder: Path, plate: Path, overrides: str) -> Path:
-    stage = Usd.Stage.CreateNew(str(folder / "cam.usda"))
-    author_camera(
-        stage,
-        "/Cam",
-        focal_length_mm=50,
-        horizontal_aperture_mm=36,
-        vertical_aperture_mm=20,
-        f_number=2,
-        focus_distance_m=3,
-    )
+    stage = camera_stage(folder / "cam.usda")
     stage.GetRootLayer().Save()
     graph = folder / "g.json"
     assert (

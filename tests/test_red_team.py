@@ -19,7 +19,7 @@ from rays_vfx.cli import main
 from rays_vfx.io.exr import read_parts
 from rays_vfx.io.synthetic import card_scene
 from rays_vfx.io.usd.author import author_camera
-from tests.conftest import rgbaz
+from tests.conftest import camera_stage, rgbaz
 
 LENS = ["--focal-length-mm", "50", "--fstop", "2", "--focus-distance-m", "3"]
 TIME_LIMIT_S = 10.0
@@ -120,16 +120,7 @@ def test_graph_writing_its_own_read_is_refused(plate, tmp_path, capsys):
 
 
 def test_usd_shot_writing_over_its_input_is_refused(plate, tmp_path, capsys):
-    stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
-    author_camera(
-        stage,
-        "/Cam",
-        focal_length_mm=50,
-        horizontal_aperture_mm=36,
-        vertical_aperture_mm=20,
-        f_number=2,
-        focus_distance_m=3,
-    )
+    stage = camera_stage(tmp_path / "shot.usda")
     shot = stage.DefinePrim("/Shot", "Scope")
     shot.ApplyAPI("RaysShotAPI")
     shot.GetAttribute("rays:shot:input").Set("plate.exr")

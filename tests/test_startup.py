@@ -12,6 +12,7 @@ import pytest
 
 from rays_vfx.io.exr import write_rgba_z
 from rays_vfx.io.synthetic import card_scene
+from tests.conftest import camera_stage
 
 #: Libraries that cost a tenth of a second or more to import, and what uses them.
 HEAVY = ("numpy", "numba", "scipy", "scipy.ndimage", "cv2", "OpenImageIO", "PyOpenColorIO", "pxr", "dask",
@@ -59,20 +60,7 @@ def test_a_plain_render_loads_the_renderer_but_no_scheduler_stage_reader_plots_o
 
 def test_what_is_used_is_loaded(plate):
     """The check above can fail: a USD camera loads pxr."""
-    from pxr import Usd
-
-    from rays_vfx.io.usd.author import author_camera
-
-    stage = Usd.Stage.CreateNew(str(plate / "cam.usda"))
-    author_camera(
-        stage,
-        "/Cam",
-        focal_length_mm=50,
-        horizontal_aperture_mm=36,
-        vertical_aperture_mm=24,
-        f_number=2,
-        focus_distance_m=3,
-    )
+    stage = camera_stage(plate / "cam.usda", vertical_aperture_mm=24)
     stage.GetRootLayer().Save()
     loaded = _imported(
         "render",

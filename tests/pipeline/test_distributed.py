@@ -13,21 +13,16 @@ from rays_vfx.cli import main
 from rays_vfx.io.synthetic import card_scene
 from rays_vfx.pipeline.distributed import render_on_cluster
 from rays_vfx.pipeline.executors import run_frames
-from tests.conftest import lens_graph, rgbaz
+from tests.conftest import camera_stage, lens_graph, rgbaz
 
 FRAMES = list(range(1001, 1013))
 
 
 def rack_focus_stage(folder) -> str:
     """A metre stage whose 50 mm f/1.4 camera pulls focus 1.5 → 3.7 m over the frames."""
-    from pxr import Usd
-
-    from rays_vfx.io.usd.author import author_camera
-
-    stage = Usd.Stage.CreateNew(str(folder / "rack.usda"))
-    author_camera(
-        stage,
-        "/World/Cam",
+    stage = camera_stage(
+        folder / "rack.usda",
+        prim_path="/World/Cam",
         focal_length_mm=50.0,
         horizontal_aperture_mm=36.0,
         vertical_aperture_mm=20.25,

@@ -16,19 +16,15 @@ from rays_vfx import params
 from rays_vfx.cli import main
 from rays_vfx.io.exr import read_parts
 from rays_vfx.io.synthetic import card_scene
-from rays_vfx.io.usd.author import author_camera
-from tests.conftest import rgbaz
+from tests.conftest import camera_stage, rgbaz
 
 LENS = ["--focal-length-mm", "50", "--fstop", "1.4", "--focus-distance-m", "3"]
 
 
 def _rack_stage(folder: Path, frames: range) -> Path:
-    stage = Usd.Stage.CreateNew(str(folder / "rack.usda"))
-    author_camera(
-        stage,
-        "/World/Cam",
-        focal_length_mm=50,
-        horizontal_aperture_mm=36,
+    stage = camera_stage(
+        folder / "rack.usda",
+        prim_path="/World/Cam",
         vertical_aperture_mm=20.25,
         f_number=1.4,
         focus_distance_m={f: 1.5 + 2.0 * (f - frames[0]) / len(frames) for f in frames},

@@ -10,7 +10,7 @@ from rays_vfx.io.synthetic import Card, card_scene
 from rays_vfx.io.usd.author import author_camera
 from rays_vfx.pipeline.executors import run_frames
 from rays_vfx.pipeline.frame import shared_banks
-from tests.conftest import lens_graph, rgbaz
+from tests.conftest import camera_stage, lens_graph, rgbaz
 
 NEAR_M, FAR_M = 1.5, 4.0
 CARDS = (Card(NEAR_M, (0.3, 0.5), (0.25, 0.5), (0.9, 0.4, 0.2), round=False),
@@ -102,16 +102,7 @@ def test_command_line_overrides_and_bank_reuse(rack_focus_shot, tmp_path, capsys
 def test_zero_f_stop_passes_frames_through(tmp_path, write_exr, capsys):
     rgba, depth = card_scene(64, 36, cards=CARDS, highlights=0)
     still = write_exr("scene.exr", rgbaz(rgba, depth))
-    stage = Usd.Stage.CreateNew(str(tmp_path / "pinhole.usda"))
-    author_camera(
-        stage,
-        "/Cam",
-        focal_length_mm=50,
-        horizontal_aperture_mm=36,
-        vertical_aperture_mm=20,
-        f_number=0.0,
-        focus_distance_m=3.0,
-    )
+    stage = camera_stage(tmp_path / "pinhole.usda", f_number=0.0, focus_distance_m=3.0)
     stage.GetRootLayer().Save()
     out = tmp_path / "o.exr"
     assert main(["render", "--usd", str(tmp_path / "pinhole.usda"), str(still), "-o", str(out), "--frames", "1"]) == 0
