@@ -32,6 +32,7 @@ from rays_vfx.optics.lens import ThinLens  # noqa: E402
 from rays_vfx.pipeline.frame import DepthOptions, PlaneOptions, deep_bank, frame_bank, frame_depth_m  # noqa: E402
 from rays_vfx.renderer.composite import RenderSettings, defocus  # noqa: E402
 from rays_vfx.renderer.deep import defocus_deep  # noqa: E402
+from tests.truth import scene_lens  # noqa: E402
 
 TRUTH = Path(__file__).parents[1] / "tests" / "truth" / "data"
 
@@ -93,14 +94,7 @@ def main() -> None:
     scenes = json.loads((TRUTH / "scenes.json").read_text())
     for scene in ("fence", "silhouette"):
         meta = scenes[scene]
-        lens = ThinLens(
-            meta["focal_length_mm"],
-            meta["f_number"],
-            meta["focus_distance_m"],
-            meta["sensor_width_mm"],
-            meta.get("blades", 0),
-            meta.get("blade_rotation_deg", 0.0),
-        )
+        lens = scene_lens(meta)
         deep = read_deep(TRUTH / f"{scene}.deep.exr")
         bank = deep_bank(lens, deep, PlaneOptions())
         frame = read_flat(TRUTH / f"{scene}.input.exr")

@@ -15,10 +15,10 @@ from rays_vfx.io.deep import read_deep
 from rays_vfx.io.exr import read_parts, write_parts
 from rays_vfx.io.flat import read_flat
 from rays_vfx.io.quality import occlusion_edge_mask, psnr_srgb, srgb_encode
-from rays_vfx.optics.lens import ThinLens
 from rays_vfx.pipeline.frame import DepthOptions, PlaneOptions, deep_bank, frame_bank, frame_depth_m
 from rays_vfx.renderer.composite import RenderSettings, defocus
 from rays_vfx.renderer.deep import defocus_deep
+from tests.truth import scene_lens
 
 DATA = Path(__file__).parent / "data"
 SCENES = json.loads((DATA / "scenes.json").read_text())
@@ -76,22 +76,11 @@ def _image(path: Path) -> np.ndarray:
     return read_parts(path)[0].pixels
 
 
-def _lens(meta: dict) -> ThinLens:
-    return ThinLens(
-        meta["focal_length_mm"],
-        meta["f_number"],
-        meta["focus_distance_m"],
-        meta["sensor_width_mm"],
-        meta.get("blades", 0),
-        meta.get("blade_rotation_deg", 0.0),
-    )
-
-
 @functools.cache
 def _rendered(scene: str, kind: str) -> np.ndarray:
     """rays_vfx's render of ``scene`` from its ``kind`` input: flat (pinhole + Z), deep, or deep traced."""
     meta = SCENES[scene]
-    lens = _lens(meta)
+    lens = scene_lens(meta)
     if kind == "flat":
         frame = read_flat(DATA / f"{scene}.input.exr")
         depth = frame_depth_m(frame, lens, DepthOptions())
@@ -104,7 +93,7 @@ def _rendered(scene: str, kind: str) -> np.ndarray:
 @functools.cache
 def _edges(scene: str) -> np.ndarray:
     frame = read_flat(DATA / f"{scene}.input.exr")
-    edges = occlusion_edge_mask(frame_depth_m(frame, _lens(SCENES[scene]), DepthOptions()), within_px=12)
+    edges = occlusion_edge_mask(frame_depth_m(frame, scene_lens(SCENES[scene]), DepthOptions()), within_px=12)
     assert 0.05 < edges.mean() < 0.8  # the edge region is a real part of the frame
     return edges
 
@@ -217,7 +206,7 @@ def test_a_light_wholly_behind_a_card_does_not_show_through_it():
     """hidden_light: an HDR light (strength 80) wholly behind an opaque card near focus; inside the card every mode
     renders the card within 0.01 of the truth (no streak of the light through it)."""
     frame = read_flat(DATA / "hidden_light.input.exr")
-    card = np.abs(frame_depth_m(frame, _lens(SCENES["hidden_light"]), DepthOptions()) - 1.9) < 0.01
+    card = np.abs(frame_depth_m(frame, scene_lens(SCENES["hidden_light"]), DepthOptions()) - 1.9) < 0.01
     inside = ndimage.binary_erosion(card, iterations=4)
     truth = _image(DATA / "hidden_light.truth.exr")
     assert inside.sum() > 1000
